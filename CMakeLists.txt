@@ -1,0 +1,41 @@
+cmake_minimum_required(VERSION 3.22)
+project(fls VERSION 0.1.0 DESCRIPTION "Forward-looking sonar mosaicing for mine countermeasures"
+        LANGUAGES CXX)
+
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+option(FLS_BUILD_TESTS "Build the GoogleTest suites" ON)
+option(FLS_WERROR "Treat warnings in our own code as errors" ON)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
+find_package(Boost 1.74 REQUIRED COMPONENTS program_options)
+find_package(Protobuf REQUIRED)
+find_package(zstd REQUIRED)
+find_package(Threads REQUIRED)
+find_package(spdlog REQUIRED)
+find_package(nlohmann_json 3 REQUIRED)
+
+list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
+include(FlsHelpers)
+
+add_subdirectory(proto)
+add_subdirectory(common)
+add_subdirectory(link_sim)
+add_subdirectory(subsea)
+add_subdirectory(topside)
+add_subdirectory(tools)
+
+if(FLS_BUILD_TESTS)
+  find_package(GTest REQUIRED)
+  enable_testing()
+  add_subdirectory(tests)
+endif()

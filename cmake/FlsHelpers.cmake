@@ -1,0 +1,40 @@
+# Helpers shared by every folder: one line per library, executable or test.
+
+# Warnings for our own code only (never for generated or third-party code).
+function(fls_warnings target)
+  target_compile_options(${target} PRIVATE -Wall -Wextra -Wpedantic -Wshadow=local)
+  if(FLS_WERROR)
+    target_compile_options(${target} PRIVATE -Werror)
+  endif()
+endfunction()
+
+# fls_library(NAME SOURCES... DEPS PUBLIC_DEPS... PRIVATE_DEPS ...)
+# A library whose public headers live in include/ and private code in src/.
+function(fls_library name)
+  cmake_parse_arguments(ARG "" "" "SOURCES;PUBLIC_DEPS;PRIVATE_DEPS" ${ARGN})
+  add_library(${name} STATIC ${ARG_SOURCES})
+  target_include_directories(${name} PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include
+                                     PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
+  target_compile_features(${name} PUBLIC cxx_std_20)
+  target_link_libraries(${name} PUBLIC ${ARG_PUBLIC_DEPS} PRIVATE ${ARG_PRIVATE_DEPS})
+  fls_warnings(${name})
+endfunction()
+
+# fls_executable(NAME SOURCES... DEPS ...): a thin main, landing in build/bin/.
+function(fls_executable name)
+  cmake_parse_arguments(ARG "" "" "SOURCES;DEPS" ${ARGN})
+  add_executable(${name} ${ARG_SOURCES})
+  target_link_libraries(${name} PRIVATE ${ARG_DEPS})
+  fls_warnings(${name})
+endfunction()
+
+# fls_test(NAME SOURCES... DEPS ...): a GoogleTest binary registered with ctest.
+function(fls_test name)
+  cmake_parse_arguments(ARG "" "" "SOURCES;DEPS" ${ARGN})
+  add_executable(${name} ${ARG_SOURCES})
+  target_link_libraries(${name} PRIVATE ${ARG_DEPS} fls_test_support GTest::gtest GTest::gtest_main)
+  set_target_properties(${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/tests)
+  fls_warnings(${name})
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 30
+                       PROPERTIES ENVIRONMENT "FLS_BIN_DIR=${CMAKE_BINARY_DIR}/bin;FLS_SOURCE_DIR=${CMAKE_SOURCE_DIR}")
+endfunction()

@@ -1,0 +1,27 @@
+# Everything both sides share: the frame model, geodesy, framing and the link client, codecs,
+# the tile mosaic, configs, the clock, logging and the command line.
+fls_library(fls_common
+  SOURCES
+    src/cli.cc
+    src/clock.cc
+    src/config_util.cc
+    src/crc32c.cc
+    src/envelope.cc
+    src/files.cc
+    src/framed_connection.cc
+    src/framing.cc
+    src/geo.cc
+    src/image_codec.cc
+    src/link_client.cc
+    src/log.cc
+    src/mosaic_export.cc
+    src/oculus_reader.cc
+    src/partial_codec.cc
+    src/status.cc
+    src/tile_mosaic.cc
+  PUBLIC_DEPS
+    fls_proto Eigen3::Eigen opencv_core opencv_imgproc Boost::headers Boost::program_options spdlog::spdlog
+    nlohmann_json::nlohmann_json Threads::Threads
+  PRIVATE_DEPS
+    opencv_imgcodecs zstd::libzstd_shared)
+target_compile_definitions(fls_common PRIVATE FLS_VERSION_STRING="${PROJECT_VERSION}")

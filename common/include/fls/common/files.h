@@ -1,0 +1,29 @@
+// Small file helpers that never leave a half-written file behind.
+#pragma once
+
+#include <cstdint>
+#include <span>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "fls/common/status.h"
+
+namespace fls {
+
+// Writes `bytes` to `path` through a temporary file and a rename, so readers see the old
+// file or the new one, never a partial one.
+Status WriteFileAtomic(const std::string& path, std::span<const uint8_t> bytes);
+Status WriteFileAtomic(const std::string& path, const std::string& text);
+
+// `json` pretty-printed, atomically.
+Status WriteJsonFile(const std::string& path, const nlohmann::json& json);
+
+// The whole file, or an error naming it.
+Result<std::vector<uint8_t>> ReadFileBytes(const std::string& path);
+
+// Creates `dir` and its parents if missing; an error names the directory.
+Status EnsureDirectory(const std::string& dir);
+
+}  // namespace fls

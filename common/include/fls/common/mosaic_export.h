@@ -1,0 +1,20 @@
+// Writing a mosaic for people and GIS: an 8-bit PNG with alpha (BGRA; alpha 0 where no sonar
+// data fell) and an ESRI world file beside it (.pgw) in the mosaic's UTM zone.
+#pragma once
+
+#include <string>
+
+#include "fls/common/status.h"
+#include "fls/common/tile_mosaic.h"
+
+namespace fls {
+
+// The six lines of a world file for a north-up raster whose top-left cell has its top-left
+// corner at (easting_m, northing_m): the centre of that cell, as the format wants.
+std::string WorldFileText(double top_left_easting_m, double top_left_northing_m, double cell_m);
+
+// Writes `box` of `mosaic` to `png_path` (BGRA) and the world file beside it (same name, .pgw),
+// both atomically. An empty mosaic is an error naming the path.
+Status WriteMosaicPng(const TileMosaic& mosaic, const CellBox& box, const std::string& png_path);
+
+}  // namespace fls

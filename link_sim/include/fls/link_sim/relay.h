@@ -1,0 +1,58 @@
+// The fls-link-sim relay: listens on a subsea-side and a topside-side TCP port, takes whole
+// frames from each side and delivers them to the other through a ChannelDirection, on real
+// timers scaled by the injected clock's warp.
+#pragma once
+
+#include <memory>
+#include <string>
+
+#include "fls/common/asio.h"
+#include <nlohmann/json.hpp>
+
+#include "fls/common/clock.h"
+#include "fls/common/framed_connection.h"
+#include "fls/common/status.h"
+#include "fls/link_sim/channel.h"
+#include "fls/proto/config.pb.h"
+
+namespace fls::link_sim {
+
+// Checks a config before start; the message names the field.
+Status ValidateConfig(const config::LinkSimConfig& config);
+
+// The one-way delay a config gives: delay_ms if set, else distance_m / sound_speed_mps.
+Seconds OneWayDelay(const config::LinkSimConfig& config);
+
+class Relay {
+ public:
+  // `io` and `clock` must outlive the relay. `config` must be valid.
+  Relay(boost::asio::io_context& io, const Clock& clock, config::LinkSimConfig config);
+  ~Relay();
+  Relay(const Relay&) = delete;
+  Relay& operator=(const Relay&) = delete;
+
+  // Binds both ports; an error names the address and port.
+  Status Start();
+  void Stop();
+
+  unsigned subsea_port() const;
+  unsigned topside_port() const;
+
+  // Per-direction statistics, as written by --stats-json.
+  nlohmann::json StatsJson() const;
+
+ private:
+  struct Side;
+  void Accept(Side& side);
+  void OnPayload(Side& from, std::vector<uint8_t> payload);
+  void ScheduleDelivery(Side& to);
+  void Deliver(Side& to);
+
+  boost::asio::io_context& io_;
+  const Clock& clock_;
+  config::LinkSimConfig config_;
+  std::unique_ptr<Side> subsea_;
+  std::unique_ptr<Side> topside_;
+};
+
+}  // namespace fls::link_sim

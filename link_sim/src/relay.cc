@@ -1,0 +1,194 @@
+#include "fls/link_sim/relay.h"
+
+#include <cmath>
+
+#include "fls/common/framing.h"
+#include "fls/common/log.h"
+
+namespace fls::link_sim {
+
+namespace asio = boost::asio;
+using asio::ip::tcp;
+
+// One end of the link: its listening socket, its current connection, and the channel
+// direction that carries frames *towards* it.
+struct Relay::Side {
+  Side(asio::io_context& io, std::string side_name, const config::LinkSimConfig& c)
+      : name(std::move(side_name)),
+        acceptor(io),
+        timer(io),
+        inbound(c.bitrate_bps(), OneWayDelay(c), c.max_queued_frames(), kFrameHeaderBytes) {}
+  std::string name;
+  tcp::acceptor acceptor;
+  asio::steady_timer timer;
+  std::shared_ptr<FramedConnection> connection;
+  ChannelDirection inbound;                  // Frames on their way to this side.
+  std::deque<std::vector<uint8_t>> waiting;  // Arrived while this side had no connection.
+  Side* peer = nullptr;
+  uint64_t connections = 0;
+};
+
+Status ValidateConfig(const config::LinkSimConfig& c) {
+  if (!(c.bitrate_bps() > 0.0) || !std::isfinite(c.bitrate_bps())) {
+    return Status::InvalidArgument("bitrate_bps must be > 0, got " +
+                                   std::to_string(c.bitrate_bps()));
+  }
+  if (c.has_delay_ms() && (!(c.delay_ms() >= 0.0) || !std::isfinite(c.delay_ms()))) {
+    return Status::InvalidArgument("delay_ms must be >= 0, got " + std::to_string(c.delay_ms()));
+  }
+  if (!(c.distance_m() >= 0.0)) {
+    return Status::InvalidArgument("distance_m must be >= 0, got " +
+                                   std::to_string(c.distance_m()));
+  }
+  if (!(c.sound_speed_mps() > 0.0)) return Status::InvalidArgument("sound_speed_mps must be > 0");
+  if (c.subsea_port() > 65535) return Status::InvalidArgument("subsea_port must be 0..65535");
+  if (c.topside_port() > 65535) return Status::InvalidArgument("topside_port must be 0..65535");
+  if (c.subsea_port() != 0 && c.subsea_port() == c.topside_port()) {
+    return Status::InvalidArgument("subsea_port and topside_port must differ");
+  }
+  if (c.max_frame_bytes() < 64) return Status::InvalidArgument("max_frame_bytes must be >= 64");
+  if (c.max_queued_frames() < 1) return Status::InvalidArgument("max_queued_frames must be >= 1");
+  if (!(c.warp() > 0.0)) return Status::InvalidArgument("warp must be > 0");
+  return Status::Ok();
+}
+
+Seconds OneWayDelay(const config::LinkSimConfig& c) {
+  if (c.has_delay_ms()) return Seconds(c.delay_ms() / 1000.0);
+  return Seconds(c.distance_m() / c.sound_speed_mps());
+}
+
+Relay::Relay(asio::io_context& io, const Clock& clock, config::LinkSimConfig config)
+    : io_(io), clock_(clock), config_(std::move(config)) {
+  subsea_ = std::make_unique<Side>(io_, "subsea", config_);
+  topside_ = std::make_unique<Side>(io_, "topside", config_);
+  subsea_->peer = topside_.get();
+  topside_->peer = subsea_.get();
+}
+
+Relay::~Relay() = default;
+
+Status Relay::Start() {
+  boost::system::error_code ec;
+  const auto address = asio::ip::make_address(config_.bind_address(), ec);
+  if (ec) return Status::InvalidArgument("bind_address '" + config_.bind_address() + "': " + ec.message());
+  for (auto [side, port] : {std::pair{subsea_.get(), config_.subsea_port()},
+                            std::pair{topside_.get(), config_.topside_port()}}) {
+    const tcp::endpoint ep(address, static_cast<unsigned short>(port));
+    side->acceptor.open(ep.protocol(), ec);
+    if (!ec) side->acceptor.set_option(tcp::acceptor::reuse_address(true), ec);
+    if (!ec) side->acceptor.bind(ep, ec);
+    if (!ec) side->acceptor.listen(asio::socket_base::max_listen_connections, ec);
+    if (ec) {
+      return Status::Unavailable(side->name + " port " + config_.bind_address() + ":" +
+                                 std::to_string(port) + ": " + ec.message());
+    }
+    Accept(*side);
+  }
+  return Status::Ok();
+}
+
+void Relay::Stop() {
+  for (Side* side : {subsea_.get(), topside_.get()}) {
+    boost::system::error_code ignored;
+    side->acceptor.close(ignored);
+    side->timer.cancel();
+    if (side->connection) side->connection->Close();
+    side->connection.reset();
+  }
+}
+
+unsigned Relay::subsea_port() const { return subsea_->acceptor.local_endpoint().port(); }
+unsigned Relay::topside_port() const { return topside_->acceptor.local_endpoint().port(); }
+
+void Relay::Accept(Side& side) {
+  side.acceptor.async_accept([this, &side](boost::system::error_code ec, tcp::socket socket) {
+    if (ec) {
+      if (ec != asio::error::operation_aborted) {
+        spdlog::warn("{} side: accept failed: {}", side.name, ec.message());
+        Accept(side);
+      }
+      return;
+    }
+    if (side.connection) {
+      spdlog::warn("{} side: a new connection replaces {}", side.name, side.connection->peer());
+      side.connection->Close();
+    }
+    side.connection = FramedConnection::Create(std::move(socket), config_.max_frame_bytes());
+    ++side.connections;
+    spdlog::info("{} side: connected from {}", side.name, side.connection->peer());
+    auto* conn = side.connection.get();
+    side.connection->Start(
+        {[this, &side](std::vector<uint8_t> payload) { OnPayload(side, std::move(payload)); },
+         [&side](const std::string& what) {
+           ++side.peer->inbound.mutable_stats().frames_bad;
+           spdlog::warn("{} side: refused a frame: {}", side.name, what);
+         },
+         [&side, conn](const std::string& why) {
+           spdlog::info("{} side: disconnected: {}", side.name, why);
+           if (side.connection.get() == conn) side.connection.reset();
+         }});
+    // Frames that arrived while this side was away.
+    while (!side.waiting.empty() && side.connection) {
+      side.connection->Send(side.waiting.front());
+      side.waiting.pop_front();
+    }
+    Accept(side);
+  });
+}
+
+void Relay::OnPayload(Side& from, std::vector<uint8_t> payload) {
+  Side& to = *from.peer;
+  if (!to.inbound.Offer(clock_.Now(), std::move(payload))) {
+    spdlog::warn("{} -> {}: transmit queue full ({} frames), frame dropped", from.name, to.name,
+                 config_.max_queued_frames());
+    return;
+  }
+  ScheduleDelivery(to);
+}
+
+void Relay::ScheduleDelivery(Side& to) {
+  const auto next = to.inbound.NextArrival();
+  if (!next) return;
+  to.timer.expires_after(clock_.ToWall(*next - clock_.Now()));
+  to.timer.async_wait([this, &to](boost::system::error_code ec) {
+    if (!ec) Deliver(to);
+  });
+}
+
+void Relay::Deliver(Side& to) {
+  for (auto& payload : to.inbound.TakeArrived(clock_.Now())) {
+    if (to.connection && to.connection->open()) {
+      to.connection->Send(payload);
+    } else if (to.waiting.size() < config_.max_queued_frames()) {
+      to.waiting.push_back(std::move(payload));
+    } else {
+      ++to.inbound.mutable_stats().frames_dropped;
+    }
+  }
+  ScheduleDelivery(to);
+}
+
+nlohmann::json Relay::StatsJson() const {
+  auto direction = [](const Side& to) {
+    const DirectionStats& s = to.inbound.stats();
+    return nlohmann::json{{"frames_offered", s.frames_offered},
+                          {"bytes_offered", s.bytes_offered},
+                          {"frames_delivered", s.frames_delivered},
+                          {"bytes_delivered", s.bytes_delivered},
+                          {"frames_dropped", s.frames_dropped},
+                          {"frames_bad", s.frames_bad},
+                          {"busy_s", s.busy_s},
+                          {"max_latency_s", s.max_latency_s}};
+  };
+  return nlohmann::json{
+      {"bitrate_bps", config_.bitrate_bps()},
+      {"delay_s", OneWayDelay(config_).count()},
+      {"mission_time_s", clock_.Now().count()},
+      {"subsea_to_topside", direction(*topside_)},
+      {"topside_to_subsea", direction(*subsea_)},
+      {"subsea_connections", subsea_->connections},
+      {"topside_connections", topside_->connections},
+  };
+}
+
+}  // namespace fls::link_sim

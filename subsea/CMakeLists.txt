@@ -1,0 +1,5 @@
+# fls-subsea: the vehicle's daemon and its rooms (source, projection, vehicle logic).
+fls_library(fls_subsea
+  SOURCES src/projector.cc src/subsea_app.cc src/synthetic_source.cc src/vehicle.cc
+  PUBLIC_DEPS fls_common fls_proto)
+fls_executable(fls-subsea SOURCES app/main.cc DEPS fls_subsea)

@@ -1,0 +1,97 @@
+// The vehicle's logic without sockets or timers: source -> projection -> mosaic -> partial
+// mosaics, commands -> acks. SubseaApp drives it from the link and the ping timer; tests drive
+// it directly. Everything it wants sent comes back as Envelope bytes, in order.
+#pragma once
+
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <optional>
+#include <span>
+#include <vector>
+
+#include "fls/common/geo.h"
+#include "fls/common/partial_codec.h"
+#include "fls/common/status.h"
+#include "fls/common/tile_mosaic.h"
+#include "fls/proto/config.pb.h"
+#include "fls/proto/wire.pb.h"
+#include "fls/subsea/projector.h"
+#include "fls/subsea/synthetic_source.h"
+
+namespace fls::subsea {
+
+// Checks a config before start; the message names the field.
+Status ValidateConfig(const config::SubseaConfig& config);
+
+struct VehicleCounters {
+  uint64_t frames_processed = 0;
+  uint64_t partial_mosaics_sent = 0;  // Detail ones included.
+  uint64_t partial_bytes_sent = 0;    // Envelope bytes of partial mosaics.
+  uint64_t messages_sent = 0;
+  uint64_t commands_received = 0;     // Distinct command ids.
+  uint64_t commands_duplicate = 0;
+  uint64_t commands_accepted = 0;
+  uint64_t commands_rejected = 0;
+  uint64_t commands_executed = 0;
+  uint64_t messages_bad = 0;          // Envelopes that failed to parse or check.
+  uint64_t messages_ignored = 0;      // Well-formed but not for this vehicle.
+};
+
+class Vehicle {
+ public:
+  using Outbox = std::vector<std::vector<uint8_t>>;
+
+  // `config` must have passed ValidateConfig.
+  static Result<std::unique_ptr<Vehicle>> Create(const config::SubseaConfig& config);
+
+  // Makes and mosaics the next ping at mission time `now_s`; appends what is to be sent
+  // (partial mosaics when due, acks of commands this ping executed). False when the planned
+  // pings are all done (the vehicle keeps answering commands).
+  bool Ping(double now_s, Outbox* out);
+
+  // Handles one Envelope's bytes from the link. Bad input is counted, logged and answered
+  // with nothing; it never throws.
+  void HandleMessage(std::span<const uint8_t> bytes, double now_s, Outbox* out);
+
+  // A VehicleStatus envelope. `backlog_bytes` is what the link still has to send.
+  std::vector<uint8_t> MakeStatus(double now_s, uint64_t backlog_bytes,
+                                  uint32_t backlog_messages);
+
+  bool mission_complete() const { return source_.done(); }
+  const VehicleCounters& counters() const { return counters_; }
+  const TileMosaic& mosaic() const { return mosaic_; }
+  const SyntheticSource& source() const { return source_; }
+  double ping_interval_s() const { return 1.0 / config_.source().ping_rate_hz(); }
+
+ private:
+  Vehicle(const config::SubseaConfig& config, geo::LocalFrame frame, double cell_m);
+  void PublishPartial(double now_s, Outbox* out);
+  void HandleCommand(const wire::Command& command, double now_s, Outbox* out);
+  wire::CommandAck Decide(const wire::Command& command, double now_s, Outbox* out);
+  void SendAck(const wire::CommandAck& ack, double now_s, Outbox* out);
+  std::vector<uint8_t> Envelope(wire::MessageKind kind, double now_s,
+                                const google::protobuf::MessageLite& payload);
+  wire::Pose CurrentPose(double now_s) const;
+
+  config::SubseaConfig config_;
+  geo::LocalFrame frame_;
+  GridZone zone_;
+  SyntheticSource source_;
+  FanCut cut_;
+  TileMosaic mosaic_;    // Everything so far (detail requests are cut from it).
+  TileMosaic partial_;   // Frames since the last partial mosaic.
+  uint64_t partial_first_frame_ = 0;
+  double partial_start_s_ = 0.0;
+  uint32_t partial_frames_ = 0;
+  uint64_t last_frame_ = 0;
+  double last_frame_s_ = 0.0;
+  uint64_t next_message_id_ = 1;
+  uint64_t next_partial_id_ = 1;
+  std::map<uint64_t, wire::CommandAck> acks_;           // Last ack per command id.
+  std::vector<uint64_t> awaiting_next_ping_;            // Settings applied from the next ping.
+  std::map<uint64_t, uint64_t> detour_to_command_;      // GO BACK detour id -> command id.
+  VehicleCounters counters_;
+};
+
+}  // namespace fls::subsea

@@ -1,0 +1,106 @@
+#include "fls/subsea/subsea_app.h"
+
+#include <csignal>
+
+#include "fls/common/asio.h"
+#include "fls/common/clock.h"
+#include "fls/common/files.h"
+#include "fls/common/link_client.h"
+#include "fls/common/log.h"
+#include "fls/subsea/vehicle.h"
+
+namespace fls::subsea {
+
+namespace asio = boost::asio;
+
+Status SubseaApp::Run() {
+  auto created = Vehicle::Create(config_);
+  if (!created.ok()) return created.status();
+  Vehicle& vehicle = *created.value();
+
+  asio::io_context io;
+  WarpedClock clock(config_.warp());
+  LinkClient link(io, clock,
+                  {config_.link().host(), config_.link().port(),
+                   config_.link().reconnect_interval_s(), config_.link().max_frame_bytes()});
+  auto send_all = [&](Vehicle::Outbox& out) {
+    for (auto& bytes : out) link.Send(std::move(bytes));
+    out.clear();
+  };
+  auto send_status = [&] {
+    link.Send(vehicle.MakeStatus(clock.Now().count(), link.backlog_bytes(),
+                                 static_cast<uint32_t>(link.pending_messages())));
+  };
+  link.Start({[&](std::vector<uint8_t> payload) {
+                Vehicle::Outbox out;
+                vehicle.HandleMessage(payload, clock.Now().count(), &out);
+                send_all(out);
+              },
+              [](const std::string& what) { spdlog::warn("link: bad frame: {}", what); },
+              [&] { send_status(); },
+              [](const std::string& why) { spdlog::warn("link down: {}", why); }});
+
+  // Pings on a fixed schedule in mission time: ping k at k / rate.
+  asio::steady_timer ping_timer(io);
+  uint64_t pings_scheduled = 0;
+  std::function<void()> schedule_ping = [&] {
+    const Seconds due(static_cast<double>(pings_scheduled) * vehicle.ping_interval_s());
+    ping_timer.expires_after(clock.ToWall(due - clock.Now()));
+    ping_timer.async_wait([&](boost::system::error_code ec) {
+      if (ec) return;
+      Vehicle::Outbox out;
+      const uint64_t partials_before = vehicle.counters().partial_mosaics_sent;
+      const bool pinged = vehicle.Ping(clock.Now().count(), &out);
+      send_all(out);
+      if (vehicle.counters().partial_mosaics_sent != partials_before || vehicle.mission_complete()) {
+        send_status();
+      }
+      ++pings_scheduled;
+      if (pinged && !vehicle.mission_complete()) schedule_ping();
+    });
+  };
+  schedule_ping();
+
+  asio::steady_timer status_timer(io);
+  std::function<void()> schedule_status = [&] {
+    status_timer.expires_after(clock.ToWall(Seconds(config_.status_interval_s())));
+    status_timer.async_wait([&](boost::system::error_code ec) {
+      if (ec) return;
+      send_status();
+      schedule_status();
+    });
+  };
+  schedule_status();
+
+  asio::signal_set signals(io, SIGINT, SIGTERM);
+  signals.async_wait([&](boost::system::error_code ec, int signo) {
+    if (ec) return;
+    spdlog::info("signal {}: stopping after {} pings", signo, vehicle.counters().frames_processed);
+    ping_timer.cancel();
+    status_timer.cancel();
+    link.Stop();
+    io.stop();
+  });
+  io.run();
+
+  if (config_.stats_json().empty()) return Status::Ok();
+  const VehicleCounters& c = vehicle.counters();
+  return WriteJsonFile(config_.stats_json(),
+                       {{"vehicle_id", config_.vehicle_id()},
+                        {"frames_processed", c.frames_processed},
+                        {"partial_mosaics_sent", c.partial_mosaics_sent},
+                        {"partial_bytes_sent", c.partial_bytes_sent},
+                        {"messages_sent", c.messages_sent},
+                        {"commands_received", c.commands_received},
+                        {"commands_duplicate", c.commands_duplicate},
+                        {"commands_accepted", c.commands_accepted},
+                        {"commands_rejected", c.commands_rejected},
+                        {"commands_executed", c.commands_executed},
+                        {"messages_bad", c.messages_bad},
+                        {"messages_ignored", c.messages_ignored},
+                        {"mission_complete", vehicle.mission_complete()},
+                        {"mission_time_s", clock.Now().count()},
+                        {"mosaic_cell_m", vehicle.mosaic().cell_m()}});
+}
+
+}  // namespace fls::subsea

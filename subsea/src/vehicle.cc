@@ -1,0 +1,343 @@
+#include "fls/subsea/vehicle.h"
+
+#include <cmath>
+#include <string>
+
+#include "fls/common/envelope.h"
+#include "fls/common/log.h"
+
+namespace fls::subsea {
+namespace {
+
+constexpr uint64_t kMaxDetailCells = 4'000'000;
+constexpr double kMaxGoBackDistanceM = 5000.0;
+constexpr double kMaxGoBackRadiusM = 500.0;
+
+std::string Num(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof(buf), "%g", v);
+  return buf;
+}
+
+wire::CommandAck Ack(uint64_t id, bool accepted, std::string reason, bool executed = false) {
+  wire::CommandAck ack;
+  ack.set_command_id(id);
+  ack.set_result(accepted ? wire::CommandAck::ACCEPTED : wire::CommandAck::REJECTED);
+  ack.set_reason(std::move(reason));
+  ack.set_executed(executed);
+  return ack;
+}
+
+}  // namespace
+
+Status ValidateConfig(const config::SubseaConfig& c) {
+  auto bad = [](const std::string& m) { return Status::InvalidArgument(m); };
+  if (c.vehicle_id() < 1 || c.vehicle_id() > 65535) return bad("vehicle_id must be 1..65535");
+  if (c.link().port() < 1 || c.link().port() > 65535) return bad("link.port must be 1..65535");
+  if (!(c.link().reconnect_interval_s() > 0)) return bad("link.reconnect_interval_s must be > 0");
+  if (auto o = geo::LocalFrame::Create({c.origin_lat_deg(), c.origin_lon_deg()}); !o.ok()) {
+    return bad("origin_lat_deg/origin_lon_deg: " + o.status().message());
+  }
+  const auto& s = c.source();
+  if (s.frames() < 1) return bad("source.frames must be >= 1");
+  if (!(s.ping_rate_hz() > 0 && s.ping_rate_hz() <= 100)) return bad("source.ping_rate_hz must be in (0, 100]");
+  if (s.beams() < 2 || s.beams() > 2048) return bad("source.beams must be 2..2048");
+  if (s.samples() < 2 || s.samples() > 8192) return bad("source.samples must be 2..8192");
+  if (!(s.fov_deg() > 0 && s.fov_deg() < 180)) return bad("source.fov_deg must be in (0, 180)");
+  if (!(s.speed_mps() >= 0 && s.speed_mps() < 20)) return bad("source.speed_mps must be in [0, 20)");
+  const auto& l = c.limits();
+  if (!(l.min_range_m() > 0 && l.min_range_m() < l.max_range_m())) {
+    return bad("limits: need 0 < min_range_m < max_range_m");
+  }
+  if (!(l.min_tilt_deg() <= l.max_tilt_deg())) return bad("limits: need min_tilt_deg <= max_tilt_deg");
+  if (s.range_m() < l.min_range_m() || s.range_m() > l.max_range_m()) {
+    return bad("source.range_m " + Num(s.range_m()) + " is outside limits " +
+               Num(l.min_range_m()) + ".." + Num(l.max_range_m()));
+  }
+  if (!(c.mosaic().cell_m() >= 0 && c.mosaic().cell_m() < 100)) return bad("mosaic.cell_m must be in [0, 100)");
+  if (c.mosaic().tile_cells() < 16 || c.mosaic().tile_cells() > 4096) return bad("mosaic.tile_cells must be 16..4096");
+  if (c.partials().every_frames() < 1) return bad("partials.every_frames must be >= 1");
+  if (c.partials().jpeg_quality() < 1 || c.partials().jpeg_quality() > 100) {
+    return bad("partials.jpeg_quality must be 1..100");
+  }
+  if (!(c.status_interval_s() > 0)) return bad("status_interval_s must be > 0");
+  if (!(c.warp() > 0)) return bad("warp must be > 0");
+  return Status::Ok();
+}
+
+Result<std::unique_ptr<Vehicle>> Vehicle::Create(const config::SubseaConfig& config) {
+  auto frame = geo::LocalFrame::Create({config.origin_lat_deg(), config.origin_lon_deg()});
+  if (!frame.ok()) return frame.status();
+  double cell_m = config.mosaic().cell_m();
+  if (cell_m <= 0) cell_m = 2.0 * config.source().range_m() / config.source().samples();
+  return std::unique_ptr<Vehicle>(new Vehicle(config, std::move(frame.value()), cell_m));
+}
+
+Vehicle::Vehicle(const config::SubseaConfig& config, geo::LocalFrame frame, double cell_m)
+    : config_(config),
+      frame_(std::move(frame)),
+      zone_{frame_.origin_utm().zone, frame_.origin_utm().north},
+      source_(config.source()),
+      cut_{config.mosaic().near_cut_m(), config.mosaic().edge_cut_deg()},
+      mosaic_(cell_m, static_cast<int>(config.mosaic().tile_cells())),
+      partial_(cell_m, static_cast<int>(config.mosaic().tile_cells())) {}
+
+bool Vehicle::Ping(double now_s, Outbox* out) {
+  std::optional<SonarFrame> frame = source_.Next();
+  if (!frame) return false;
+  // Settings changed before this ping are now in effect.
+  for (uint64_t id : std::exchange(awaiting_next_ping_, {})) {
+    wire::CommandAck ack = acks_[id];
+    ack.set_executed(true);
+    ++counters_.commands_executed;
+    SendAck(ack, now_s, out);
+  }
+  const NavSample& nav = *frame->nav;
+  const geo::UtmCoord utm = frame_.LocalToUtm({nav.x_m, nav.y_m});
+  const SonarPose2d pose =
+      SonarPoseFromVehicle(utm.easting_m, utm.northing_m, nav.heading_deg, frame->mount);
+  const GridRaster raster = ProjectFrame(*frame, pose, mosaic_.cell_m(), cut_);
+  mosaic_.AddRaster(raster.col0, raster.row0, raster.values, raster.mask);
+  partial_.AddRaster(raster.col0, raster.row0, raster.values, raster.mask);
+  if (partial_frames_ == 0) {
+    partial_first_frame_ = frame->ping_id;
+    partial_start_s_ = now_s;
+  }
+  ++partial_frames_;
+  last_frame_ = frame->ping_id;
+  last_frame_s_ = now_s;
+  ++counters_.frames_processed;
+
+  for (uint64_t detour : source_.TakeCompletedDetours()) {
+    const auto it = detour_to_command_.find(detour);
+    if (it == detour_to_command_.end()) continue;
+    wire::CommandAck ack = acks_[it->second];
+    ack.set_executed(true);
+    ++counters_.commands_executed;
+    SendAck(ack, now_s, out);
+    detour_to_command_.erase(it);
+  }
+  if (partial_frames_ >= config_.partials().every_frames() || source_.done()) {
+    PublishPartial(now_s, out);
+  }
+  if (source_.done()) spdlog::info("mission complete after {} pings", counters_.frames_processed);
+  return true;
+}
+
+void Vehicle::PublishPartial(double now_s, Outbox* out) {
+  const CellBox box = partial_.Bounds();
+  if (!box.empty()) {
+    wire::PartialMosaic pm;
+    if (Status s = EncodePartialImage(partial_, box, zone_,
+                                      static_cast<int>(config_.partials().jpeg_quality()), 1, &pm);
+        !s.ok()) {
+      spdlog::error("partial mosaic {} not published: {}", next_partial_id_, s.message());
+    } else {
+      pm.set_id(next_partial_id_++);
+      pm.set_vehicle_id(config_.vehicle_id());
+      pm.set_first_frame(partial_first_frame_);
+      pm.set_last_frame(last_frame_);
+      pm.set_start_time_s(partial_start_s_);
+      pm.set_end_time_s(last_frame_s_);
+      pm.set_frame_count(partial_frames_);
+      *pm.mutable_vehicle_pose() = CurrentPose(now_s);
+      out->push_back(Envelope(wire::KIND_PARTIAL_MOSAIC, now_s, pm));
+      ++counters_.partial_mosaics_sent;
+      counters_.partial_bytes_sent += out->back().size();
+      spdlog::info("partial mosaic {}: frames {}..{}, {}x{} cells, {} bytes", pm.id(),
+                   pm.first_frame(), pm.last_frame(), pm.width_cells(), pm.height_cells(),
+                   out->back().size());
+    }
+  }
+  partial_.Clear();
+  partial_frames_ = 0;
+}
+
+void Vehicle::HandleMessage(std::span<const uint8_t> bytes, double now_s, Outbox* out) {
+  auto env = ParseEnvelope(bytes);
+  if (!env.ok()) {
+    ++counters_.messages_bad;
+    spdlog::warn("dropped a message from the link: {}", env.status().message());
+    return;
+  }
+  if (env->destination_id() != config_.vehicle_id() || env->kind() != wire::KIND_COMMAND) {
+    ++counters_.messages_ignored;
+    spdlog::debug("ignored {} for vehicle {}", KindName(env->kind()), env->destination_id());
+    return;
+  }
+  wire::Command command;
+  if (Status s = ParsePayload(*env, &command); !s.ok()) {
+    ++counters_.messages_bad;
+    spdlog::warn("dropped a message from the link: {}", s.message());
+    return;
+  }
+  HandleCommand(command, now_s, out);
+}
+
+void Vehicle::HandleCommand(const wire::Command& command, double now_s, Outbox* out) {
+  if (const auto it = acks_.find(command.id()); it != acks_.end()) {
+    // Executed once; a repeat (the vessel retried) gets the latest answer again.
+    ++counters_.commands_duplicate;
+    SendAck(it->second, now_s, out);
+    return;
+  }
+  ++counters_.commands_received;
+  wire::CommandAck ack = Decide(command, now_s, out);
+  if (ack.result() == wire::CommandAck::ACCEPTED) {
+    ++counters_.commands_accepted;
+    if (ack.executed()) ++counters_.commands_executed;
+    spdlog::info("command {} accepted{}", command.id(), ack.reason().empty() ? "" : ": " + ack.reason());
+  } else {
+    ++counters_.commands_rejected;
+    spdlog::warn("command {} rejected: {}", command.id(), ack.reason());
+  }
+  if (command.id() != 0) acks_[command.id()] = ack;
+  SendAck(ack, now_s, out);
+}
+
+wire::CommandAck Vehicle::Decide(const wire::Command& c, double now_s, Outbox* out) {
+  const auto& limits = config_.limits();
+  if (c.id() == 0) return Ack(0, false, "command id 0 is reserved; number commands from 1");
+  switch (c.action_case()) {
+    case wire::Command::kSetRange: {
+      const double r = c.set_range().range_m();
+      if (!(r >= limits.min_range_m() && r <= limits.max_range_m())) {
+        return Ack(c.id(), false, "range_m " + Num(r) + " is outside the sonar's " +
+                                      Num(limits.min_range_m()) + ".." +
+                                      Num(limits.max_range_m()) + " m");
+      }
+      source_.SetRange(r);
+      if (source_.done()) return Ack(c.id(), true, "mission complete: set for later pings", true);
+      awaiting_next_ping_.push_back(c.id());
+      return Ack(c.id(), true, "from the next ping");
+    }
+    case wire::Command::kSetTilt: {
+      const double t = c.set_tilt().tilt_deg();
+      if (!(t >= limits.min_tilt_deg() && t <= limits.max_tilt_deg())) {
+        return Ack(c.id(), false, "tilt_deg " + Num(t) + " is outside the sonar's " +
+                                      Num(limits.min_tilt_deg()) + ".." +
+                                      Num(limits.max_tilt_deg()) + " deg");
+      }
+      source_.SetTilt(t);
+      if (source_.done()) return Ack(c.id(), true, "mission complete: set for later pings", true);
+      awaiting_next_ping_.push_back(c.id());
+      return Ack(c.id(), true, "from the next ping");
+    }
+    case wire::Command::kGoBack: {
+      const auto& g = c.go_back();
+      if (source_.done()) return Ack(c.id(), false, "mission complete: no pings left for a second look");
+      auto xy = frame_.ToLocal({g.lat_deg(), g.lon_deg()});
+      if (!xy.ok()) return Ack(c.id(), false, "go_back position: " + xy.status().message());
+      const double dist = (xy.value() - source_.position()).norm();
+      if (dist > kMaxGoBackDistanceM) {
+        return Ack(c.id(), false, "go_back point is " + Num(std::round(dist)) +
+                                      " m away, more than " + Num(kMaxGoBackDistanceM) + " m");
+      }
+      if (!(g.radius_m() > 0 && g.radius_m() <= kMaxGoBackRadiusM)) {
+        return Ack(c.id(), false, "radius_m " + Num(g.radius_m()) + " must be in (0, " +
+                                      Num(kMaxGoBackRadiusM) + "]");
+      }
+      const uint64_t detour = source_.GoBack(xy->x(), xy->y(), g.radius_m());
+      detour_to_command_[detour] = c.id();
+      return Ack(c.id(), true, "second look: cross of " + Num(g.radius_m()) + " m at " +
+                                   Num(std::round(dist)) + " m");
+    }
+    case wire::Command::kRequestDetail: {
+      const auto& d = c.request_detail();
+      const auto& b = d.box();
+      if (!(b.min_lat_deg() < b.max_lat_deg() && b.min_lon_deg() < b.max_lon_deg())) {
+        return Ack(c.id(), false, "box needs min_lat_deg < max_lat_deg and min_lon_deg < max_lon_deg");
+      }
+      CellBox want;
+      for (double lat : {b.min_lat_deg(), b.max_lat_deg()}) {
+        for (double lon : {b.min_lon_deg(), b.max_lon_deg()}) {
+          auto xy = frame_.ToLocal({lat, lon});
+          if (!xy.ok()) return Ack(c.id(), false, "box corner: " + xy.status().message());
+          const geo::UtmCoord u = frame_.LocalToUtm(xy.value());
+          const int64_t col = mosaic_.ColOf(u.easting_m), row = mosaic_.RowOf(u.northing_m);
+          want = want.Union({col, row, col + 1, row + 1});
+        }
+      }
+      const CellBox box = want.Intersect(mosaic_.Bounds());
+      if (box.empty()) return Ack(c.id(), false, "box is outside the mosaic");
+      const double cell = d.cell_m() > 0 ? d.cell_m() : mosaic_.cell_m();
+      const int scale = std::max(1, static_cast<int>(std::lround(cell / mosaic_.cell_m())));
+      const uint64_t cells = static_cast<uint64_t>(box.width()) * box.height() / (scale * scale);
+      if (cells > kMaxDetailCells) {
+        return Ack(c.id(), false, "box holds " + std::to_string(cells) + " cells, more than " +
+                                      std::to_string(kMaxDetailCells) + "; ask a coarser cell_m");
+      }
+      const int quality = d.quality() > 0 ? static_cast<int>(std::min(100u, d.quality()))
+                                          : static_cast<int>(config_.partials().jpeg_quality());
+      wire::PartialMosaic pm;
+      if (Status s = EncodePartialImage(mosaic_, box, zone_, quality, scale, &pm); !s.ok()) {
+        return Ack(c.id(), false, "detail mosaic: " + s.message());
+      }
+      pm.set_id(next_partial_id_++);
+      pm.set_vehicle_id(config_.vehicle_id());
+      pm.set_first_frame(0);
+      pm.set_last_frame(last_frame_);
+      pm.set_end_time_s(last_frame_s_);
+      pm.set_frame_count(static_cast<uint32_t>(counters_.frames_processed));
+      pm.set_detail(true);
+      pm.set_request_command_id(c.id());
+      *pm.mutable_vehicle_pose() = CurrentPose(now_s);
+      out->push_back(Envelope(wire::KIND_PARTIAL_MOSAIC, now_s, pm));
+      ++counters_.partial_mosaics_sent;
+      counters_.partial_bytes_sent += out->back().size();
+      std::string note = "detail mosaic " + std::to_string(pm.id()) + ": " +
+                         std::to_string(pm.width_cells()) + "x" + std::to_string(pm.height_cells()) +
+                         " cells of " + Num(pm.georef().cell_m()) + " m";
+      if (d.cell_m() > 0 && d.cell_m() < mosaic_.cell_m()) note += " (the finest this mosaic has)";
+      return Ack(c.id(), true, note, true);
+    }
+    case wire::Command::ACTION_NOT_SET:
+      break;
+  }
+  return Ack(c.id(), false, "command has no action");
+}
+
+void Vehicle::SendAck(const wire::CommandAck& ack, double now_s, Outbox* out) {
+  out->push_back(Envelope(wire::KIND_COMMAND_ACK, now_s, ack));
+}
+
+std::vector<uint8_t> Vehicle::MakeStatus(double now_s, uint64_t backlog_bytes,
+                                         uint32_t backlog_messages) {
+  wire::VehicleStatus st;
+  *st.mutable_pose() = CurrentPose(now_s);
+  st.set_speed_mps(config_.source().speed_mps());
+  st.set_mission_state(source_.done()        ? wire::MISSION_COMPLETE
+                       : source_.on_detour() ? wire::MISSION_GOING_BACK
+                       : counters_.frames_processed == 0 ? wire::MISSION_STARTING
+                                                          : wire::MISSION_SURVEYING);
+  st.set_sonar_range_m(source_.range_m());
+  st.set_sonar_tilt_deg(source_.tilt_deg());
+  st.set_queue_backlog_bytes(backlog_bytes);
+  st.set_queue_backlog_messages(backlog_messages);
+  st.set_frames_processed(counters_.frames_processed);
+  st.set_partial_mosaics_sent(counters_.partial_mosaics_sent);
+  return Envelope(wire::KIND_VEHICLE_STATUS, now_s, st);
+}
+
+std::vector<uint8_t> Vehicle::Envelope(wire::MessageKind kind, double now_s,
+                                       const google::protobuf::MessageLite& payload) {
+  ++counters_.messages_sent;
+  return MakeEnvelope(config_.vehicle_id(), kVesselId, next_message_id_++, kind, now_s, payload);
+}
+
+wire::Pose Vehicle::CurrentPose(double now_s) const {
+  wire::Pose p;
+  const Eigen::Vector2d xy = source_.position();
+  p.set_x_m(xy.x());
+  p.set_y_m(xy.y());
+  if (auto ll = frame_.ToLatLon(xy); ll.ok()) {
+    p.set_lat_deg(ll->lat_deg);
+    p.set_lon_deg(ll->lon_deg);
+  }
+  p.set_heading_deg(source_.heading_deg());
+  p.set_altitude_m(config_.source().altitude_m());
+  p.set_timestamp_s(now_s);
+  return p;
+}
+
+}  // namespace fls::subsea

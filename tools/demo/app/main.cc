@@ -1,0 +1,67 @@
+// fls-demo: a whole mission on one machine: fls-link-sim, fls-topside and fls-subsea on free
+// loopback ports, run to the end, with DIR/report.json.
+#include <iostream>
+
+#include "fls/common/cli.h"
+#include "fls/common/config_util.h"
+#include "fls/demo/mission_runner.h"
+
+namespace po = boost::program_options;
+
+int main(int argc, char** argv) {
+  const fls::CliSpec spec{
+      "fls-demo",
+      "[--scenario NAME] [--frames N] [--bitrate-bps B] [--seed S] [--warp K] --out DIR",
+      "Runs a whole mission on this machine: starts fls-link-sim, fls-topside and fls-subsea\n"
+      "on free loopback ports, lets the vehicle survey while a scripted operator changes the\n"
+      "sonar's range and tilt, asks for a detailed mosaic and sends GO BACK, then stops them\n"
+      "and writes DIR/report.json, DIR/global_mosaic.png + .pgw and the daemons' logs in\n"
+      "DIR/logs/. Exit 0 only if every partial mosaic sent was received and every command\n"
+      "was acknowledged."};
+  po::options_description options("Options");
+  options.add_options()
+      ("out", po::value<std::string>(), "output directory (created if missing)")
+      ("scenario", po::value<std::string>(), "mission scenario (this build: transect)")
+      ("frames", po::value<unsigned>(), "sonar pings in the mission (default 120)")
+      ("bitrate-bps", po::value<double>(), "link bit rate each way (default 5400)")
+      ("delay-ms", po::value<double>(), "one-way link delay (default: 1,000 m of water, 667 ms)")
+      ("seed", po::value<uint64_t>(), "seed of the synthetic seabed (default 1)")
+      ("warp", po::value<double>(), "run mission time this many times faster than the wall clock (default 1)")
+      ("timeout-s", po::value<double>(), "give up after this much mission time (default: from frames and bit rate)")
+      ("config", po::value<std::string>(), "config file, protobuf text format (fls.config.DemoConfig)")
+      ("print-config", "print the effective config and exit");
+  po::variables_map vm;
+  if (auto code = fls::ParseCommandLine(spec, options, argc, argv, &vm)) return *code;
+  fls::config::DemoConfig config;
+  if (vm.count("config")) {
+    if (auto s = fls::LoadTextConfig(vm["config"].as<std::string>(), &config); !s.ok()) {
+      return fls::Fail(spec.program, s.message(), fls::kExitUsage);
+    }
+  }
+  if (vm.count("out")) config.set_out_dir(vm["out"].as<std::string>());
+  if (vm.count("scenario")) config.set_scenario(vm["scenario"].as<std::string>());
+  if (vm.count("frames")) config.set_frames(vm["frames"].as<unsigned>());
+  if (vm.count("bitrate-bps")) config.set_bitrate_bps(vm["bitrate-bps"].as<double>());
+  if (vm.count("delay-ms")) config.set_delay_ms(vm["delay-ms"].as<double>());
+  if (vm.count("seed")) config.set_seed(vm["seed"].as<uint64_t>());
+  if (vm.count("warp")) config.set_warp(vm["warp"].as<double>());
+  if (vm.count("timeout-s")) config.set_timeout_s(vm["timeout-s"].as<double>());
+  if (auto s = fls::demo::ValidateConfig(config); !s.ok()) {
+    return fls::Fail(spec.program, s.message(), fls::kExitUsage);
+  }
+  if (vm.count("print-config")) {
+    std::cout << fls::ConfigToText(config);
+    return fls::kExitOk;
+  }
+  auto outcome = fls::demo::RunMission(config);
+  if (!outcome.ok()) return fls::Fail(spec.program, outcome.status().message(), fls::kExitFailure);
+  const auto& r = outcome->report;
+  std::cout << "fls-demo: " << r["frames_processed"] << " frames, "
+            << r["partial_mosaics_received"] << "/" << r["partial_mosaics_sent"]
+            << " partial mosaics, " << r["commands_acked"] << "/" << r["commands_sent"]
+            << " commands acknowledged, " << r["bytes_subsea_to_topside"]
+            << " bytes up the link in " << r["mission_time_s"] << " s of mission time\n"
+            << "fls-demo: results in " << config.out_dir() << " (report.json, global_mosaic.png)\n";
+  if (!outcome->success) return fls::Fail(spec.program, outcome->why, fls::kExitFailure);
+  return fls::kExitOk;
+}

@@ -1,0 +1,25 @@
+// fls-demo's job: start fls-link-sim, fls-topside and fls-subsea on free loopback ports, run
+// the mission to its end, stop them cleanly, and write DIR/report.json.
+#pragma once
+
+#include <nlohmann/json.hpp>
+
+#include "fls/common/status.h"
+#include "fls/proto/config.pb.h"
+
+namespace fls::demo {
+
+// Checks a config before start; the message names the field.
+Status ValidateConfig(const config::DemoConfig& config);
+
+struct MissionOutcome {
+  nlohmann::json report;  // As written to report.json.
+  bool success = false;   // Every partial sent was received, every command acknowledged.
+  std::string why;        // When !success: what was missing.
+};
+
+// Runs the mission. An error (a daemon that would not start or died, a timeout) names the
+// daemon and its log file; the report is still written when there is one to write.
+Result<MissionOutcome> RunMission(const config::DemoConfig& config);
+
+}  // namespace fls::demo

@@ -1,0 +1,93 @@
+#include "fls/demo/child_process.h"
+
+#include <fcntl.h>
+#include <signal.h>
+#include <spawn.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cstring>
+#include <filesystem>
+#include <thread>
+
+extern char** environ;
+
+namespace fls::demo {
+
+Result<ChildProcess> ChildProcess::Start(const std::string& path,
+                                         const std::vector<std::string>& args,
+                                         const std::string& stdout_path,
+                                         const std::string& stderr_path) {
+  posix_spawn_file_actions_t actions;
+  posix_spawn_file_actions_init(&actions);
+  posix_spawn_file_actions_addopen(&actions, STDIN_FILENO, "/dev/null", O_RDONLY, 0);
+  posix_spawn_file_actions_addopen(&actions, STDOUT_FILENO, stdout_path.c_str(),
+                                   O_WRONLY | O_CREAT | O_TRUNC, 0644);
+  posix_spawn_file_actions_addopen(&actions, STDERR_FILENO, stderr_path.c_str(),
+                                   O_WRONLY | O_CREAT | O_TRUNC, 0644);
+  std::vector<char*> argv;
+  argv.push_back(const_cast<char*>(path.c_str()));
+  for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+  argv.push_back(nullptr);
+  pid_t pid = -1;
+  const int rc = posix_spawn(&pid, path.c_str(), &actions, nullptr, argv.data(), environ);
+  posix_spawn_file_actions_destroy(&actions);
+  if (rc != 0) return Status::IoError(path + ": cannot start: " + std::strerror(rc));
+  return ChildProcess(pid, std::filesystem::path(path).filename().string(), stderr_path);
+}
+
+ChildProcess::ChildProcess(ChildProcess&& o) noexcept
+    : pid_(std::exchange(o.pid_, -1)),
+      exit_code_(o.exit_code_),
+      name_(std::move(o.name_)),
+      stderr_path_(std::move(o.stderr_path_)) {}
+
+ChildProcess& ChildProcess::operator=(ChildProcess&& o) noexcept {
+  if (this != &o) {
+    if (pid_ > 0 && !exit_code_) Stop(std::chrono::milliseconds(2000));
+    pid_ = std::exchange(o.pid_, -1);
+    exit_code_ = o.exit_code_;
+    name_ = std::move(o.name_);
+    stderr_path_ = std::move(o.stderr_path_);
+  }
+  return *this;
+}
+
+ChildProcess::~ChildProcess() {
+  if (pid_ > 0 && !exit_code_) Stop(std::chrono::milliseconds(2000));
+}
+
+std::optional<int> ChildProcess::Poll() {
+  if (exit_code_ || pid_ <= 0) return exit_code_;
+  int status = 0;
+  const pid_t r = ::waitpid(pid_, &status, WNOHANG);
+  if (r == pid_) {
+    exit_code_ = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+  } else if (r < 0 && errno == ECHILD) {
+    exit_code_ = 255;
+  }
+  return exit_code_;
+}
+
+std::optional<int> ChildProcess::WaitFor(std::chrono::milliseconds timeout) {
+  const auto deadline = std::chrono::steady_clock::now() + timeout;
+  while (!Poll()) {
+    if (std::chrono::steady_clock::now() >= deadline) return std::nullopt;
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  return exit_code_;
+}
+
+void ChildProcess::Signal(int signo) {
+  if (pid_ > 0 && !Poll()) ::kill(pid_, signo);
+}
+
+int ChildProcess::Stop(std::chrono::milliseconds grace) {
+  Signal(SIGTERM);
+  if (auto code = WaitFor(grace)) return *code;
+  Signal(SIGKILL);
+  return WaitFor(std::chrono::milliseconds(5000)).value_or(255);
+}
+
+}  // namespace fls::demo

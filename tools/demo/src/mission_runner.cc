@@ -1,0 +1,248 @@
+#include "fls/demo/mission_runner.h"
+
+#include <unistd.h>
+
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <regex>
+#include <sstream>
+#include <thread>
+
+#include "fls/common/files.h"
+#include "fls/common/geo.h"
+#include "fls/demo/child_process.h"
+
+namespace fls::demo {
+namespace {
+
+namespace fs = std::filesystem;
+using std::chrono::milliseconds;
+
+// The subsea daemon's default mission origin and first leg (see SubseaConfig).
+constexpr double kOriginLatDeg = 43.0950;
+constexpr double kOriginLonDeg = 5.9300;
+
+std::string BinDir(const config::DemoConfig& c) {
+  if (!c.bin_dir().empty()) return c.bin_dir();
+  std::error_code ec;
+  const fs::path self = fs::read_symlink("/proc/self/exe", ec);
+  return ec ? std::string(".") : self.parent_path().string();
+}
+
+std::string Fmt(double v) {
+  std::ostringstream s;
+  s.precision(10);
+  s << v;
+  return s.str();
+}
+
+// The scripted operator: change the range and the tilt, ask for a detailed mosaic of an area
+// ahead of the start, and send the vehicle back for a second look at a point.
+Result<std::string> DemoCommands() {
+  auto frame = geo::LocalFrame::Create({kOriginLatDeg, kOriginLonDeg});
+  if (!frame.ok()) return frame.status();
+  auto a = frame->ToLatLon({12.0, -6.0});
+  auto b = frame->ToLatLon({22.0, 6.0});
+  auto p = frame->ToLatLon({14.0, 4.0});
+  if (!a.ok() || !b.ok() || !p.ok()) return Status::InvalidArgument("demo geometry");
+  std::ostringstream s;
+  s << "# The demo's scripted operator (fls.wire.CommandScript, text format).\n"
+    << "command { set_range { range_m: 25 } }\n"
+    << "command { set_tilt { tilt_deg: 12 } }\n"
+    << "command { request_detail { box { min_lat_deg: " << Fmt(a->lat_deg)
+    << " min_lon_deg: " << Fmt(a->lon_deg) << " max_lat_deg: " << Fmt(b->lat_deg)
+    << " max_lon_deg: " << Fmt(b->lon_deg) << " } cell_m: 0.2 quality: 90 } }\n"
+    << "command { go_back { lat_deg: " << Fmt(p->lat_deg) << " lon_deg: " << Fmt(p->lon_deg)
+    << " radius_m: 3 } }\n";
+  return s.str();
+}
+
+// Waits for "listening subsea_port=P topside_port=Q" in the link simulator's stdout.
+Status ReadPorts(const std::string& path, ChildProcess& link, unsigned* subsea, unsigned* topside) {
+  const std::regex re("subsea_port=([0-9]+) topside_port=([0-9]+)");
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(20);
+  while (std::chrono::steady_clock::now() < deadline) {
+    std::ifstream in(path);
+    std::string line;
+    std::smatch m;
+    while (std::getline(in, line)) {
+      if (std::regex_search(line, m, re)) {
+        *subsea = static_cast<unsigned>(std::stoul(m[1]));
+        *topside = static_cast<unsigned>(std::stoul(m[2]));
+        return Status::Ok();
+      }
+    }
+    if (auto code = link.Poll()) {
+      return Status::Unavailable("fls-link-sim exited with " + std::to_string(*code) +
+                                 " before listening; see " + link.stderr_path());
+    }
+    std::this_thread::sleep_for(milliseconds(20));
+  }
+  return Status::Unavailable("fls-link-sim did not report its ports within 20 s; see " +
+                             link.stderr_path());
+}
+
+Result<nlohmann::json> ReadJson(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) return Status::NotFound(path + ": missing (the daemon did not write its statistics)");
+  try {
+    return nlohmann::json::parse(in);
+  } catch (const std::exception& e) {
+    return Status::Corruption(path + ": " + e.what());
+  }
+}
+
+}  // namespace
+
+Status ValidateConfig(const config::DemoConfig& c) {
+  if (c.out_dir().empty()) return Status::InvalidArgument("--out DIR is required");
+  if (c.scenario() != "transect") {
+    return Status::InvalidArgument("scenario '" + c.scenario() +
+                                   "' is not available; this build has: transect");
+  }
+  if (c.frames() < 1 || c.frames() > 1000000) return Status::InvalidArgument("frames must be 1..1000000");
+  if (!(c.bitrate_bps() > 0)) return Status::InvalidArgument("bitrate_bps must be > 0");
+  if (c.has_delay_ms() && !(c.delay_ms() >= 0)) return Status::InvalidArgument("delay_ms must be >= 0");
+  if (!(c.warp() > 0 && c.warp() <= 1000)) return Status::InvalidArgument("warp must be in (0, 1000]");
+  if (!(c.timeout_s() >= 0)) return Status::InvalidArgument("timeout_s must be >= 0");
+  return Status::Ok();
+}
+
+Result<MissionOutcome> RunMission(const config::DemoConfig& c) {
+  const auto wall_start = std::chrono::steady_clock::now();
+  const fs::path out = c.out_dir();
+  const fs::path logs = out / "logs";
+  if (Status s = EnsureDirectory(logs.string()); !s.ok()) return s;
+  const std::string bin = BinDir(c);
+  auto commands = DemoCommands();
+  if (!commands.ok()) return commands.status();
+  const std::string commands_path = (out / "commands.pb.txt").string();
+  if (Status s = WriteFileAtomic(commands_path, commands.value()); !s.ok()) return s;
+
+  // Mission time allowed: the pings, the data over the link at the configured rate, margin.
+  const double ping_rate_hz = 10.0;
+  const double timeout_s = c.timeout_s() > 0
+                               ? c.timeout_s()
+                               : c.frames() / ping_rate_hz * 2 + c.frames() * 20000.0 / c.bitrate_bps() + 60;
+  const std::string warp = Fmt(c.warp());
+  const std::string link_stats = (out / "logs" / "link_stats.json").string();
+  const std::string topside_stats = (out / "logs" / "topside_stats.json").string();
+  const std::string subsea_stats = (out / "logs" / "subsea_stats.json").string();
+  for (const auto& f : {link_stats, topside_stats, subsea_stats}) fs::remove(f);
+
+  std::vector<std::string> link_args = {"--subsea-port", "0", "--topside-port", "0",
+                                        "--bitrate-bps", Fmt(c.bitrate_bps()), "--warp", warp,
+                                        "--stats-json", link_stats};
+  if (c.has_delay_ms()) link_args.insert(link_args.end(), {"--delay-ms", Fmt(c.delay_ms())});
+  auto link = ChildProcess::Start(bin + "/fls-link-sim", link_args,
+                                  (logs / "fls-link-sim.out").string(),
+                                  (logs / "fls-link-sim.log").string());
+  if (!link.ok()) return link.status();
+  unsigned subsea_port = 0, topside_port = 0;
+  if (Status s = ReadPorts((logs / "fls-link-sim.out").string(), *link, &subsea_port, &topside_port);
+      !s.ok()) {
+    return s;
+  }
+
+  auto topside = ChildProcess::Start(
+      bin + "/fls-topside",
+      {"--link", "127.0.0.1:" + std::to_string(topside_port), "--out", out.string(),
+       "--commands-file", commands_path, "--exit-when-complete", "--max-runtime-s",
+       Fmt(timeout_s), "--warp", warp, "--stats-json", topside_stats},
+      (logs / "fls-topside.out").string(), (logs / "fls-topside.log").string());
+  if (!topside.ok()) return topside.status();
+  auto subsea = ChildProcess::Start(
+      bin + "/fls-subsea",
+      {"--link", "127.0.0.1:" + std::to_string(subsea_port), "--frames",
+       std::to_string(c.frames()), "--seed", std::to_string(c.seed()), "--ping-rate-hz",
+       Fmt(ping_rate_hz), "--warp", warp, "--stats-json", subsea_stats},
+      (logs / "fls-subsea.out").string(), (logs / "fls-subsea.log").string());
+  if (!subsea.ok()) return subsea.status();
+
+  // The topside ends the mission: it exits once everything is in (or at its time limit).
+  std::optional<int> topside_code;
+  const auto wall_limit = milliseconds(static_cast<int64_t>(timeout_s / c.warp() * 1000) + 30000);
+  const auto deadline = std::chrono::steady_clock::now() + wall_limit;
+  std::string failure;
+  while (!(topside_code = topside->Poll())) {
+    for (ChildProcess* p : {&link.value(), &subsea.value()}) {
+      if (auto code = p->Poll()) {
+        failure = p->name() + " exited early with " + std::to_string(*code) + "; see " +
+                  p->stderr_path();
+      }
+    }
+    if (!failure.empty()) break;
+    if (std::chrono::steady_clock::now() >= deadline) {
+      failure = "fls-topside did not finish within the wall-clock limit; see " +
+                topside->stderr_path();
+      break;
+    }
+    std::this_thread::sleep_for(milliseconds(50));
+  }
+  const int subsea_code = subsea->Stop(milliseconds(5000));
+  const int link_code = link->Stop(milliseconds(5000));
+  const int topside_rc = topside_code.value_or(topside->Stop(milliseconds(5000)));
+  if (failure.empty() && topside_rc != 0) {
+    failure = "fls-topside exited with " + std::to_string(topside_rc) + "; see " +
+              topside->stderr_path();
+  }
+  if (failure.empty() && subsea_code != 0) {
+    failure = "fls-subsea exited with " + std::to_string(subsea_code) + "; see " +
+              subsea->stderr_path();
+  }
+  if (failure.empty() && link_code != 0) {
+    failure = "fls-link-sim exited with " + std::to_string(link_code) + "; see " +
+              link->stderr_path();
+  }
+
+  auto ls = ReadJson(link_stats);
+  auto ts = ReadJson(topside_stats);
+  auto ss = ReadJson(subsea_stats);
+  for (const auto* r : {&ls, &ts, &ss}) {
+    if (!r->ok()) return Status::Unavailable((failure.empty() ? "" : failure + "; ") + r->status().message());
+  }
+  const nlohmann::json& L = ls.value();
+  const nlohmann::json& T = ts.value();
+  const nlohmann::json& S = ss.value();
+  MissionOutcome outcome;
+  nlohmann::json& r = outcome.report;
+  r["frames_processed"] = S["frames_processed"];
+  r["partial_mosaics_sent"] = S["partial_mosaics_sent"];
+  r["partial_mosaics_received"] = T["partial_mosaics_received"];
+  r["bytes_subsea_to_topside"] = L["subsea_to_topside"]["bytes_delivered"];
+  r["bytes_topside_to_subsea"] = L["topside_to_subsea"]["bytes_delivered"];
+  r["commands_sent"] = T["commands_sent"];
+  r["commands_acked"] = T["commands_acked"];
+  r["commands_rejected"] = T["commands_rejected"];
+  r["commands_executed"] = T["commands_executed"];
+  r["commands"] = T["commands"];
+  r["mission_time_s"] = T["mission_time_s"];
+  r["wall_s"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count();
+  r["warp"] = c.warp();
+  r["frames_requested"] = c.frames();
+  r["link"] = L;
+  r["global_mosaic"] = T.value("mosaic", nlohmann::json::object());
+  if (Status s = WriteJsonFile((out / "report.json").string(), r); !s.ok()) return s;
+
+  const uint64_t sent = S["partial_mosaics_sent"].get<uint64_t>();
+  const uint64_t received = T["partial_mosaics_received"].get<uint64_t>();
+  const uint64_t commands_sent = T["commands_sent"].get<uint64_t>();
+  const uint64_t commands_acked = T["commands_acked"].get<uint64_t>();
+  if (!failure.empty()) {
+    outcome.why = failure;
+  } else if (sent == 0 || received != sent) {
+    outcome.why = std::to_string(received) + " of " + std::to_string(sent) +
+                  " partial mosaics received";
+  } else if (commands_acked != commands_sent || commands_sent == 0) {
+    outcome.why = std::to_string(commands_acked) + " of " + std::to_string(commands_sent) +
+                  " commands acknowledged";
+  } else if (!fs::exists(out / "global_mosaic.png")) {
+    outcome.why = "no global_mosaic.png was written";
+  }
+  outcome.success = outcome.why.empty();
+  return outcome;
+}
+
+}  // namespace fls::demo

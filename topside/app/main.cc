@@ -1,0 +1,86 @@
+// fls-topside: the vessel's station: the global mosaic, its exports, and commands to the vehicle.
+#include <iostream>
+
+#include "fls/common/cli.h"
+#include "fls/common/config_util.h"
+#include "fls/common/log.h"
+#include "fls/topside/station.h"
+#include "fls/topside/topside_app.h"
+
+namespace po = boost::program_options;
+
+int main(int argc, char** argv) {
+  const fls::CliSpec spec{
+      "fls-topside", "[--config FILE.pb.txt] [--link HOST:PORT] --out DIR [options]",
+      "Runs on the surface vessel: takes partial mosaics from the link, pastes them into the\n"
+      "global georeferenced mosaic (DIR/global_mosaic.png + .pgw, rewritten as it grows), and\n"
+      "sends commands to the vehicle once it is heard, resending until acknowledged. Commands\n"
+      "are protobuf text format (fls.wire.Command), e.g.\n"
+      "  --command 'set_range { range_m: 40 }'\n"
+      "  --command 'go_back { lat_deg: 43.095 lon_deg: 5.9302 radius_m: 5 }'\n"
+      "  --command 'request_detail { box { min_lat_deg: 43.0949 min_lon_deg: 5.9301\n"
+      "             max_lat_deg: 43.0951 max_lon_deg: 5.9304 } }'\n"
+      "or a file of them (fls.wire.CommandScript: 'command { set_tilt { tilt_deg: 12 } }')."};
+  po::options_description options("Options");
+  options.add_options()
+      ("config", po::value<std::string>(), "config file, protobuf text format (fls.config.TopsideConfig)")
+      ("print-config", "print the effective config and exit")
+      ("link", po::value<std::string>(), "HOST:PORT of the link (fls-link-sim's topside port; default 127.0.0.1:4002)")
+      ("out", po::value<std::string>(), "output directory (created if missing)")
+      ("command", po::value<std::vector<std::string>>(), "a command to send, text format (repeatable)")
+      ("commands-file", po::value<std::string>(), "a file of commands (fls.wire.CommandScript, text format)")
+      ("cell-m", po::value<double>(), "global mosaic cell in metres (default: the first partial's)")
+      ("exit-when-complete", "exit once the vehicle reports its mission complete, every partial is in and every command answered")
+      ("max-runtime-s", po::value<double>(), "give up after this much mission time (exit 1)")
+      ("warp", po::value<double>(), "run mission time this many times faster than the wall clock")
+      ("stats-json", po::value<std::string>(), "write counters and command states here at exit")
+      ("log-level", po::value<std::string>()->default_value("info"), "trace|debug|info|warn|error|off");
+  po::variables_map vm;
+  if (auto code = fls::ParseCommandLine(spec, options, argc, argv, &vm)) return *code;
+
+  fls::config::TopsideConfig config;
+  config.mutable_link()->set_port(4002);
+  if (vm.count("config")) {
+    if (auto s = fls::LoadTextConfig(vm["config"].as<std::string>(), &config); !s.ok()) {
+      return fls::Fail(spec.program, s.message(), fls::kExitUsage);
+    }
+    if (!config.link().has_port()) config.mutable_link()->set_port(4002);
+  }
+  if (vm.count("link")) {
+    std::string host, error;
+    unsigned port = 0;
+    if (!fls::ParseHostPort(vm["link"].as<std::string>(), &host, &port, &error)) {
+      return fls::Fail(spec.program, "--link: " + error, fls::kExitUsage);
+    }
+    config.mutable_link()->set_host(host);
+    config.mutable_link()->set_port(port);
+  }
+  if (vm.count("out")) config.set_out_dir(vm["out"].as<std::string>());
+  if (vm.count("command")) {
+    for (const auto& c : vm["command"].as<std::vector<std::string>>()) config.add_command(c);
+  }
+  if (vm.count("commands-file")) config.set_commands_file(vm["commands-file"].as<std::string>());
+  if (vm.count("cell-m")) config.set_cell_m(vm["cell-m"].as<double>());
+  if (vm.count("exit-when-complete")) config.set_exit_when_complete(true);
+  if (vm.count("max-runtime-s")) config.set_max_runtime_s(vm["max-runtime-s"].as<double>());
+  if (vm.count("warp")) config.set_warp(vm["warp"].as<double>());
+  if (vm.count("stats-json")) config.set_stats_json(vm["stats-json"].as<std::string>());
+  if (auto s = fls::topside::ValidateConfig(config); !s.ok()) {
+    return fls::Fail(spec.program, "config: " + s.message(), fls::kExitUsage);
+  }
+  // Commands are checked before start too: a typo is bad usage, not a failure at sea.
+  if (auto c = fls::topside::LoadCommands(config); !c.ok()) {
+    return fls::Fail(spec.program, c.status().message(), fls::kExitUsage);
+  }
+  if (vm.count("print-config")) {
+    std::cout << fls::ConfigToText(config);
+    return fls::kExitOk;
+  }
+  if (!fls::InitLogging(spec.program, vm["log-level"].as<std::string>())) {
+    return fls::Fail(spec.program, "unknown --log-level", fls::kExitUsage);
+  }
+
+  fls::topside::TopsideApp app(config);
+  if (auto s = app.Run(); !s.ok()) return fls::Fail(spec.program, s.message(), fls::kExitFailure);
+  return fls::kExitOk;
+}

@@ -1,0 +1,78 @@
+// The vessel's logic without sockets or timers: partial mosaics into the global mosaic,
+// statuses and acks recorded, commands sent and resent. TopsideApp drives it; tests drive it
+// directly. What it wants sent comes back as Envelope bytes.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <optional>
+#include <span>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "fls/common/status.h"
+#include "fls/proto/config.pb.h"
+#include "fls/proto/wire.pb.h"
+#include "fls/topside/command_tracker.h"
+#include "fls/topside/global_mosaic.h"
+
+namespace fls::topside {
+
+// Checks a config before start; the message names the field.
+Status ValidateConfig(const config::TopsideConfig& config);
+
+// Parses text-format commands: each string of `config.command` and the file
+// `config.commands_file`; errors name the string or file, line and column.
+Result<std::vector<wire::Command>> LoadCommands(const config::TopsideConfig& config);
+
+struct StationCounters {
+  uint64_t partial_mosaics_received = 0;  // Distinct partials blended.
+  uint64_t partial_mosaics_duplicate = 0;
+  uint64_t partial_mosaics_bad = 0;
+  uint64_t detail_mosaics_received = 0;
+  uint64_t statuses_received = 0;
+  uint64_t acks_received = 0;
+  uint64_t messages_bad = 0;
+  uint64_t bytes_received = 0;
+};
+
+class Station {
+ public:
+  using Outbox = std::vector<std::vector<uint8_t>>;
+
+  static Result<std::unique_ptr<Station>> Create(const config::TopsideConfig& config);
+
+  // Handles one Envelope's bytes from the link; bad input is counted and logged, never thrown.
+  void HandleMessage(std::span<const uint8_t> bytes, double now_s, Outbox* out);
+
+  // Sends due commands (first sends once a vehicle has been heard, resends when unanswered).
+  void Tick(double now_s, Outbox* out);
+
+  // The vehicle said its mission is complete, every partial mosaic it sent is in, and every
+  // command has an answer.
+  bool Complete() const;
+
+  // Writes global_mosaic.png and .pgw into `dir`; OK and nothing written while empty.
+  Status Export(const std::string& dir) const;
+
+  nlohmann::json StatsJson() const;
+  const StationCounters& counters() const { return counters_; }
+  const CommandTracker& commands() const { return commands_; }
+  const GlobalMosaic& mosaic() const { return mosaic_; }
+  const std::optional<wire::VehicleStatus>& last_status() const { return last_status_; }
+
+ private:
+  explicit Station(const config::TopsideConfig& config);
+
+  config::TopsideConfig config_;
+  GlobalMosaic mosaic_;
+  CommandTracker commands_;
+  StationCounters counters_;
+  std::optional<uint32_t> vehicle_id_;  // The vehicle heard first; commands go to it.
+  std::optional<wire::VehicleStatus> last_status_;
+  uint64_t next_message_id_ = 1;
+};
+
+}  // namespace fls::topside

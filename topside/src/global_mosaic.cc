@@ -1,0 +1,61 @@
+#include "fls/topside/global_mosaic.h"
+
+#include <cmath>
+
+#include <opencv2/imgproc.hpp>
+
+namespace fls::topside {
+namespace {
+
+constexpr uint64_t kMaxPartialCells = 64'000'000;
+
+}  // namespace
+
+GlobalMosaic::GlobalMosaic(double cell_m, int tile_cells)
+    : requested_cell_m_(cell_m), tile_cells_(tile_cells) {}
+
+Result<GlobalMosaic::AddResult> GlobalMosaic::Add(const wire::PartialMosaic& partial) {
+  if (seen_.count({partial.vehicle_id(), partial.id()})) return AddResult::kDuplicate;
+  auto decoded = DecodePartialImage(partial, kMaxPartialCells);
+  if (!decoded.ok()) return decoded.status();
+  PartialRaster& r = decoded.value();
+  if (zone_ && (zone_->utm_zone != r.zone.utm_zone || zone_->utm_north != r.zone.utm_north)) {
+    return Status::InvalidArgument(
+        "partial mosaic " + std::to_string(partial.id()) + " is in UTM zone " +
+        std::to_string(r.zone.utm_zone) + (r.zone.utm_north ? "N" : "S") +
+        ", the global mosaic in " + std::to_string(zone_->utm_zone) +
+        (zone_->utm_north ? "N" : "S") + "; missions across zones are not supported");
+  }
+  if (!mosaic_) {
+    mosaic_.emplace(requested_cell_m_ > 0 ? requested_cell_m_ : r.cell_m, tile_cells_);
+    zone_ = r.zone;
+  }
+  const double g = mosaic_->cell_m();
+  if (std::abs(r.cell_m - g) <= 1e-9 * g) {
+    mosaic_->AddRaster(r.col0, r.row0, r.values, r.mask);
+  } else {
+    // Resample onto the global grid: global cell centre -> partial pixel coordinates.
+    const double e0 = static_cast<double>(r.col0) * r.cell_m;
+    const double n0 = -static_cast<double>(r.row0) * r.cell_m;
+    const double e1 = e0 + r.values.cols * r.cell_m;
+    const double n1 = n0 - r.values.rows * r.cell_m;
+    const int64_t c0 = mosaic_->ColOf(e0), c1 = mosaic_->ColOf(e1 - 1e-9) + 1;
+    const int64_t r0 = mosaic_->RowOf(n0), r1 = mosaic_->RowOf(n1 + 1e-9) + 1;
+    const double s = g / r.cell_m;
+    // x_partial = ((c0 + x + 0.5) * g - e0) / cell - 0.5
+    const double tx = (static_cast<double>(c0) * g - e0) / r.cell_m + 0.5 * s - 0.5;
+    const double ty = (-n0 + static_cast<double>(r0) * g) / r.cell_m + 0.5 * s - 0.5;
+    const cv::Matx23d m(s, 0, tx, 0, s, ty);
+    const cv::Size size(static_cast<int>(c1 - c0), static_cast<int>(r1 - r0));
+    cv::Mat values, mask;
+    cv::warpAffine(r.values, values, m, size, cv::INTER_LINEAR | cv::WARP_INVERSE_MAP,
+                   cv::BORDER_CONSTANT);
+    cv::warpAffine(r.mask, mask, m, size, cv::INTER_NEAREST | cv::WARP_INVERSE_MAP,
+                   cv::BORDER_CONSTANT);
+    mosaic_->AddRaster(c0, r0, values, mask);
+  }
+  seen_.insert({partial.vehicle_id(), partial.id()});
+  return AddResult::kAdded;
+}
+
+}  // namespace fls::topside

@@ -1,0 +1,207 @@
+#include "fls/topside/station.h"
+
+#include <filesystem>
+
+#include <google/protobuf/text_format.h>
+
+#include "fls/common/config_util.h"
+#include "fls/common/envelope.h"
+#include "fls/common/log.h"
+#include "fls/common/mosaic_export.h"
+
+namespace fls::topside {
+
+Status ValidateConfig(const config::TopsideConfig& c) {
+  auto bad = [](const std::string& m) { return Status::InvalidArgument(m); };
+  if (c.out_dir().empty()) return bad("out_dir is required (--out DIR)");
+  if (c.link().port() < 1 || c.link().port() > 65535) return bad("link.port must be 1..65535");
+  if (!(c.link().reconnect_interval_s() > 0)) return bad("link.reconnect_interval_s must be > 0");
+  if (!(c.cell_m() >= 0 && c.cell_m() < 100)) return bad("cell_m must be in [0, 100)");
+  if (!(c.command_retry_s() > 0)) return bad("command_retry_s must be > 0");
+  if (!(c.max_runtime_s() >= 0)) return bad("max_runtime_s must be >= 0");
+  if (!(c.warp() > 0)) return bad("warp must be > 0");
+  if (!(c.export_interval_s() > 0)) return bad("export_interval_s must be > 0");
+  return Status::Ok();
+}
+
+Result<std::vector<wire::Command>> LoadCommands(const config::TopsideConfig& config) {
+  std::vector<wire::Command> out;
+  for (int i = 0; i < config.command_size(); ++i) {
+    wire::Command c;
+    if (Status s = ParseTextConfig(config.command(i), "command " + std::to_string(i + 1) + " '" +
+                                                          config.command(i) + "'",
+                                   &c);
+        !s.ok()) {
+      return s;
+    }
+    out.push_back(std::move(c));
+  }
+  if (!config.commands_file().empty()) {
+    wire::CommandScript script;
+    if (Status s = LoadTextConfig(config.commands_file(), &script); !s.ok()) return s;
+    for (const auto& c : script.command()) out.push_back(c);
+  }
+  return out;
+}
+
+Result<std::unique_ptr<Station>> Station::Create(const config::TopsideConfig& config) {
+  auto commands = LoadCommands(config);
+  if (!commands.ok()) return commands.status();
+  std::unique_ptr<Station> station(new Station(config));
+  for (auto& c : commands.value()) {
+    if (auto id = station->commands_.Add(std::move(c)); !id.ok()) return id.status();
+  }
+  return station;
+}
+
+Station::Station(const config::TopsideConfig& config)
+    : config_(config), mosaic_(config.cell_m()), commands_(config.command_retry_s()) {}
+
+void Station::HandleMessage(std::span<const uint8_t> bytes, double now_s, Outbox* out) {
+  counters_.bytes_received += bytes.size();
+  auto env = ParseEnvelope(bytes);
+  if (!env.ok()) {
+    ++counters_.messages_bad;
+    spdlog::warn("dropped a message from the link: {}", env.status().message());
+    return;
+  }
+  if (env->destination_id() != kVesselId) {
+    ++counters_.messages_bad;
+    spdlog::warn("dropped {} addressed to {}, not the vessel", KindName(env->kind()),
+                 env->destination_id());
+    return;
+  }
+  if (!vehicle_id_) {
+    vehicle_id_ = env->source_id();
+    spdlog::info("vehicle {} heard", *vehicle_id_);
+  }
+  switch (env->kind()) {
+    case wire::KIND_PARTIAL_MOSAIC: {
+      wire::PartialMosaic pm;
+      if (Status s = ParsePayload(*env, &pm); !s.ok()) {
+        ++counters_.partial_mosaics_bad;
+        spdlog::warn("{}", s.message());
+        break;
+      }
+      auto added = mosaic_.Add(pm);
+      if (!added.ok()) {
+        ++counters_.partial_mosaics_bad;
+        spdlog::warn("refused: {}", added.status().message());
+      } else if (added.value() == GlobalMosaic::AddResult::kDuplicate) {
+        ++counters_.partial_mosaics_duplicate;
+      } else {
+        ++counters_.partial_mosaics_received;
+        if (pm.detail()) ++counters_.detail_mosaics_received;
+        spdlog::info("{} mosaic {} from vehicle {}: frames {}..{}, {}x{} cells, {} bytes",
+                     pm.detail() ? "detail" : "partial", pm.id(), pm.vehicle_id(),
+                     pm.first_frame(), pm.last_frame(), pm.width_cells(), pm.height_cells(),
+                     bytes.size());
+      }
+      break;
+    }
+    case wire::KIND_VEHICLE_STATUS: {
+      wire::VehicleStatus st;
+      if (Status s = ParsePayload(*env, &st); !s.ok()) {
+        ++counters_.messages_bad;
+        spdlog::warn("{}", s.message());
+        break;
+      }
+      ++counters_.statuses_received;
+      if (st.mission_state() == wire::MISSION_COMPLETE &&
+          (!last_status_ || last_status_->mission_state() != wire::MISSION_COMPLETE)) {
+        spdlog::info("vehicle {}: mission complete, {} frames, {} partial mosaics sent",
+                     env->source_id(), st.frames_processed(), st.partial_mosaics_sent());
+      }
+      last_status_ = st;
+      break;
+    }
+    case wire::KIND_COMMAND_ACK: {
+      wire::CommandAck ack;
+      if (Status s = ParsePayload(*env, &ack); !s.ok()) {
+        ++counters_.messages_bad;
+        spdlog::warn("{}", s.message());
+        break;
+      }
+      ++counters_.acks_received;
+      if (!commands_.OnAck(ack, now_s)) {
+        spdlog::warn("ack for unknown command {}", ack.command_id());
+        break;
+      }
+      const TrackedCommand& c = commands_.commands().at(ack.command_id());
+      spdlog::info("command {} {}{}", ack.command_id(), CommandStateName(c.state),
+                   ack.reason().empty() ? "" : ": " + ack.reason());
+      break;
+    }
+    default:
+      ++counters_.messages_bad;
+      spdlog::warn("dropped {} from vehicle {}: not for the vessel", KindName(env->kind()),
+                   env->source_id());
+  }
+  Tick(now_s, out);
+}
+
+void Station::Tick(double now_s, Outbox* out) {
+  if (!vehicle_id_) return;
+  for (const wire::Command& c : commands_.DueAt(now_s)) {
+    out->push_back(MakeEnvelope(kVesselId, *vehicle_id_, next_message_id_++, wire::KIND_COMMAND,
+                                now_s, c));
+    spdlog::info("command {} sent to vehicle {}", c.id(), *vehicle_id_);
+  }
+}
+
+bool Station::Complete() const {
+  return last_status_ && last_status_->mission_state() == wire::MISSION_COMPLETE &&
+         counters_.partial_mosaics_received >= last_status_->partial_mosaics_sent() &&
+         commands_.AllAnswered();
+}
+
+Status Station::Export(const std::string& dir) const {
+  if (mosaic_.empty()) return Status::Ok();
+  const TileMosaic& m = *mosaic_.mosaic();
+  return WriteMosaicPng(m, m.Bounds(), (std::filesystem::path(dir) / "global_mosaic.png").string());
+}
+
+nlohmann::json Station::StatsJson() const {
+  nlohmann::json commands = nlohmann::json::array();
+  for (const auto& [id, c] : commands_.commands()) {
+    commands.push_back({{"id", id},
+                        {"state", CommandStateName(c.state)},
+                        {"reason", c.reason},
+                        {"sends", c.sends},
+                        {"first_sent_s", c.first_sent_s},
+                        {"acked_s", c.acked_s}});
+  }
+  nlohmann::json j = {
+      {"partial_mosaics_received", counters_.partial_mosaics_received},
+      {"partial_mosaics_duplicate", counters_.partial_mosaics_duplicate},
+      {"partial_mosaics_bad", counters_.partial_mosaics_bad},
+      {"detail_mosaics_received", counters_.detail_mosaics_received},
+      {"statuses_received", counters_.statuses_received},
+      {"acks_received", counters_.acks_received},
+      {"messages_bad", counters_.messages_bad},
+      {"bytes_received", counters_.bytes_received},
+      {"commands_sent", commands_.sent()},
+      {"commands_acked", commands_.acked()},
+      {"commands_rejected", commands_.rejected()},
+      {"commands_executed", commands_.executed()},
+      {"commands", commands},
+      {"complete", Complete()},
+  };
+  if (last_status_) {
+    j["vehicle"] = {{"mission_complete", last_status_->mission_state() == wire::MISSION_COMPLETE},
+                    {"frames_processed", last_status_->frames_processed()},
+                    {"partial_mosaics_sent", last_status_->partial_mosaics_sent()},
+                    {"lat_deg", last_status_->pose().lat_deg()},
+                    {"lon_deg", last_status_->pose().lon_deg()}};
+  }
+  if (const TileMosaic* m = mosaic_.mosaic()) {
+    j["mosaic"] = {{"cell_m", m->cell_m()},
+                   {"width_cells", m->Bounds().width()},
+                   {"height_cells", m->Bounds().height()},
+                   {"utm_zone", mosaic_.zone()->utm_zone},
+                   {"utm_north", mosaic_.zone()->utm_north}};
+  }
+  return j;
+}
+
+}  // namespace fls::topside
