@@ -1,1 +1,30 @@
+# GoogleTest suites, one binary per library area, registered with ctest.
+include(GoogleTest)
 
+# Small shared test support: matchers, paths of the built executables.
+add_library(fls_test_support STATIC support/src/test_support.cc)
+target_include_directories(fls_test_support PUBLIC support/include)
+target_link_libraries(fls_test_support PUBLIC fls_common GTest::gtest)
+fls_warnings(fls_test_support)
+# Where this build's executables and sources are; FLS_BIN_DIR / FLS_SOURCE_DIR override them.
+target_compile_definitions(fls_test_support PRIVATE
+  FLS_DEFAULT_BIN_DIR="${CMAKE_BINARY_DIR}/bin" FLS_DEFAULT_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+
+fls_test(common_test
+  SOURCES
+    common/config_util_test.cc
+    common/envelope_test.cc
+    common/framing_test.cc
+    common/image_codec_test.cc
+    common/partial_codec_test.cc
+    common/tile_mosaic_test.cc
+  DEPS fls_common)
+fls_test(geo_test SOURCES common/geo_test.cc DEPS fls_common)
+fls_test(oculus_reader_test SOURCES common/oculus_reader_test.cc DEPS fls_common)
+fls_test(link_sim_test SOURCES link_sim/channel_test.cc link_sim/relay_test.cc DEPS fls_link_sim)
+fls_test(subsea_test SOURCES subsea/projector_test.cc subsea/vehicle_test.cc DEPS fls_subsea)
+fls_test(topside_test
+  SOURCES topside/command_tracker_test.cc topside/global_mosaic_test.cc topside/station_test.cc
+  DEPS fls_topside)
+fls_test(integration_test SOURCES integration/cli_test.cc integration/demo_test.cc DEPS fls_common)
+add_dependencies(integration_test fls-demo fls-link-sim fls-subsea fls-topside)

@@ -1,6 +1,8 @@
 #include "fls/common/oculus_reader.h"
 
 #include <gtest/gtest.h>
+
+#include "fls/testing/test_support.h"
 #include <unistd.h>
 
 #include <algorithm>
@@ -179,9 +181,9 @@ Bytes Concat(const std::vector<Bytes>& parts) {
 // Files.
 
 std::optional<std::string> RealDataPath(const std::string& name) {
-  const char* root = std::getenv("FLS_SOURCE_DIR");
-  if (root == nullptr) return std::nullopt;
-  const std::string path = std::string(root) + "/../shared/data/oculus/" + name;
+  const std::string root = test::SourceDir();
+  if (root.empty()) return std::nullopt;
+  const std::string path = root + "/../shared/data/oculus/" + name;
   if (!std::filesystem::exists(path)) return std::nullopt;
   return path;
 }
@@ -202,7 +204,7 @@ Bytes ReadBytes(const std::string& path) {
 
 std::string WriteTemp(const std::string& name, const Bytes& bytes) {
   const std::string path =
-      testing::TempDir() + "/oculus_reader_test_" + std::to_string(getpid()) + "_" + name;
+      ::testing::TempDir() + "/oculus_reader_test_" + std::to_string(getpid()) + "_" + name;
   std::ofstream out(path, std::ios::binary | std::ios::trunc);
   out.write(reinterpret_cast<const char*>(bytes.data()),
             static_cast<std::streamsize>(bytes.size()));

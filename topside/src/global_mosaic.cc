@@ -42,9 +42,9 @@ Result<GlobalMosaic::AddResult> GlobalMosaic::Add(const wire::PartialMosaic& par
     const int64_t c0 = mosaic_->ColOf(e0), c1 = mosaic_->ColOf(e1 - 1e-9) + 1;
     const int64_t r0 = mosaic_->RowOf(n0), r1 = mosaic_->RowOf(n1 + 1e-9) + 1;
     const double s = g / r.cell_m;
-    // x_partial = ((c0 + x + 0.5) * g - e0) / cell - 0.5
+    // x_partial = ((c0 + x + 0.5) * g - e0) / cell - 0.5, y_partial = (n0 + (r0 + y + 0.5) * g) / cell - 0.5
     const double tx = (static_cast<double>(c0) * g - e0) / r.cell_m + 0.5 * s - 0.5;
-    const double ty = (-n0 + static_cast<double>(r0) * g) / r.cell_m + 0.5 * s - 0.5;
+    const double ty = (n0 + static_cast<double>(r0) * g) / r.cell_m + 0.5 * s - 0.5;
     const cv::Matx23d m(s, 0, tx, 0, s, ty);
     const cv::Size size(static_cast<int>(c1 - c0), static_cast<int>(r1 - r0));
     cv::Mat values, mask;

@@ -1,0 +1,70 @@
+#include "fls/common/tile_mosaic.h"
+
+#include <gtest/gtest.h>
+
+namespace fls {
+namespace {
+
+TEST(TileMosaic, AveragesOverlappingRastersByCount) {
+  TileMosaic m(0.5, 16);
+  m.AddRaster(0, 0, cv::Mat(4, 4, CV_8UC1, cv::Scalar(100)), cv::Mat());
+  m.AddRaster(2, 2, cv::Mat(4, 4, CV_8UC1, cv::Scalar(200)), cv::Mat());
+  m.AddRaster(2, 2, cv::Mat(1, 1, CV_8UC1, cv::Scalar(30)), cv::Mat());
+  cv::Mat v, a;
+  m.Render({0, 0, 6, 6}, &v, &a);
+  EXPECT_EQ(v.at<uint8_t>(0, 0), 100);
+  EXPECT_EQ(v.at<uint8_t>(3, 3), 150);                   // (100 + 200) / 2
+  EXPECT_EQ(v.at<uint8_t>(2, 2), 110);                   // (100 + 200 + 30) / 3
+  EXPECT_EQ(v.at<uint8_t>(5, 5), 200);
+  EXPECT_EQ(a.at<uint8_t>(0, 5), 0);                     // Nothing fell there.
+  EXPECT_EQ(v.at<uint8_t>(0, 5), 0);
+  EXPECT_EQ(a.at<uint8_t>(5, 5), 255);
+}
+
+TEST(TileMosaic, MaskedCellsAreLeftAlone) {
+  TileMosaic m(1.0, 8);
+  cv::Mat values(2, 2, CV_8UC1, cv::Scalar(90));
+  cv::Mat mask = cv::Mat::zeros(2, 2, CV_8UC1);
+  mask.at<uint8_t>(1, 1) = 255;
+  m.AddRaster(10, 10, values, mask);
+  const CellBox b = m.Bounds();
+  EXPECT_EQ(b.col0, 11);
+  EXPECT_EQ(b.row0, 11);
+  EXPECT_EQ(b.width(), 1);
+  EXPECT_EQ(b.height(), 1);
+}
+
+TEST(TileMosaic, SpansTilesAtNegativeCoordinatesWithoutSeams) {
+  TileMosaic m(0.1, 16);
+  cv::Mat values(40, 40, CV_8UC1);
+  for (int r = 0; r < 40; ++r) {
+    for (int c = 0; c < 40; ++c) values.at<uint8_t>(r, c) = static_cast<uint8_t>(r * 3 + c);
+  }
+  m.AddRaster(-20, -23, values, cv::Mat());
+  // Columns -20..19 and rows -23..16 touch tiles -2..1 of 16 cells each way: 4 x 4.
+  EXPECT_EQ(m.tile_count(), 16u);
+  cv::Mat v, a;
+  m.Render({-20, -23, 20, 17}, &v, &a);
+  EXPECT_EQ(cv::norm(v, values, cv::NORM_INF), 0.0);
+  EXPECT_EQ(cv::countNonZero(a), 1600);
+}
+
+TEST(TileMosaic, MapsEastingAndNorthingToCellsNorthUp) {
+  TileMosaic m(0.5, 16);
+  EXPECT_EQ(m.ColOf(10.2), 20);
+  EXPECT_EQ(m.ColOf(-0.1), -1);
+  EXPECT_EQ(m.RowOf(10.2), -21);  // Rows grow southward.
+  EXPECT_DOUBLE_EQ(m.NorthingOf(-21), 10.5);
+  EXPECT_DOUBLE_EQ(m.EastingOf(20), 10.0);
+}
+
+TEST(TileMosaic, ClearForgetsEverything) {
+  TileMosaic m(1.0, 8);
+  m.AddRaster(0, 0, cv::Mat(3, 3, CV_8UC1, cv::Scalar(1)), cv::Mat());
+  m.Clear();
+  EXPECT_TRUE(m.Bounds().empty());
+  EXPECT_EQ(m.tile_count(), 0u);
+}
+
+}  // namespace
+}  // namespace fls

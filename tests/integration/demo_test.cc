@@ -1,0 +1,47 @@
+// The whole mission across real processes on loopback: fls-demo starts fls-link-sim,
+// fls-topside and fls-subsea and checks that everything sent arrived.
+#include <filesystem>
+#include <fstream>
+
+#include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <gtest/gtest.h>
+
+#include "fls/testing/test_support.h"
+
+namespace fls {
+namespace {
+
+TEST(Demo, ShortMissionDeliversEveryPartialAndEveryAck) {
+  const std::string dir = test::TempDir("demo");
+  std::string out;
+  const int rc = test::RunCommand(test::BinDir() +
+                                         "/fls-demo --frames 30 --bitrate-bps 1000000 "
+                                         "--delay-ms 100 --warp 4 --out " + dir,
+                                     &out);
+  ASSERT_EQ(rc, 0) << out;
+  std::ifstream in(dir + "/report.json");
+  ASSERT_TRUE(in) << "no report.json";
+  const auto report = nlohmann::json::parse(in);
+  EXPECT_EQ(report["frames_processed"], 30);
+  EXPECT_GE(report["partial_mosaics_sent"].get<int>(), 1);
+  EXPECT_EQ(report["partial_mosaics_received"], report["partial_mosaics_sent"]);
+  EXPECT_GE(report["commands_acked"].get<int>(), 1);
+  EXPECT_EQ(report["commands_acked"], report["commands_sent"]);
+  for (const char* key : {"bytes_subsea_to_topside", "bytes_topside_to_subsea", "commands_sent",
+                          "wall_s", "mission_time_s", "link"}) {
+    EXPECT_TRUE(report.contains(key)) << key;
+  }
+  EXPECT_GT(report["bytes_subsea_to_topside"].get<int>(), 10000);
+  // The global mosaic decodes, has alpha, and holds data.
+  const cv::Mat png = cv::imread(dir + "/global_mosaic.png", cv::IMREAD_UNCHANGED);
+  ASSERT_FALSE(png.empty());
+  ASSERT_EQ(png.channels(), 4);
+  std::vector<cv::Mat> planes;
+  cv::split(png, planes);
+  EXPECT_GT(cv::countNonZero(planes[3]), png.total() / 3);
+  EXPECT_TRUE(std::filesystem::exists(dir + "/global_mosaic.pgw"));
+}
+
+}  // namespace
+}  // namespace fls

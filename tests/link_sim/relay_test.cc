@@ -1,0 +1,135 @@
+// The relay over real sockets on loopback, with the io_context run on the test thread.
+#include "fls/link_sim/relay.h"
+
+#include <gtest/gtest.h>
+
+#include "fls/common/asio.h"
+#include "fls/common/clock.h"
+#include "fls/common/framed_connection.h"
+#include "fls/testing/test_support.h"
+
+namespace fls::link_sim {
+namespace {
+
+namespace asio = boost::asio;
+using asio::ip::tcp;
+
+config::LinkSimConfig FastLink() {
+  config::LinkSimConfig c;
+  c.set_subsea_port(0);
+  c.set_topside_port(0);
+  c.set_bitrate_bps(1e7);
+  c.set_delay_ms(0);
+  return c;
+}
+
+class RelayTest : public ::testing::Test {
+ protected:
+  std::shared_ptr<FramedConnection> Connect(unsigned port, std::vector<std::string>* received) {
+    tcp::socket s(io_);
+    s.connect({asio::ip::make_address("127.0.0.1"), static_cast<unsigned short>(port)});
+    auto conn = FramedConnection::Create(std::move(s), 1 << 20);
+    conn->Start({[received](std::vector<uint8_t> p) { received->emplace_back(p.begin(), p.end()); },
+                 nullptr, nullptr});
+    return conn;
+  }
+  // Runs the loop until `done` or a bounded number of handler rounds.
+  void RunUntil(const std::function<bool()>& done) {
+    for (int i = 0; i < 2000 && !done(); ++i) {
+      io_.run_for(std::chrono::milliseconds(5));
+      io_.restart();
+    }
+  }
+  asio::io_context io_;
+  WarpedClock clock_{1000.0};
+};
+
+TEST_F(RelayTest, CarriesFramesBothWays) {
+  Relay relay(io_, clock_, FastLink());
+  ASSERT_OK(relay.Start());
+  std::vector<std::string> at_subsea, at_topside;
+  auto subsea = Connect(relay.subsea_port(), &at_subsea);
+  auto topside = Connect(relay.topside_port(), &at_topside);
+  RunUntil([&] { return relay.StatsJson()["topside_connections"] == 1; });
+  const std::string up = "partial mosaic", down = "go back";
+  subsea->Send(std::span(reinterpret_cast<const uint8_t*>(up.data()), up.size()));
+  topside->Send(std::span(reinterpret_cast<const uint8_t*>(down.data()), down.size()));
+  RunUntil([&] { return !at_subsea.empty() && !at_topside.empty(); });
+  ASSERT_EQ(at_topside.size(), 1u);
+  EXPECT_EQ(at_topside[0], up);
+  ASSERT_EQ(at_subsea.size(), 1u);
+  EXPECT_EQ(at_subsea[0], down);
+  const auto stats = relay.StatsJson();
+  EXPECT_EQ(stats["subsea_to_topside"]["bytes_delivered"], up.size() + kFrameHeaderBytes);
+  EXPECT_EQ(stats["topside_to_subsea"]["frames_delivered"], 1);
+}
+
+TEST_F(RelayTest, GarbageIsCountedAndTheLinkKeepsWorking) {
+  Relay relay(io_, clock_, FastLink());
+  ASSERT_OK(relay.Start());
+  std::vector<std::string> at_subsea, at_topside;
+  auto topside = Connect(relay.topside_port(), &at_topside);
+  tcp::socket raw(io_);
+  raw.connect({asio::ip::make_address("127.0.0.1"), static_cast<unsigned short>(relay.subsea_port())});
+  std::vector<uint8_t> bytes(3000, 0x5A);
+  bytes[100] = 'F';
+  bytes[101] = 'L';
+  const auto good = EncodeFrame(std::vector<uint8_t>{'o', 'k'});
+  bytes.insert(bytes.end(), good.begin(), good.end());
+  asio::write(raw, asio::buffer(bytes));
+  RunUntil([&] { return !at_topside.empty(); });
+  ASSERT_EQ(at_topside.size(), 1u);
+  EXPECT_EQ(at_topside[0], "ok");
+  EXPECT_GE(relay.StatsJson()["subsea_to_topside"]["frames_bad"].get<int>(), 1);
+}
+
+TEST_F(RelayTest, HoldsFramesForASideThatIsNotConnectedYet) {
+  Relay relay(io_, clock_, FastLink());
+  ASSERT_OK(relay.Start());
+  std::vector<std::string> at_subsea, at_topside;
+  auto subsea = Connect(relay.subsea_port(), &at_subsea);
+  const std::string up = "early";
+  RunUntil([&] { return relay.StatsJson()["subsea_connections"] == 1; });
+  subsea->Send(std::span(reinterpret_cast<const uint8_t*>(up.data()), up.size()));
+  RunUntil([&] { return relay.StatsJson()["subsea_to_topside"]["frames_delivered"] == 1; });
+  auto topside = Connect(relay.topside_port(), &at_topside);
+  RunUntil([&] { return !at_topside.empty(); });
+  ASSERT_EQ(at_topside.size(), 1u);
+  EXPECT_EQ(at_topside[0], up);
+}
+
+TEST_F(RelayTest, APortInUseIsAnErrorNamingIt) {
+  Relay first(io_, clock_, FastLink());
+  ASSERT_OK(first.Start());
+  config::LinkSimConfig c = FastLink();
+  c.set_subsea_port(first.subsea_port());
+  Relay second(io_, clock_, c);
+  const Status s = second.Start();
+  ASSERT_FALSE(s.ok());
+  EXPECT_NE(s.message().find(std::to_string(first.subsea_port())), std::string::npos) << s.message();
+}
+
+TEST(LinkSimConfig, ValidationNamesTheField) {
+  config::LinkSimConfig c;
+  c.set_bitrate_bps(0);
+  EXPECT_NE(ValidateConfig(c).message().find("bitrate_bps"), std::string::npos);
+  c = {};
+  c.set_delay_ms(-3);
+  EXPECT_NE(ValidateConfig(c).message().find("delay_ms"), std::string::npos);
+  c = {};
+  c.set_subsea_port(5000);
+  c.set_topside_port(5000);
+  EXPECT_FALSE(ValidateConfig(c).ok());
+  EXPECT_OK(ValidateConfig(config::LinkSimConfig()));
+}
+
+TEST(LinkSimConfig, DelayComesFromDistanceUnlessGiven) {
+  config::LinkSimConfig c;
+  c.set_distance_m(3000);
+  EXPECT_DOUBLE_EQ(OneWayDelay(c).count(), 2.0);
+  c.set_delay_ms(250);
+  EXPECT_DOUBLE_EQ(OneWayDelay(c).count(), 0.25);
+}
+
+}  // namespace
+}  // namespace fls::link_sim

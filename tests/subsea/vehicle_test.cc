@@ -1,0 +1,252 @@
+#include "fls/subsea/vehicle.h"
+
+#include <gtest/gtest.h>
+
+#include "fls/common/envelope.h"
+#include "fls/testing/test_support.h"
+
+namespace fls::subsea {
+namespace {
+
+config::SubseaConfig SmallMission(uint32_t frames = 25) {
+  config::SubseaConfig c;
+  c.mutable_source()->set_frames(frames);
+  c.mutable_source()->set_beams(64);
+  c.mutable_source()->set_samples(128);
+  c.mutable_partials()->set_every_frames(10);
+  return c;
+}
+
+std::vector<wire::Envelope> Parse(const Vehicle::Outbox& out) {
+  std::vector<wire::Envelope> envs;
+  for (const auto& b : out) {
+    auto e = ParseEnvelope(b);
+    EXPECT_TRUE(e.ok());
+    if (e.ok()) envs.push_back(e.value());
+  }
+  return envs;
+}
+
+std::vector<uint8_t> CommandBytes(const wire::Command& c, uint32_t to = 1) {
+  return MakeEnvelope(kVesselId, to, 1, wire::KIND_COMMAND, 0.0, c);
+}
+
+wire::CommandAck OnlyAck(const Vehicle::Outbox& out) {
+  const auto envs = Parse(out);
+  EXPECT_EQ(envs.size(), 1u);
+  wire::CommandAck ack;
+  if (!envs.empty()) {
+    EXPECT_TRUE(ParsePayload(envs.back(), &ack).ok());
+  }
+  return ack;
+}
+
+std::unique_ptr<Vehicle> Make(const config::SubseaConfig& c) {
+  EXPECT_TRUE(ValidateConfig(c).ok()) << ValidateConfig(c).message();
+  auto v = Vehicle::Create(c);
+  EXPECT_TRUE(v.ok());
+  return std::move(v.value());
+}
+
+TEST(Vehicle, PublishesAPartialMosaicEveryNFramesAndAtTheEnd) {
+  auto v = Make(SmallMission(25));
+  Vehicle::Outbox out;
+  int pings = 0;
+  while (v->Ping(pings * 0.1, &out)) ++pings;
+  EXPECT_EQ(pings, 25);
+  EXPECT_TRUE(v->mission_complete());
+  const auto envs = Parse(out);
+  ASSERT_EQ(envs.size(), 3u);
+  const uint32_t expected_frames[] = {10, 10, 5};
+  for (size_t i = 0; i < envs.size(); ++i) {
+    ASSERT_EQ(envs[i].kind(), wire::KIND_PARTIAL_MOSAIC);
+    wire::PartialMosaic pm;
+    ASSERT_OK(ParsePayload(envs[i], &pm));
+    EXPECT_EQ(pm.id(), i + 1);
+    EXPECT_EQ(pm.frame_count(), expected_frames[i]);
+    EXPECT_EQ(pm.first_frame(), i * 10);
+    EXPECT_EQ(pm.georef().utm_zone(), 31);  // The default origin, 5.93 E.
+    auto raster = DecodePartialImage(pm, 10'000'000);
+    ASSERT_OK(raster);
+    EXPECT_GT(cv::countNonZero(raster->mask), 1000);
+  }
+  EXPECT_EQ(v->counters().partial_mosaics_sent, 3u);
+}
+
+TEST(Vehicle, SetRangeIsAcceptedThenExecutedOnTheNextPing) {
+  auto v = Make(SmallMission());
+  Vehicle::Outbox out;
+  v->Ping(0, &out);
+  out.clear();
+  wire::Command c;
+  c.set_id(4);
+  c.mutable_set_range()->set_range_m(20);
+  v->HandleMessage(CommandBytes(c), 0.05, &out);
+  wire::CommandAck ack = OnlyAck(out);
+  EXPECT_EQ(ack.result(), wire::CommandAck::ACCEPTED);
+  EXPECT_FALSE(ack.executed());
+  out.clear();
+  v->Ping(0.1, &out);
+  ack = OnlyAck(out);
+  EXPECT_EQ(ack.command_id(), 4u);
+  EXPECT_TRUE(ack.executed());
+  EXPECT_EQ(v->source().range_m(), 20);
+}
+
+TEST(Vehicle, RejectsSettingsOutsideTheSonarsLimitsWithAReason) {
+  auto v = Make(SmallMission());
+  Vehicle::Outbox out;
+  wire::Command c;
+  c.set_id(1);
+  c.mutable_set_range()->set_range_m(500);
+  v->HandleMessage(CommandBytes(c), 0, &out);
+  wire::CommandAck ack = OnlyAck(out);
+  EXPECT_EQ(ack.result(), wire::CommandAck::REJECTED);
+  EXPECT_NE(ack.reason().find("outside"), std::string::npos) << ack.reason();
+  out.clear();
+  c.set_id(2);
+  c.mutable_set_tilt()->set_tilt_deg(-40);
+  v->HandleMessage(CommandBytes(c), 0, &out);
+  EXPECT_EQ(OnlyAck(out).result(), wire::CommandAck::REJECTED);
+  EXPECT_EQ(v->source().range_m(), 30);  // Unchanged.
+}
+
+TEST(Vehicle, ExecutesACommandIdOnceAndAnswersRepeats) {
+  auto v = Make(SmallMission());
+  Vehicle::Outbox out;
+  wire::Command c;
+  c.set_id(9);
+  c.mutable_set_range()->set_range_m(20);
+  v->HandleMessage(CommandBytes(c), 0, &out);
+  c.mutable_set_range()->set_range_m(40);  // Same id, other content: a repeat, not a new order.
+  out.clear();
+  v->HandleMessage(CommandBytes(c), 1, &out);
+  EXPECT_EQ(OnlyAck(out).command_id(), 9u);
+  EXPECT_EQ(v->source().range_m(), 20);
+  EXPECT_EQ(v->counters().commands_duplicate, 1u);
+  EXPECT_EQ(v->counters().commands_received, 1u);
+}
+
+TEST(Vehicle, GarbageAndOtherVehiclesMessagesAreDroppedWithoutAnswer) {
+  auto v = Make(SmallMission());
+  Vehicle::Outbox out;
+  const std::vector<uint8_t> junk = {1, 2, 3, 4, 5, 6, 7};
+  v->HandleMessage(junk, 0, &out);
+  wire::Command c;
+  c.set_id(1);
+  c.mutable_set_tilt()->set_tilt_deg(5);
+  v->HandleMessage(CommandBytes(c, /*to=*/2), 0, &out);
+  EXPECT_TRUE(out.empty());
+  EXPECT_EQ(v->counters().messages_bad, 1u);
+  EXPECT_EQ(v->counters().messages_ignored, 1u);
+}
+
+TEST(Vehicle, RequestDetailAnswersWithADetailMosaicOrRejectsOutside) {
+  auto v = Make(SmallMission());
+  Vehicle::Outbox out;
+  for (int i = 0; i < 5; ++i) v->Ping(i * 0.1, &out);
+  out.clear();
+  auto frame = geo::LocalFrame::Create({43.095, 5.93});
+  ASSERT_OK(frame);
+  auto a = frame->ToLatLon({8, -4});
+  auto b = frame->ToLatLon({16, 4});
+  ASSERT_OK(a);
+  ASSERT_OK(b);
+  wire::Command c;
+  c.set_id(3);
+  auto* box = c.mutable_request_detail()->mutable_box();
+  box->set_min_lat_deg(a->lat_deg);
+  box->set_min_lon_deg(a->lon_deg);
+  box->set_max_lat_deg(b->lat_deg);
+  box->set_max_lon_deg(b->lon_deg);
+  v->HandleMessage(CommandBytes(c), 0.5, &out);
+  auto envs = Parse(out);
+  ASSERT_EQ(envs.size(), 2u);
+  wire::PartialMosaic pm;
+  ASSERT_OK(ParsePayload(envs[0], &pm));
+  EXPECT_TRUE(pm.detail());
+  EXPECT_EQ(pm.request_command_id(), 3u);
+  const double cell = pm.georef().cell_m();
+  EXPECT_NEAR(pm.width_cells() * cell, 8.0, 2 * cell);
+  wire::CommandAck ack;
+  ASSERT_OK(ParsePayload(envs[1], &ack));
+  EXPECT_TRUE(ack.executed());
+
+  // A box far away is outside the mosaic.
+  out.clear();
+  auto far_a = frame->ToLatLon({5000, 5000});
+  auto far_b = frame->ToLatLon({5010, 5010});
+  c.set_id(4);
+  box->set_min_lat_deg(far_a->lat_deg);
+  box->set_min_lon_deg(far_a->lon_deg);
+  box->set_max_lat_deg(far_b->lat_deg);
+  box->set_max_lon_deg(far_b->lon_deg);
+  v->HandleMessage(CommandBytes(c), 0.6, &out);
+  const wire::CommandAck rejected = OnlyAck(out);
+  EXPECT_EQ(rejected.result(), wire::CommandAck::REJECTED);
+  EXPECT_NE(rejected.reason().find("outside the mosaic"), std::string::npos);
+}
+
+TEST(Vehicle, GoBackDetoursAndIsExecutedWhenTheSecondLookIsDone) {
+  config::SubseaConfig cfg = SmallMission(400);
+  auto v = Make(cfg);
+  Vehicle::Outbox out;
+  auto frame = geo::LocalFrame::Create({43.095, 5.93});
+  auto p = frame->ToLatLon({3, 2});
+  wire::Command c;
+  c.set_id(7);
+  c.mutable_go_back()->set_lat_deg(p->lat_deg);
+  c.mutable_go_back()->set_lon_deg(p->lon_deg);
+  c.mutable_go_back()->set_radius_m(2);
+  v->HandleMessage(CommandBytes(c), 0, &out);
+  EXPECT_EQ(OnlyAck(out).result(), wire::CommandAck::ACCEPTED);
+  out.clear();
+  bool executed = false;
+  double closest_m = 1e9;
+  for (int i = 0; i < 400 && !executed; ++i) {
+    v->Ping(i * 0.1, &out);
+    closest_m = std::min(closest_m, (v->source().position() - Eigen::Vector2d(3, 4)).norm());
+    for (const auto& e : Parse(out)) {
+      if (e.kind() != wire::KIND_COMMAND_ACK) continue;
+      wire::CommandAck ack;
+      ASSERT_OK(ParsePayload(e, &ack));
+      executed = ack.executed() && ack.command_id() == 7;
+    }
+    out.clear();
+  }
+  EXPECT_TRUE(executed);
+  EXPECT_LT(closest_m, 0.2);  // It passed the cross's northern end, 2 m north of the point.
+}
+
+TEST(Vehicle, GoBackAfterTheMissionIsRejected) {
+  auto v = Make(SmallMission(3));
+  Vehicle::Outbox out;
+  while (v->Ping(0, &out)) {
+  }
+  out.clear();
+  wire::Command c;
+  c.set_id(1);
+  c.mutable_go_back()->set_lat_deg(43.095);
+  c.mutable_go_back()->set_lon_deg(5.93);
+  c.mutable_go_back()->set_radius_m(5);
+  v->HandleMessage(CommandBytes(c), 0, &out);
+  const wire::CommandAck ack = OnlyAck(out);
+  EXPECT_EQ(ack.result(), wire::CommandAck::REJECTED);
+  EXPECT_NE(ack.reason().find("mission complete"), std::string::npos);
+}
+
+TEST(SubseaConfig, ValidationNamesTheField) {
+  config::SubseaConfig c;
+  c.mutable_partials()->set_jpeg_quality(0);
+  EXPECT_NE(ValidateConfig(c).message().find("jpeg_quality"), std::string::npos);
+  c = {};
+  c.set_origin_lat_deg(89.9);
+  EXPECT_NE(ValidateConfig(c).message().find("origin"), std::string::npos);
+  c = {};
+  c.mutable_source()->set_range_m(1000);
+  EXPECT_NE(ValidateConfig(c).message().find("range_m"), std::string::npos);
+  EXPECT_OK(ValidateConfig(config::SubseaConfig()));
+}
+
+}  // namespace
+}  // namespace fls::subsea

@@ -1,0 +1,102 @@
+#include "fls/topside/global_mosaic.h"
+
+#include <algorithm>
+#include <random>
+
+#include <gtest/gtest.h>
+
+#include "fls/common/image_codec.h"
+#include "fls/testing/test_support.h"
+
+namespace fls::topside {
+namespace {
+
+constexpr double kCellM = 0.2;
+
+// A partial mosaic of a constant `value` over a w x h box at (col0, row0), PNG so lossless.
+wire::PartialMosaic Partial(uint64_t id, int64_t col0, int64_t row0, int w, int h, uint8_t value,
+                            double cell_m = kCellM) {
+  TileMosaic m(cell_m, 64);
+  m.AddRaster(col0, row0, cv::Mat(h, w, CV_8UC1, cv::Scalar(value)), cv::Mat());
+  wire::PartialMosaic p;
+  EXPECT_OK(EncodePartialImage(m, m.Bounds(), {31, true}, 100, 1, &p));
+  auto png = EncodeGrey(cv::Mat(h, w, CV_8UC1, cv::Scalar(value)), GreyCodec::kPng, 0);
+  p.set_codec(wire::CODEC_PNG);
+  p.set_image(std::string(png->begin(), png->end()));
+  p.set_id(id);
+  p.set_vehicle_id(1);
+  return p;
+}
+
+cv::Mat Rendered(const GlobalMosaic& g) {
+  cv::Mat v, a;
+  g.mosaic()->Render(g.mosaic()->Bounds(), &v, &a);
+  return v;
+}
+
+TEST(GlobalMosaic, PlacesPartialsByGeoreferenceInAnyOrder) {
+  const std::vector<wire::PartialMosaic> parts = {
+      Partial(1, 3700000, -23800000, 30, 20, 100), Partial(2, 3700020, -23799990, 30, 20, 200),
+      Partial(3, 3700040, -23800000, 10, 10, 50)};
+  cv::Mat reference;
+  std::vector<int> order = {0, 1, 2};
+  std::mt19937 rng(1);
+  for (int trial = 0; trial < 6; ++trial) {
+    std::shuffle(order.begin(), order.end(), rng);
+    GlobalMosaic g(0);
+    for (int i : order) {
+      auto r = g.Add(parts[i]);
+      ASSERT_OK(r);
+    }
+    const cv::Mat v = Rendered(g);
+    EXPECT_EQ(g.mosaic()->Bounds().col0, 3700000);
+    EXPECT_EQ(g.mosaic()->Bounds().width(), 50);
+    EXPECT_EQ(v.at<uint8_t>(0, 0), 100);
+    EXPECT_EQ(v.at<uint8_t>(15, 25), 150);  // Overlap of 1 and 2: the mean.
+    if (reference.empty()) {
+      reference = v;
+    } else {
+      EXPECT_EQ(cv::norm(reference, v, cv::NORM_INF), 0.0) << "order changed the mosaic";
+    }
+  }
+}
+
+TEST(GlobalMosaic, DuplicatesChangeNothing) {
+  GlobalMosaic g(0);
+  const auto p = Partial(1, 0, 0, 10, 10, 80);
+  ASSERT_OK(g.Add(p));
+  const cv::Mat before = Rendered(g);
+  auto again = g.Add(p);
+  ASSERT_OK(again);
+  EXPECT_EQ(again.value(), GlobalMosaic::AddResult::kDuplicate);
+  EXPECT_EQ(cv::norm(before, Rendered(g), cv::NORM_INF), 0.0);
+  EXPECT_EQ(g.partials(), 1u);
+}
+
+TEST(GlobalMosaic, ResamplesACoarserPartialOntoTheGlobalGrid) {
+  GlobalMosaic g(0);
+  ASSERT_OK(g.Add(Partial(1, 1000, 1000, 20, 20, 60)));              // 0.2 m cells.
+  ASSERT_OK(g.Add(Partial(2, 250, 250, 5, 5, 160, /*cell_m=*/0.8)));  // The same 4 m square.
+  const CellBox b = g.mosaic()->Bounds();
+  EXPECT_EQ(b.col0, 1000);
+  EXPECT_EQ(b.width(), 20);
+  const cv::Mat v = Rendered(g);
+  EXPECT_NEAR(v.at<uint8_t>(10, 10), 110, 1);  // Interior: (60 + 160) / 2.
+}
+
+TEST(GlobalMosaic, RefusesABrokenPartialAndKeepsWhatItHas) {
+  GlobalMosaic g(0);
+  ASSERT_OK(g.Add(Partial(1, 0, 0, 10, 10, 80)));
+  auto bad = Partial(2, 0, 0, 10, 10, 200);
+  bad.set_image("garbage");
+  EXPECT_FALSE(g.Add(bad).ok());
+  EXPECT_EQ(Rendered(g).at<uint8_t>(5, 5), 80);
+  auto other_zone = Partial(3, 0, 0, 10, 10, 200);
+  other_zone.mutable_georef()->set_utm_zone(32);
+  auto r = g.Add(other_zone);
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.status().message().find("zone"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace fls::topside

@@ -1,0 +1,140 @@
+#include "fls/topside/station.h"
+
+#include <filesystem>
+#include <fstream>
+
+#include <opencv2/imgcodecs.hpp>
+#include <gtest/gtest.h>
+
+#include "fls/common/envelope.h"
+#include "fls/common/tile_mosaic.h"
+#include "fls/testing/test_support.h"
+
+namespace fls::topside {
+namespace {
+
+config::TopsideConfig Config(const std::string& out) {
+  config::TopsideConfig c;
+  c.set_out_dir(out);
+  return c;
+}
+
+std::vector<uint8_t> FromVehicle(wire::MessageKind kind, const google::protobuf::MessageLite& m) {
+  static uint64_t id = 1;
+  return MakeEnvelope(1, kVesselId, id++, kind, 0.0, m);
+}
+
+wire::PartialMosaic Partial(uint64_t id) {
+  TileMosaic m(0.5, 32);
+  m.AddRaster(10000 + 10 * static_cast<int64_t>(id), -9000000, cv::Mat(20, 30, CV_8UC1, cv::Scalar(120)),
+              cv::Mat());
+  wire::PartialMosaic p;
+  EXPECT_OK(EncodePartialImage(m, m.Bounds(), {31, true}, 85, 1, &p));
+  p.set_id(id);
+  p.set_vehicle_id(1);
+  return p;
+}
+
+wire::VehicleStatus Status(wire::MissionState state, uint64_t partials_sent) {
+  wire::VehicleStatus st;
+  st.set_mission_state(state);
+  st.set_partial_mosaics_sent(partials_sent);
+  return st;
+}
+
+TEST(Station, SendsCommandsOnceTheVehicleIsHeard) {
+  auto c = Config(test::TempDir("station"));
+  c.add_command("set_range { range_m: 40 }");
+  auto s = Station::Create(c);
+  ASSERT_OK(s);
+  Station::Outbox out;
+  s.value()->Tick(0, &out);
+  EXPECT_TRUE(out.empty());  // Nobody to send to yet.
+  s.value()->HandleMessage(FromVehicle(wire::KIND_VEHICLE_STATUS, Status(wire::MISSION_SURVEYING, 0)),
+                           1, &out);
+  ASSERT_EQ(out.size(), 1u);
+  auto env = ParseEnvelope(out[0]);
+  ASSERT_OK(env);
+  EXPECT_EQ(env->destination_id(), 1u);
+  wire::Command cmd;
+  ASSERT_OK(ParsePayload(env.value(), &cmd));
+  EXPECT_EQ(cmd.set_range().range_m(), 40);
+  EXPECT_EQ(cmd.id(), 1u);
+}
+
+TEST(Station, IsCompleteOnlyWhenEveryPartialIsInAndEveryCommandAnswered) {
+  auto c = Config(test::TempDir("station"));
+  c.add_command("set_tilt { tilt_deg: 5 }");
+  auto created = Station::Create(c);
+  ASSERT_OK(created);
+  Station& s = *created.value();
+  Station::Outbox out;
+  s.HandleMessage(FromVehicle(wire::KIND_PARTIAL_MOSAIC, Partial(1)), 1, &out);
+  s.HandleMessage(FromVehicle(wire::KIND_VEHICLE_STATUS, Status(wire::MISSION_COMPLETE, 2)), 2, &out);
+  EXPECT_FALSE(s.Complete());  // Partial 2 is missing.
+  s.HandleMessage(FromVehicle(wire::KIND_PARTIAL_MOSAIC, Partial(2)), 3, &out);
+  s.HandleMessage(FromVehicle(wire::KIND_PARTIAL_MOSAIC, Partial(2)), 3, &out);  // Duplicate.
+  EXPECT_FALSE(s.Complete());  // The command is unanswered.
+  wire::CommandAck ack;
+  ack.set_command_id(1);
+  ack.set_result(wire::CommandAck::ACCEPTED);
+  s.HandleMessage(FromVehicle(wire::KIND_COMMAND_ACK, ack), 4, &out);
+  EXPECT_TRUE(s.Complete());
+  EXPECT_EQ(s.counters().partial_mosaics_received, 2u);
+  EXPECT_EQ(s.counters().partial_mosaics_duplicate, 1u);
+}
+
+TEST(Station, GarbageFromTheLinkIsCountedNotFatal) {
+  auto created = Station::Create(Config(test::TempDir("station")));
+  ASSERT_OK(created);
+  Station& s = *created.value();
+  Station::Outbox out;
+  s.HandleMessage(std::vector<uint8_t>{9, 9, 9}, 0, &out);
+  wire::PartialMosaic broken = Partial(1);
+  broken.set_mask("xx");
+  s.HandleMessage(FromVehicle(wire::KIND_PARTIAL_MOSAIC, broken), 0, &out);
+  EXPECT_EQ(s.counters().messages_bad, 1u);
+  EXPECT_EQ(s.counters().partial_mosaics_bad, 1u);
+  EXPECT_TRUE(s.mosaic().empty());
+}
+
+TEST(Station, ExportsAPngWithAlphaAndAWorldFile) {
+  const std::string dir = test::TempDir("station");
+  auto created = Station::Create(Config(dir));
+  ASSERT_OK(created);
+  Station::Outbox out;
+  created.value()->HandleMessage(FromVehicle(wire::KIND_PARTIAL_MOSAIC, Partial(1)), 0, &out);
+  ASSERT_OK(created.value()->Export(dir));
+  const cv::Mat png = cv::imread(dir + "/global_mosaic.png", cv::IMREAD_UNCHANGED);
+  ASSERT_FALSE(png.empty());
+  EXPECT_EQ(png.channels(), 4);
+  EXPECT_EQ(png.cols, 30);
+  EXPECT_EQ(png.at<cv::Vec4b>(5, 5)[3], 255);
+  std::ifstream pgw(dir + "/global_mosaic.pgw");
+  double a, d, b, e, x, y;
+  pgw >> a >> d >> b >> e >> x >> y;
+  EXPECT_DOUBLE_EQ(a, 0.5);
+  EXPECT_DOUBLE_EQ(e, -0.5);
+  EXPECT_NEAR(x, (10000 + 10) * 0.5 + 0.25, 1e-6);  // Centre of the top-left cell.
+  EXPECT_NEAR(y, 9000000 * 0.5 - 0.25, 1e-6);
+}
+
+TEST(Station, BadCommandTextIsRefusedWithItsPosition) {
+  auto c = Config(test::TempDir("station"));
+  c.add_command("set_range { range: 40 }");
+  auto s = Station::Create(c);
+  ASSERT_FALSE(s.ok());
+  EXPECT_NE(s.status().message().find("command 1"), std::string::npos) << s.status().message();
+  EXPECT_NE(s.status().message().find("column"), std::string::npos) << s.status().message();
+}
+
+TEST(TopsideConfig, ValidationNamesTheField) {
+  config::TopsideConfig c;
+  EXPECT_NE(ValidateConfig(c).message().find("out_dir"), std::string::npos);
+  c.set_out_dir("x");
+  c.set_command_retry_s(0);
+  EXPECT_NE(ValidateConfig(c).message().find("command_retry_s"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace fls::topside
