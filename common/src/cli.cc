@@ -9,8 +9,8 @@ namespace po = boost::program_options;
 
 const char* VersionString() { return FLS_VERSION_STRING; }
 
-std::optional<int> ParseCommandLine(const CliSpec& spec, po::options_description& options,
-                                    int argc, char** argv, po::variables_map* vm) {
+std::optional<int> ParseCommandLine(const CliSpec& spec, po::options_description& options, int argc,
+                                    char** argv, po::variables_map* vm) {
   options.add_options()("help,h", "print this help and exit")("version",
                                                               "print the version and exit");
   try {
@@ -38,8 +38,7 @@ int Fail(const std::string& program, const std::string& message, int code) {
   return code;
 }
 
-bool ParseHostPort(const std::string& text, std::string* host, unsigned* port,
-                   std::string* error) {
+bool ParseHostPort(const std::string& text, std::string* host, unsigned* port, std::string* error) {
   const auto colon = text.rfind(':');
   if (colon == std::string::npos || colon == 0 || colon + 1 == text.size()) {
     *error = "'" + text + "' is not HOST:PORT";

@@ -1,12 +1,12 @@
 #include "fls/common/config_util.h"
 
-#include <fstream>
-#include <memory>
-#include <sstream>
-
 #include <google/protobuf/descriptor.h>
 #include <google/protobuf/io/tokenizer.h>
 #include <google/protobuf/text_format.h>
+
+#include <fstream>
+#include <memory>
+#include <sstream>
 
 namespace fls {
 namespace {
@@ -29,17 +29,15 @@ class FirstErrorCollector : public pb::io::ErrorCollector {
 
 }  // namespace
 
-Status ParseTextConfig(const std::string& text, const std::string& source,
-                       pb::Message* message) {
+Status ParseTextConfig(const std::string& text, const std::string& source, pb::Message* message) {
   message->Clear();
   FirstErrorCollector errors;
   pb::TextFormat::Parser parser;
   parser.RecordErrorsTo(&errors);
   if (!parser.ParseFromString(text, message)) {
-    return Status::InvalidArgument(source + ": " +
-                                   (errors.error().empty() ? "not a valid " +
-                                                                 message->GetTypeName()
-                                                           : errors.error()));
+    return Status::InvalidArgument(
+        source + ": " +
+        (errors.error().empty() ? "not a valid " + message->GetTypeName() : errors.error()));
   }
   return Status::Ok();
 }

@@ -48,7 +48,8 @@ std::vector<uint8_t> EncodeFrame(std::span<const uint8_t> payload) {
   PutU32(&frame[4], static_cast<uint32_t>(payload.size()));
   PutU32(&frame[8], Crc32c(payload));
   PutU32(&frame[12], Crc32c(std::span<const uint8_t>(frame.data(), 12)));
-  if (!payload.empty()) std::memcpy(frame.data() + kFrameHeaderBytes, payload.data(), payload.size());
+  if (!payload.empty())
+    std::memcpy(frame.data() + kFrameHeaderBytes, payload.data(), payload.size());
   return frame;
 }
 

@@ -1,11 +1,11 @@
 #include "fls/common/image_codec.h"
 
+#include <zstd.h>
+
 #include <cmath>
 #include <limits>
-#include <string>
-
 #include <opencv2/imgcodecs.hpp>
-#include <zstd.h>
+#include <string>
 
 namespace fls {
 
@@ -69,8 +69,8 @@ Result<std::vector<uint8_t>> ZstdDecompress(std::span<const uint8_t> bytes, size
   if (size == ZSTD_CONTENTSIZE_ERROR) return Status::Corruption("not a zstd frame");
   if (size == ZSTD_CONTENTSIZE_UNKNOWN) return Status::Corruption("zstd frame without a size");
   if (size > max_bytes) {
-    return Status::Corruption("zstd frame expands to " + std::to_string(size) +
-                              " bytes, limit " + std::to_string(max_bytes));
+    return Status::Corruption("zstd frame expands to " + std::to_string(size) + " bytes, limit " +
+                              std::to_string(max_bytes));
   }
   std::vector<uint8_t> out(static_cast<size_t>(size));
   const size_t n = ZSTD_decompress(out.data(), out.size(), bytes.data(), bytes.size());

@@ -51,36 +51,34 @@ void LinkClient::Connect() {
           return;
         }
         auto socket = std::make_shared<tcp::socket>(io_);
-        asio::async_connect(*socket, results,
-                            [this, socket](boost::system::error_code cec, const tcp::endpoint&) {
-                              if (stopped_) return;
-                              if (cec) {
-                                if (!warned_) {
-                                  spdlog::warn("link {}:{}: {}; retrying every {} s",
-                                               options_.host, options_.port, cec.message(),
-                                               options_.reconnect_interval_s);
-                                  warned_ = true;
-                                }
-                                ScheduleReconnect();
-                                return;
-                              }
-                              warned_ = false;
-                              connection_ = FramedConnection::Create(std::move(*socket),
-                                                                     options_.max_payload_bytes);
-                              connection_->Start(
-                                  {handlers_.on_payload, handlers_.on_bad_frame,
-                                   [this](const std::string& why) {
-                                     if (handlers_.on_disconnected) handlers_.on_disconnected(why);
-                                     ScheduleReconnect();
-                                   }});
-                              spdlog::info("link up: {}:{}", options_.host, options_.port);
-                              while (!pending_.empty()) {
-                                connection_->Send(pending_.front());
-                                pending_.pop_front();
-                              }
-                              pending_bytes_ = 0;
-                              if (handlers_.on_connected) handlers_.on_connected();
-                            });
+        asio::async_connect(
+            *socket, results, [this, socket](boost::system::error_code cec, const tcp::endpoint&) {
+              if (stopped_) return;
+              if (cec) {
+                if (!warned_) {
+                  spdlog::warn("link {}:{}: {}; retrying every {} s", options_.host, options_.port,
+                               cec.message(), options_.reconnect_interval_s);
+                  warned_ = true;
+                }
+                ScheduleReconnect();
+                return;
+              }
+              warned_ = false;
+              connection_ =
+                  FramedConnection::Create(std::move(*socket), options_.max_payload_bytes);
+              connection_->Start(
+                  {handlers_.on_payload, handlers_.on_bad_frame, [this](const std::string& why) {
+                     if (handlers_.on_disconnected) handlers_.on_disconnected(why);
+                     ScheduleReconnect();
+                   }});
+              spdlog::info("link up: {}:{}", options_.host, options_.port);
+              while (!pending_.empty()) {
+                connection_->Send(pending_.front());
+                pending_.pop_front();
+              }
+              pending_bytes_ = 0;
+              if (handlers_.on_connected) handlers_.on_connected();
+            });
       });
 }
 

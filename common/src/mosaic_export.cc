@@ -2,10 +2,9 @@
 
 #include <cstdio>
 #include <filesystem>
-#include <vector>
-
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
+#include <vector>
 
 #include "fls/common/files.h"
 
@@ -27,14 +26,15 @@ Status WriteMosaicPng(const TileMosaic& mosaic, const CellBox& box, const std::s
   cv::merge(planes, bgra);
   std::vector<uint8_t> png;
   try {
-    if (!cv::imencode(".png", bgra, png)) return Status::IoError(png_path + ": PNG encoding failed");
+    if (!cv::imencode(".png", bgra, png))
+      return Status::IoError(png_path + ": PNG encoding failed");
   } catch (const cv::Exception& e) {
     return Status::IoError(png_path + ": PNG encoder: " + e.what());
   }
   if (Status s = WriteFileAtomic(png_path, png); !s.ok()) return s;
   const std::string pgw = std::filesystem::path(png_path).replace_extension(".pgw").string();
-  return WriteFileAtomic(pgw, WorldFileText(mosaic.EastingOf(box.col0), mosaic.NorthingOf(box.row0),
-                                            mosaic.cell_m()));
+  return WriteFileAtomic(
+      pgw, WorldFileText(mosaic.EastingOf(box.col0), mosaic.NorthingOf(box.row0), mosaic.cell_m()));
 }
 
 }  // namespace fls

@@ -1,9 +1,8 @@
 #include "fls/common/partial_codec.h"
 
 #include <cmath>
-#include <string>
-
 #include <opencv2/imgproc.hpp>
+#include <string>
 
 #include "fls/common/image_codec.h"
 
@@ -64,8 +63,8 @@ Status EncodePartialImage(const TileMosaic& mosaic, const CellBox& box, const Gr
 }
 
 Result<PartialRaster> DecodePartialImage(const wire::PartialMosaic& p, uint64_t max_cells) {
-  const std::string what = "partial mosaic " + std::to_string(p.id()) + " of vehicle " +
-                           std::to_string(p.vehicle_id());
+  const std::string what =
+      "partial mosaic " + std::to_string(p.id()) + " of vehicle " + std::to_string(p.vehicle_id());
   const wire::GeoReference& g = p.georef();
   if (g.utm_zone() < 1 || g.utm_zone() > 60) {
     return Status::Corruption(what + ": georef.utm_zone " + std::to_string(g.utm_zone()) +

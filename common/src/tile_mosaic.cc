@@ -3,7 +3,6 @@
 #include <algorithm>
 #include <cassert>
 #include <cmath>
-
 #include <opencv2/imgproc.hpp>
 
 namespace fls {
@@ -96,8 +95,8 @@ void TileMosaic::AddRaster(int64_t col0, int64_t row0, const cv::Mat& values, co
     }
   }
   if (!any) return;
-  const cv::Rect tight = mask.empty() ? cv::Rect(0, 0, values.cols, values.rows)
-                                      : cv::boundingRect(mask);
+  const cv::Rect tight =
+      mask.empty() ? cv::Rect(0, 0, values.cols, values.rows) : cv::boundingRect(mask);
   bounds_ = bounds_.Union({col0 + tight.x, row0 + tight.y, col0 + tight.x + tight.width,
                            row0 + tight.y + tight.height});
 }

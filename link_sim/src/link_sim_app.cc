@@ -4,7 +4,6 @@
 #include <iostream>
 
 #include "fls/common/asio.h"
-
 #include "fls/common/clock.h"
 #include "fls/common/files.h"
 #include "fls/common/log.h"

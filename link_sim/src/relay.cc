@@ -70,7 +70,9 @@ Relay::~Relay() = default;
 Status Relay::Start() {
   boost::system::error_code ec;
   const auto address = asio::ip::make_address(config_.bind_address(), ec);
-  if (ec) return Status::InvalidArgument("bind_address '" + config_.bind_address() + "': " + ec.message());
+  if (ec)
+    return Status::InvalidArgument("bind_address '" + config_.bind_address() +
+                                   "': " + ec.message());
   for (auto [side, port] : {std::pair{subsea_.get(), config_.subsea_port()},
                             std::pair{topside_.get(), config_.topside_port()}}) {
     const tcp::endpoint ep(address, static_cast<unsigned short>(port));
@@ -181,12 +183,9 @@ nlohmann::json Relay::StatsJson() const {
                           {"max_latency_s", s.max_latency_s}};
   };
   return nlohmann::json{
-      {"bitrate_bps", config_.bitrate_bps()},
-      {"delay_s", OneWayDelay(config_).count()},
-      {"mission_time_s", clock_.Now().count()},
-      {"subsea_to_topside", direction(*topside_)},
-      {"topside_to_subsea", direction(*subsea_)},
-      {"subsea_connections", subsea_->connections},
+      {"bitrate_bps", config_.bitrate_bps()},         {"delay_s", OneWayDelay(config_).count()},
+      {"mission_time_s", clock_.Now().count()},       {"subsea_to_topside", direction(*topside_)},
+      {"topside_to_subsea", direction(*subsea_)},     {"subsea_connections", subsea_->connections},
       {"topside_connections", topside_->connections},
   };
 }

@@ -20,20 +20,24 @@ int main(int argc, char** argv) {
       "acknowledgements. After the planned pings it keeps obeying commands until SIGINT or\n"
       "SIGTERM, then writes --stats-json."};
   po::options_description options("Options");
-  options.add_options()
-      ("config", po::value<std::string>(), "config file, protobuf text format (fls.config.SubseaConfig)")
-      ("print-config", "print the effective config and exit")
-      ("link", po::value<std::string>(), "HOST:PORT of the link (fls-link-sim's subsea port; default 127.0.0.1:4001)")
-      ("vehicle-id", po::value<unsigned>(), "this vehicle's id, 1..65535 (default 1)")
-      ("frames", po::value<unsigned>(), "pings in the mission (default 120)")
-      ("ping-rate-hz", po::value<double>(), "sonar ping rate (default 10)")
-      ("seed", po::value<uint64_t>(), "seed of the synthetic seabed and speckle (default 1)")
-      ("partial-every", po::value<unsigned>(), "publish a partial mosaic every N frames (default 10)")
-      ("jpeg-quality", po::value<unsigned>(), "JPEG quality of partial mosaics, 1..100 (default 85)")
-      ("cell-m", po::value<double>(), "mosaic cell in metres (default: twice the range resolution)")
-      ("warp", po::value<double>(), "run mission time this many times faster than the wall clock")
-      ("stats-json", po::value<std::string>(), "write counters here at exit")
-      ("log-level", po::value<std::string>()->default_value("info"), "trace|debug|info|warn|error|off");
+  options.add_options()("config", po::value<std::string>(),
+                        "config file, protobuf text format (fls.config.SubseaConfig)")(
+      "print-config", "print the effective config and exit")(
+      "link", po::value<std::string>(),
+      "HOST:PORT of the link (fls-link-sim's subsea port; default 127.0.0.1:4001)")(
+      "vehicle-id", po::value<unsigned>(), "this vehicle's id, 1..65535 (default 1)")(
+      "frames", po::value<unsigned>(), "pings in the mission (default 120)")(
+      "ping-rate-hz", po::value<double>(), "sonar ping rate (default 10)")(
+      "seed", po::value<uint64_t>(), "seed of the synthetic seabed and speckle (default 1)")(
+      "partial-every", po::value<unsigned>(),
+      "publish a partial mosaic every N frames (default 10)")(
+      "jpeg-quality", po::value<unsigned>(),
+      "JPEG quality of partial mosaics, 1..100 (default 85)")(
+      "cell-m", po::value<double>(), "mosaic cell in metres (default: twice the range resolution)")(
+      "warp", po::value<double>(), "run mission time this many times faster than the wall clock")(
+      "stats-json", po::value<std::string>(), "write counters here at exit")(
+      "log-level", po::value<std::string>()->default_value("info"),
+      "trace|debug|info|warn|error|off");
   po::variables_map vm;
   if (auto code = fls::ParseCommandLine(spec, options, argc, argv, &vm)) return *code;
 
@@ -54,10 +58,13 @@ int main(int argc, char** argv) {
   }
   if (vm.count("vehicle-id")) config.set_vehicle_id(vm["vehicle-id"].as<unsigned>());
   if (vm.count("frames")) config.mutable_source()->set_frames(vm["frames"].as<unsigned>());
-  if (vm.count("ping-rate-hz")) config.mutable_source()->set_ping_rate_hz(vm["ping-rate-hz"].as<double>());
+  if (vm.count("ping-rate-hz"))
+    config.mutable_source()->set_ping_rate_hz(vm["ping-rate-hz"].as<double>());
   if (vm.count("seed")) config.mutable_source()->set_seed(vm["seed"].as<uint64_t>());
-  if (vm.count("partial-every")) config.mutable_partials()->set_every_frames(vm["partial-every"].as<unsigned>());
-  if (vm.count("jpeg-quality")) config.mutable_partials()->set_jpeg_quality(vm["jpeg-quality"].as<unsigned>());
+  if (vm.count("partial-every"))
+    config.mutable_partials()->set_every_frames(vm["partial-every"].as<unsigned>());
+  if (vm.count("jpeg-quality"))
+    config.mutable_partials()->set_jpeg_quality(vm["jpeg-quality"].as<unsigned>());
   if (vm.count("cell-m")) config.mutable_mosaic()->set_cell_m(vm["cell-m"].as<double>());
   if (vm.count("warp")) config.set_warp(vm["warp"].as<double>());
   if (vm.count("stats-json")) config.set_stats_json(vm["stats-json"].as<std::string>());

@@ -56,7 +56,7 @@ GridRaster ProjectFrame(const SonarFrame& frame, const SonarPose2d& pose, double
   if (r_min >= r_max || b_min >= b_max) return out;
 
   const double h = pose.heading_deg * kDegToRad;
-  const double fe = std::sin(h), fn = std::cos(h);  // Forward unit vector (east, north).
+  const double fe = std::sin(h), fn = std::cos(h);   // Forward unit vector (east, north).
   const double se = std::cos(h), sn = -std::sin(h);  // Starboard unit vector.
 
   // Bounding box of the fan: its apex plus points along the far arc and the edges.
@@ -78,7 +78,8 @@ GridRaster ProjectFrame(const SonarFrame& frame, const SonarPose2d& pose, double
   const int64_t row1 = static_cast<int64_t>(std::floor(-n_lo / cell_m)) + 1;
   out.col0 = col0;
   out.row0 = row0;
-  out.values = cv::Mat::zeros(static_cast<int>(row1 - row0), static_cast<int>(col1 - col0), CV_8UC1);
+  out.values =
+      cv::Mat::zeros(static_cast<int>(row1 - row0), static_cast<int>(col1 - col0), CV_8UC1);
   out.mask = cv::Mat::zeros(out.values.size(), CV_8UC1);
 
   const bool sixteen = frame.image.depth() == CV_16U;
@@ -97,8 +98,8 @@ GridRaster ProjectFrame(const SonarFrame& frame, const SonarPose2d& pose, double
       if (bearing < b_min || bearing > b_max) continue;
       const double beam = BeamIndex(frame.bearings_deg, bearing);
       if (beam < 0) continue;
-      const double row = std::clamp((r - frame.range_start_m) / frame.range_resolution_m - 0.5,
-                                    0.0, max_row);
+      const double row =
+          std::clamp((r - frame.range_start_m) / frame.range_resolution_m - 0.5, 0.0, max_row);
       const double value = sixteen ? Bilinear<uint16_t>(frame.image, row, beam) / 256.0
                                    : Bilinear<uint8_t>(frame.image, row, beam);
       v[x] = static_cast<uint8_t>(std::clamp(std::lround(value), 0L, 255L));

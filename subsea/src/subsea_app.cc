@@ -52,7 +52,8 @@ Status SubseaApp::Run() {
       const uint64_t partials_before = vehicle.counters().partial_mosaics_sent;
       const bool pinged = vehicle.Ping(clock.Now().count(), &out);
       send_all(out);
-      if (vehicle.counters().partial_mosaics_sent != partials_before || vehicle.mission_complete()) {
+      if (vehicle.counters().partial_mosaics_sent != partials_before ||
+          vehicle.mission_complete()) {
         send_status();
       }
       ++pings_scheduled;
@@ -85,22 +86,21 @@ Status SubseaApp::Run() {
 
   if (config_.stats_json().empty()) return Status::Ok();
   const VehicleCounters& c = vehicle.counters();
-  return WriteJsonFile(config_.stats_json(),
-                       {{"vehicle_id", config_.vehicle_id()},
-                        {"frames_processed", c.frames_processed},
-                        {"partial_mosaics_sent", c.partial_mosaics_sent},
-                        {"partial_bytes_sent", c.partial_bytes_sent},
-                        {"messages_sent", c.messages_sent},
-                        {"commands_received", c.commands_received},
-                        {"commands_duplicate", c.commands_duplicate},
-                        {"commands_accepted", c.commands_accepted},
-                        {"commands_rejected", c.commands_rejected},
-                        {"commands_executed", c.commands_executed},
-                        {"messages_bad", c.messages_bad},
-                        {"messages_ignored", c.messages_ignored},
-                        {"mission_complete", vehicle.mission_complete()},
-                        {"mission_time_s", clock.Now().count()},
-                        {"mosaic_cell_m", vehicle.mosaic().cell_m()}});
+  return WriteJsonFile(config_.stats_json(), {{"vehicle_id", config_.vehicle_id()},
+                                              {"frames_processed", c.frames_processed},
+                                              {"partial_mosaics_sent", c.partial_mosaics_sent},
+                                              {"partial_bytes_sent", c.partial_bytes_sent},
+                                              {"messages_sent", c.messages_sent},
+                                              {"commands_received", c.commands_received},
+                                              {"commands_duplicate", c.commands_duplicate},
+                                              {"commands_accepted", c.commands_accepted},
+                                              {"commands_rejected", c.commands_rejected},
+                                              {"commands_executed", c.commands_executed},
+                                              {"messages_bad", c.messages_bad},
+                                              {"messages_ignored", c.messages_ignored},
+                                              {"mission_complete", vehicle.mission_complete()},
+                                              {"mission_time_s", clock.Now().count()},
+                                              {"mosaic_cell_m", vehicle.mosaic().cell_m()}});
 }
 
 }  // namespace fls::subsea

@@ -65,8 +65,8 @@ double SyntheticSource::Reflectivity(double x_m, double y_m) const {
   // Sand ripples with a wandering phase, plus two octaves of texture.
   const double phase = 2.0 * ValueNoise(x_m, y_m, 9.0, seed + 11);
   const double ripples = 0.5 + 0.5 * std::sin((x_m * 0.8 + y_m * 0.6) * 2.0 + phase * 3.0);
-  const double texture = 0.6 * ValueNoise(x_m, y_m, 4.0, seed + 3) +
-                         0.4 * ValueNoise(x_m, y_m, 1.2, seed + 5);
+  const double texture =
+      0.6 * ValueNoise(x_m, y_m, 4.0, seed + 3) + 0.4 * ValueNoise(x_m, y_m, 1.2, seed + 5);
   double r = 0.22 + 0.12 * ripples + 0.28 * texture;
   for (const SyntheticTarget& t : targets_) {
     const double d2 = (x_m - t.x_m) * (x_m - t.x_m) + (y_m - t.y_m) * (y_m - t.y_m);
@@ -136,7 +136,8 @@ void SyntheticSource::Step(double dt_s) {
   while (travel_m > 0.0 && !route_.empty()) {
     const Eigen::Vector2d to = route_.front().xy - position_;
     const double dist = to.norm();
-    if (dist > 1e-9) heading_deg_ = std::fmod(std::atan2(to.x(), to.y()) / kDegToRad + 360.0, 360.0);
+    if (dist > 1e-9)
+      heading_deg_ = std::fmod(std::atan2(to.x(), to.y()) / kDegToRad + 360.0, 360.0);
     if (dist > travel_m) {
       position_ += to / dist * travel_m;
       return;

@@ -40,22 +40,27 @@ Status ValidateConfig(const config::SubseaConfig& c) {
   }
   const auto& s = c.source();
   if (s.frames() < 1) return bad("source.frames must be >= 1");
-  if (!(s.ping_rate_hz() > 0 && s.ping_rate_hz() <= 100)) return bad("source.ping_rate_hz must be in (0, 100]");
+  if (!(s.ping_rate_hz() > 0 && s.ping_rate_hz() <= 100))
+    return bad("source.ping_rate_hz must be in (0, 100]");
   if (s.beams() < 2 || s.beams() > 2048) return bad("source.beams must be 2..2048");
   if (s.samples() < 2 || s.samples() > 8192) return bad("source.samples must be 2..8192");
   if (!(s.fov_deg() > 0 && s.fov_deg() < 180)) return bad("source.fov_deg must be in (0, 180)");
-  if (!(s.speed_mps() >= 0 && s.speed_mps() < 20)) return bad("source.speed_mps must be in [0, 20)");
+  if (!(s.speed_mps() >= 0 && s.speed_mps() < 20))
+    return bad("source.speed_mps must be in [0, 20)");
   const auto& l = c.limits();
   if (!(l.min_range_m() > 0 && l.min_range_m() < l.max_range_m())) {
     return bad("limits: need 0 < min_range_m < max_range_m");
   }
-  if (!(l.min_tilt_deg() <= l.max_tilt_deg())) return bad("limits: need min_tilt_deg <= max_tilt_deg");
+  if (!(l.min_tilt_deg() <= l.max_tilt_deg()))
+    return bad("limits: need min_tilt_deg <= max_tilt_deg");
   if (s.range_m() < l.min_range_m() || s.range_m() > l.max_range_m()) {
-    return bad("source.range_m " + Num(s.range_m()) + " is outside limits " +
-               Num(l.min_range_m()) + ".." + Num(l.max_range_m()));
+    return bad("source.range_m " + Num(s.range_m()) + " is outside limits " + Num(l.min_range_m()) +
+               ".." + Num(l.max_range_m()));
   }
-  if (!(c.mosaic().cell_m() >= 0 && c.mosaic().cell_m() < 100)) return bad("mosaic.cell_m must be in [0, 100)");
-  if (c.mosaic().tile_cells() < 16 || c.mosaic().tile_cells() > 4096) return bad("mosaic.tile_cells must be 16..4096");
+  if (!(c.mosaic().cell_m() >= 0 && c.mosaic().cell_m() < 100))
+    return bad("mosaic.cell_m must be in [0, 100)");
+  if (c.mosaic().tile_cells() < 16 || c.mosaic().tile_cells() > 4096)
+    return bad("mosaic.tile_cells must be 16..4096");
   if (c.partials().every_frames() < 1) return bad("partials.every_frames must be >= 1");
   if (c.partials().jpeg_quality() < 1 || c.partials().jpeg_quality() > 100) {
     return bad("partials.jpeg_quality must be 1..100");
@@ -186,7 +191,8 @@ void Vehicle::HandleCommand(const wire::Command& command, double now_s, Outbox* 
   if (ack.result() == wire::CommandAck::ACCEPTED) {
     ++counters_.commands_accepted;
     if (ack.executed()) ++counters_.commands_executed;
-    spdlog::info("command {} accepted{}", command.id(), ack.reason().empty() ? "" : ": " + ack.reason());
+    spdlog::info("command {} accepted{}", command.id(),
+                 ack.reason().empty() ? "" : ": " + ack.reason());
   } else {
     ++counters_.commands_rejected;
     spdlog::warn("command {} rejected: {}", command.id(), ack.reason());
@@ -202,9 +208,9 @@ wire::CommandAck Vehicle::Decide(const wire::Command& c, double now_s, Outbox* o
     case wire::Command::kSetRange: {
       const double r = c.set_range().range_m();
       if (!(r >= limits.min_range_m() && r <= limits.max_range_m())) {
-        return Ack(c.id(), false, "range_m " + Num(r) + " is outside the sonar's " +
-                                      Num(limits.min_range_m()) + ".." +
-                                      Num(limits.max_range_m()) + " m");
+        return Ack(c.id(), false,
+                   "range_m " + Num(r) + " is outside the sonar's " + Num(limits.min_range_m()) +
+                       ".." + Num(limits.max_range_m()) + " m");
       }
       source_.SetRange(r);
       if (source_.done()) return Ack(c.id(), true, "mission complete: set for later pings", true);
@@ -214,9 +220,9 @@ wire::CommandAck Vehicle::Decide(const wire::Command& c, double now_s, Outbox* o
     case wire::Command::kSetTilt: {
       const double t = c.set_tilt().tilt_deg();
       if (!(t >= limits.min_tilt_deg() && t <= limits.max_tilt_deg())) {
-        return Ack(c.id(), false, "tilt_deg " + Num(t) + " is outside the sonar's " +
-                                      Num(limits.min_tilt_deg()) + ".." +
-                                      Num(limits.max_tilt_deg()) + " deg");
+        return Ack(c.id(), false,
+                   "tilt_deg " + Num(t) + " is outside the sonar's " + Num(limits.min_tilt_deg()) +
+                       ".." + Num(limits.max_tilt_deg()) + " deg");
       }
       source_.SetTilt(t);
       if (source_.done()) return Ack(c.id(), true, "mission complete: set for later pings", true);
@@ -225,28 +231,33 @@ wire::CommandAck Vehicle::Decide(const wire::Command& c, double now_s, Outbox* o
     }
     case wire::Command::kGoBack: {
       const auto& g = c.go_back();
-      if (source_.done()) return Ack(c.id(), false, "mission complete: no pings left for a second look");
+      if (source_.done())
+        return Ack(c.id(), false, "mission complete: no pings left for a second look");
       auto xy = frame_.ToLocal({g.lat_deg(), g.lon_deg()});
       if (!xy.ok()) return Ack(c.id(), false, "go_back position: " + xy.status().message());
       const double dist = (xy.value() - source_.position()).norm();
       if (dist > kMaxGoBackDistanceM) {
-        return Ack(c.id(), false, "go_back point is " + Num(std::round(dist)) +
-                                      " m away, more than " + Num(kMaxGoBackDistanceM) + " m");
+        return Ack(c.id(), false,
+                   "go_back point is " + Num(std::round(dist)) + " m away, more than " +
+                       Num(kMaxGoBackDistanceM) + " m");
       }
       if (!(g.radius_m() > 0 && g.radius_m() <= kMaxGoBackRadiusM)) {
-        return Ack(c.id(), false, "radius_m " + Num(g.radius_m()) + " must be in (0, " +
-                                      Num(kMaxGoBackRadiusM) + "]");
+        return Ack(
+            c.id(), false,
+            "radius_m " + Num(g.radius_m()) + " must be in (0, " + Num(kMaxGoBackRadiusM) + "]");
       }
       const uint64_t detour = source_.GoBack(xy->x(), xy->y(), g.radius_m());
       detour_to_command_[detour] = c.id();
-      return Ack(c.id(), true, "second look: cross of " + Num(g.radius_m()) + " m at " +
-                                   Num(std::round(dist)) + " m");
+      return Ack(
+          c.id(), true,
+          "second look: cross of " + Num(g.radius_m()) + " m at " + Num(std::round(dist)) + " m");
     }
     case wire::Command::kRequestDetail: {
       const auto& d = c.request_detail();
       const auto& b = d.box();
       if (!(b.min_lat_deg() < b.max_lat_deg() && b.min_lon_deg() < b.max_lon_deg())) {
-        return Ack(c.id(), false, "box needs min_lat_deg < max_lat_deg and min_lon_deg < max_lon_deg");
+        return Ack(c.id(), false,
+                   "box needs min_lat_deg < max_lat_deg and min_lon_deg < max_lon_deg");
       }
       CellBox want;
       for (double lat : {b.min_lat_deg(), b.max_lat_deg()}) {
@@ -264,8 +275,9 @@ wire::CommandAck Vehicle::Decide(const wire::Command& c, double now_s, Outbox* o
       const int scale = std::max(1, static_cast<int>(std::lround(cell / mosaic_.cell_m())));
       const uint64_t cells = static_cast<uint64_t>(box.width()) * box.height() / (scale * scale);
       if (cells > kMaxDetailCells) {
-        return Ack(c.id(), false, "box holds " + std::to_string(cells) + " cells, more than " +
-                                      std::to_string(kMaxDetailCells) + "; ask a coarser cell_m");
+        return Ack(c.id(), false,
+                   "box holds " + std::to_string(cells) + " cells, more than " +
+                       std::to_string(kMaxDetailCells) + "; ask a coarser cell_m");
       }
       const int quality = d.quality() > 0 ? static_cast<int>(std::min(100u, d.quality()))
                                           : static_cast<int>(config_.partials().jpeg_quality());
@@ -285,9 +297,9 @@ wire::CommandAck Vehicle::Decide(const wire::Command& c, double now_s, Outbox* o
       out->push_back(Envelope(wire::KIND_PARTIAL_MOSAIC, now_s, pm));
       ++counters_.partial_mosaics_sent;
       counters_.partial_bytes_sent += out->back().size();
-      std::string note = "detail mosaic " + std::to_string(pm.id()) + ": " +
-                         std::to_string(pm.width_cells()) + "x" + std::to_string(pm.height_cells()) +
-                         " cells of " + Num(pm.georef().cell_m()) + " m";
+      std::string note =
+          "detail mosaic " + std::to_string(pm.id()) + ": " + std::to_string(pm.width_cells()) +
+          "x" + std::to_string(pm.height_cells()) + " cells of " + Num(pm.georef().cell_m()) + " m";
       if (d.cell_m() > 0 && d.cell_m() < mosaic_.cell_m()) note += " (the finest this mosaic has)";
       return Ack(c.id(), true, note, true);
     }
@@ -306,10 +318,10 @@ std::vector<uint8_t> Vehicle::MakeStatus(double now_s, uint64_t backlog_bytes,
   wire::VehicleStatus st;
   *st.mutable_pose() = CurrentPose(now_s);
   st.set_speed_mps(config_.source().speed_mps());
-  st.set_mission_state(source_.done()        ? wire::MISSION_COMPLETE
-                       : source_.on_detour() ? wire::MISSION_GOING_BACK
+  st.set_mission_state(source_.done()                    ? wire::MISSION_COMPLETE
+                       : source_.on_detour()             ? wire::MISSION_GOING_BACK
                        : counters_.frames_processed == 0 ? wire::MISSION_STARTING
-                                                          : wire::MISSION_SURVEYING);
+                                                         : wire::MISSION_SURVEYING);
   st.set_sonar_range_m(source_.range_m());
   st.set_sonar_tilt_deg(source_.tilt_deg());
   st.set_queue_backlog_bytes(backlog_bytes);

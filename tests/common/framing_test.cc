@@ -1,10 +1,10 @@
 #include "fls/common/framing.h"
 
-#include "fls/common/crc32c.h"
+#include <gtest/gtest.h>
 
 #include <random>
 
-#include <gtest/gtest.h>
+#include "fls/common/crc32c.h"
 
 namespace fls {
 namespace {

@@ -1,9 +1,9 @@
 #include "fls/common/image_codec.h"
 
-#include <random>
+#include <gtest/gtest.h>
 
 #include <opencv2/imgproc.hpp>
-#include <gtest/gtest.h>
+#include <random>
 
 #include "fls/testing/test_support.h"
 

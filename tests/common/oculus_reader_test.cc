@@ -1,8 +1,6 @@
 #include "fls/common/oculus_reader.h"
 
 #include <gtest/gtest.h>
-
-#include "fls/testing/test_support.h"
 #include <unistd.h>
 
 #include <algorithm>
@@ -17,6 +15,8 @@
 #include <string>
 #include <tuple>
 #include <vector>
+
+#include "fls/testing/test_support.h"
 
 namespace fls {
 namespace {

@@ -62,13 +62,25 @@ TEST(PartialCodec, RefusesEachBrokenField) {
   const Case cases[] = {
       {"zone", [](wire::PartialMosaic* p) { p->mutable_georef()->set_utm_zone(61); }, "utm_zone"},
       {"cell", [](wire::PartialMosaic* p) { p->mutable_georef()->set_cell_m(0); }, "cell_m"},
-      {"corner", [](wire::PartialMosaic* p) { p->mutable_georef()->set_top_left_easting_m(p->georef().top_left_easting_m() + 0.1); }, "cell grid"},
-      {"nan", [](wire::PartialMosaic* p) { p->mutable_georef()->set_top_left_northing_m(NAN); }, "plausible"},
-      {"size", [](wire::PartialMosaic* p) { p->set_width_cells(60000); p->set_height_cells(60000); }, "limit"},
-      {"width", [](wire::PartialMosaic* p) { p->set_width_cells(p->width_cells() + 1); }, "header says"},
+      {"corner",
+       [](wire::PartialMosaic* p) {
+         p->mutable_georef()->set_top_left_easting_m(p->georef().top_left_easting_m() + 0.1);
+       },
+       "cell grid"},
+      {"nan", [](wire::PartialMosaic* p) { p->mutable_georef()->set_top_left_northing_m(NAN); },
+       "plausible"},
+      {"size",
+       [](wire::PartialMosaic* p) {
+         p->set_width_cells(60000);
+         p->set_height_cells(60000);
+       },
+       "limit"},
+      {"width", [](wire::PartialMosaic* p) { p->set_width_cells(p->width_cells() + 1); },
+       "header says"},
       {"image", [](wire::PartialMosaic* p) { p->set_image("not a jpeg"); }, "decodable"},
       {"mask", [](wire::PartialMosaic* p) { p->set_mask("nope"); }, "mask"},
-      {"codec", [](wire::PartialMosaic* p) { p->set_codec(static_cast<wire::ImageCodec>(9)); }, "codec"},
+      {"codec", [](wire::PartialMosaic* p) { p->set_codec(static_cast<wire::ImageCodec>(9)); },
+       "codec"},
   };
   for (const Case& c : cases) {
     wire::PartialMosaic p = good;

@@ -13,10 +13,10 @@ TEST(TileMosaic, AveragesOverlappingRastersByCount) {
   cv::Mat v, a;
   m.Render({0, 0, 6, 6}, &v, &a);
   EXPECT_EQ(v.at<uint8_t>(0, 0), 100);
-  EXPECT_EQ(v.at<uint8_t>(3, 3), 150);                   // (100 + 200) / 2
-  EXPECT_EQ(v.at<uint8_t>(2, 2), 110);                   // (100 + 200 + 30) / 3
+  EXPECT_EQ(v.at<uint8_t>(3, 3), 150);  // (100 + 200) / 2
+  EXPECT_EQ(v.at<uint8_t>(2, 2), 110);  // (100 + 200 + 30) / 3
   EXPECT_EQ(v.at<uint8_t>(5, 5), 200);
-  EXPECT_EQ(a.at<uint8_t>(0, 5), 0);                     // Nothing fell there.
+  EXPECT_EQ(a.at<uint8_t>(0, 5), 0);  // Nothing fell there.
   EXPECT_EQ(v.at<uint8_t>(0, 5), 0);
   EXPECT_EQ(a.at<uint8_t>(5, 5), 255);
 }

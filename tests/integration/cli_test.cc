@@ -1,8 +1,8 @@
 // The contract's command-line behaviour of every executable: --help and --version exit 0,
 // bad usage exits 2 with a one-line reason.
-#include <fstream>
-
 #include <gtest/gtest.h>
+
+#include <fstream>
 
 #include "fls/testing/test_support.h"
 
@@ -52,7 +52,8 @@ TEST(Cli, BadValuesAreUsageErrorsNamingTheField) {
   EXPECT_NE(out.find("jpeg_quality"), std::string::npos) << out;
   EXPECT_EQ(test::RunCommand(Exe("fls-topside"), &out), 2);
   EXPECT_NE(out.find("out"), std::string::npos) << out;
-  EXPECT_EQ(test::RunCommand(Exe("fls-topside") + " --out /tmp/x --command 'set_rnge {}'", &out), 2);
+  EXPECT_EQ(test::RunCommand(Exe("fls-topside") + " --out /tmp/x --command 'set_rnge {}'", &out),
+            2);
   EXPECT_NE(out.find("set_rnge"), std::string::npos) << out;
   EXPECT_EQ(test::RunCommand(Exe("fls-demo") + " --out /tmp/x --scenario moon", &out), 2);
   EXPECT_NE(out.find("moon"), std::string::npos) << out;
@@ -76,13 +77,16 @@ TEST(Cli, APortInUseIsARuntimeFailureNamingThePort) {
   const std::string dir = test::TempDir("cli");
   const std::string exe = Exe("fls-link-sim");
   std::ofstream(dir + "/run.sh") << "set -u\n"
-      << exe << " --subsea-port 0 --topside-port 0 > " << dir << "/ports.txt 2>/dev/null &\n"
-      << "pid=$!\n"
-      << "for i in $(seq 200); do grep -q topside_port " << dir << "/ports.txt && break; sleep 0.05; done\n"
-      << "P=$(sed -n 's/.*subsea_port=\\([0-9]*\\).*/\\1/p' " << dir << "/ports.txt)\n"
-      << "echo port=$P\n"
-      << exe << " --subsea-port $P --topside-port 0\n"
-      << "rc=$?\nkill $pid\nexit $rc\n";
+                                 << exe << " --subsea-port 0 --topside-port 0 > " << dir
+                                 << "/ports.txt 2>/dev/null &\n"
+                                 << "pid=$!\n"
+                                 << "for i in $(seq 200); do grep -q topside_port " << dir
+                                 << "/ports.txt && break; sleep 0.05; done\n"
+                                 << "P=$(sed -n 's/.*subsea_port=\\([0-9]*\\).*/\\1/p' " << dir
+                                 << "/ports.txt)\n"
+                                 << "echo port=$P\n"
+                                 << exe << " --subsea-port $P --topside-port 0\n"
+                                 << "rc=$?\nkill $pid\nexit $rc\n";
   std::string out;
   EXPECT_EQ(test::RunCommand("bash " + dir + "/run.sh", &out), 1) << out;
   const auto at = out.find("port=");

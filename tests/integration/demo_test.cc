@@ -1,11 +1,11 @@
 // The whole mission across real processes on loopback: fls-demo starts fls-link-sim,
 // fls-topside and fls-subsea and checks that everything sent arrived.
+#include <gtest/gtest.h>
+
 #include <filesystem>
 #include <fstream>
-
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
-#include <gtest/gtest.h>
 
 #include "fls/testing/test_support.h"
 
@@ -16,9 +16,10 @@ TEST(Demo, ShortMissionDeliversEveryPartialAndEveryAck) {
   const std::string dir = test::TempDir("demo");
   std::string out;
   const int rc = test::RunCommand(test::BinDir() +
-                                         "/fls-demo --frames 30 --bitrate-bps 1000000 "
-                                         "--delay-ms 100 --warp 4 --out " + dir,
-                                     &out);
+                                      "/fls-demo --frames 30 --bitrate-bps 1000000 "
+                                      "--delay-ms 100 --warp 4 --out " +
+                                      dir,
+                                  &out);
   ASSERT_EQ(rc, 0) << out;
   std::ifstream in(dir + "/report.json");
   ASSERT_TRUE(in) << "no report.json";

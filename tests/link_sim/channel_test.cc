@@ -20,7 +20,7 @@ double TimeOfFirstArrival(ChannelDirection& ch, ManualClock& clock, double step_
 
 TEST(ChannelDirection, NBytesAtBBpsTakeEightNOverBSeconds) {
   for (const auto& [bytes, bps] : {std::pair{1000u, 5400.0}, std::pair{20000u, 200000.0},
-                                  std::pair{32u, 80.0}, std::pair{2048u, 5461.0}}) {
+                                   std::pair{32u, 80.0}, std::pair{2048u, 5461.0}}) {
     ManualClock clock;
     ChannelDirection ch(bps, Seconds(0), 100);
     ASSERT_TRUE(ch.Offer(clock.Now(), std::vector<uint8_t>(bytes, 1)));
@@ -32,7 +32,7 @@ TEST(ChannelDirection, NBytesAtBBpsTakeEightNOverBSeconds) {
 
 TEST(ChannelDirection, AddsTheOneWayDelayAfterTheLastBit) {
   ManualClock clock;
-  ChannelDirection ch(8000, Seconds(0.667), 100);  // 1 kB/s.
+  ChannelDirection ch(8000, Seconds(0.667), 100);       // 1 kB/s.
   ch.Offer(clock.Now(), std::vector<uint8_t>(500, 0));  // 0.5 s on air.
   clock.Set(Seconds(1.166));
   EXPECT_TRUE(ch.TakeArrived(clock.Now()).empty());
@@ -43,7 +43,8 @@ TEST(ChannelDirection, AddsTheOneWayDelayAfterTheLastBit) {
 TEST(ChannelDirection, FramesQueueBehindEachOtherInOrder) {
   ManualClock clock;
   ChannelDirection ch(8000, Seconds(0), 100);
-  for (uint8_t i = 0; i < 3; ++i) ch.Offer(clock.Now(), std::vector<uint8_t>(1000, i));  // 1 s each.
+  for (uint8_t i = 0; i < 3; ++i)
+    ch.Offer(clock.Now(), std::vector<uint8_t>(1000, i));  // 1 s each.
   clock.Set(Seconds(2.5));
   auto got = ch.TakeArrived(clock.Now());
   ASSERT_EQ(got.size(), 2u);

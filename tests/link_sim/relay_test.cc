@@ -70,7 +70,8 @@ TEST_F(RelayTest, GarbageIsCountedAndTheLinkKeepsWorking) {
   std::vector<std::string> at_subsea, at_topside;
   auto topside = Connect(relay.topside_port(), &at_topside);
   tcp::socket raw(io_);
-  raw.connect({asio::ip::make_address("127.0.0.1"), static_cast<unsigned short>(relay.subsea_port())});
+  raw.connect(
+      {asio::ip::make_address("127.0.0.1"), static_cast<unsigned short>(relay.subsea_port())});
   std::vector<uint8_t> bytes(3000, 0x5A);
   bytes[100] = 'F';
   bytes[101] = 'L';
@@ -106,7 +107,8 @@ TEST_F(RelayTest, APortInUseIsAnErrorNamingIt) {
   Relay second(io_, clock_, c);
   const Status s = second.Start();
   ASSERT_FALSE(s.ok());
-  EXPECT_NE(s.message().find(std::to_string(first.subsea_port())), std::string::npos) << s.message();
+  EXPECT_NE(s.message().find(std::to_string(first.subsea_port())), std::string::npos)
+      << s.message();
 }
 
 TEST(LinkSimConfig, ValidationNamesTheField) {

@@ -1,9 +1,9 @@
 #include "fls/subsea/projector.h"
 
+#include <gtest/gtest.h>
+
 #include <cmath>
 #include <numbers>
-
-#include <gtest/gtest.h>
 
 namespace fls::subsea {
 namespace {

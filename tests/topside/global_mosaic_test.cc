@@ -1,9 +1,9 @@
 #include "fls/topside/global_mosaic.h"
 
+#include <gtest/gtest.h>
+
 #include <algorithm>
 #include <random>
-
-#include <gtest/gtest.h>
 
 #include "fls/common/image_codec.h"
 #include "fls/testing/test_support.h"
@@ -35,9 +35,9 @@ cv::Mat Rendered(const GlobalMosaic& g) {
 }
 
 TEST(GlobalMosaic, PlacesPartialsByGeoreferenceInAnyOrder) {
-  const std::vector<wire::PartialMosaic> parts = {
-      Partial(1, 3700000, -23800000, 30, 20, 100), Partial(2, 3700020, -23799990, 30, 20, 200),
-      Partial(3, 3700040, -23800000, 10, 10, 50)};
+  const std::vector<wire::PartialMosaic> parts = {Partial(1, 3700000, -23800000, 30, 20, 100),
+                                                  Partial(2, 3700020, -23799990, 30, 20, 200),
+                                                  Partial(3, 3700040, -23800000, 10, 10, 50)};
   cv::Mat reference;
   std::vector<int> order = {0, 1, 2};
   std::mt19937 rng(1);
@@ -75,7 +75,7 @@ TEST(GlobalMosaic, DuplicatesChangeNothing) {
 
 TEST(GlobalMosaic, ResamplesACoarserPartialOntoTheGlobalGrid) {
   GlobalMosaic g(0);
-  ASSERT_OK(g.Add(Partial(1, 1000, 1000, 20, 20, 60)));              // 0.2 m cells.
+  ASSERT_OK(g.Add(Partial(1, 1000, 1000, 20, 20, 60)));               // 0.2 m cells.
   ASSERT_OK(g.Add(Partial(2, 250, 250, 5, 5, 160, /*cell_m=*/0.8)));  // The same 4 m square.
   const CellBox b = g.mosaic()->Bounds();
   EXPECT_EQ(b.col0, 1000);

@@ -1,10 +1,10 @@
 #include "fls/topside/station.h"
 
+#include <gtest/gtest.h>
+
 #include <filesystem>
 #include <fstream>
-
 #include <opencv2/imgcodecs.hpp>
-#include <gtest/gtest.h>
 
 #include "fls/common/envelope.h"
 #include "fls/common/tile_mosaic.h"
@@ -26,8 +26,8 @@ std::vector<uint8_t> FromVehicle(wire::MessageKind kind, const google::protobuf:
 
 wire::PartialMosaic Partial(uint64_t id) {
   TileMosaic m(0.5, 32);
-  m.AddRaster(10000 + 10 * static_cast<int64_t>(id), -9000000, cv::Mat(20, 30, CV_8UC1, cv::Scalar(120)),
-              cv::Mat());
+  m.AddRaster(10000 + 10 * static_cast<int64_t>(id), -9000000,
+              cv::Mat(20, 30, CV_8UC1, cv::Scalar(120)), cv::Mat());
   wire::PartialMosaic p;
   EXPECT_OK(EncodePartialImage(m, m.Bounds(), {31, true}, 85, 1, &p));
   p.set_id(id);
@@ -50,8 +50,8 @@ TEST(Station, SendsCommandsOnceTheVehicleIsHeard) {
   Station::Outbox out;
   s.value()->Tick(0, &out);
   EXPECT_TRUE(out.empty());  // Nobody to send to yet.
-  s.value()->HandleMessage(FromVehicle(wire::KIND_VEHICLE_STATUS, Status(wire::MISSION_SURVEYING, 0)),
-                           1, &out);
+  s.value()->HandleMessage(
+      FromVehicle(wire::KIND_VEHICLE_STATUS, Status(wire::MISSION_SURVEYING, 0)), 1, &out);
   ASSERT_EQ(out.size(), 1u);
   auto env = ParseEnvelope(out[0]);
   ASSERT_OK(env);
@@ -70,7 +70,8 @@ TEST(Station, IsCompleteOnlyWhenEveryPartialIsInAndEveryCommandAnswered) {
   Station& s = *created.value();
   Station::Outbox out;
   s.HandleMessage(FromVehicle(wire::KIND_PARTIAL_MOSAIC, Partial(1)), 1, &out);
-  s.HandleMessage(FromVehicle(wire::KIND_VEHICLE_STATUS, Status(wire::MISSION_COMPLETE, 2)), 2, &out);
+  s.HandleMessage(FromVehicle(wire::KIND_VEHICLE_STATUS, Status(wire::MISSION_COMPLETE, 2)), 2,
+                  &out);
   EXPECT_FALSE(s.Complete());  // Partial 2 is missing.
   s.HandleMessage(FromVehicle(wire::KIND_PARTIAL_MOSAIC, Partial(2)), 3, &out);
   s.HandleMessage(FromVehicle(wire::KIND_PARTIAL_MOSAIC, Partial(2)), 3, &out);  // Duplicate.

@@ -1,7 +1,6 @@
 #include "fls/topside/global_mosaic.h"
 
 #include <cmath>
-
 #include <opencv2/imgproc.hpp>
 
 namespace fls::topside {
@@ -42,7 +41,8 @@ Result<GlobalMosaic::AddResult> GlobalMosaic::Add(const wire::PartialMosaic& par
     const int64_t c0 = mosaic_->ColOf(e0), c1 = mosaic_->ColOf(e1 - 1e-9) + 1;
     const int64_t r0 = mosaic_->RowOf(n0), r1 = mosaic_->RowOf(n1 + 1e-9) + 1;
     const double s = g / r.cell_m;
-    // x_partial = ((c0 + x + 0.5) * g - e0) / cell - 0.5, y_partial = (n0 + (r0 + y + 0.5) * g) / cell - 0.5
+    // x_partial = ((c0 + x + 0.5) * g - e0) / cell - 0.5, y_partial = (n0 + (r0 + y + 0.5) * g) /
+    // cell - 0.5
     const double tx = (static_cast<double>(c0) * g - e0) / r.cell_m + 0.5 * s - 0.5;
     const double ty = (n0 + static_cast<double>(r0) * g) / r.cell_m + 0.5 * s - 0.5;
     const cv::Matx23d m(s, 0, tx, 0, s, ty);

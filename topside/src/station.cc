@@ -1,8 +1,8 @@
 #include "fls/topside/station.h"
 
-#include <filesystem>
-
 #include <google/protobuf/text_format.h>
+
+#include <filesystem>
 
 #include "fls/common/config_util.h"
 #include "fls/common/envelope.h"
@@ -28,9 +28,9 @@ Result<std::vector<wire::Command>> LoadCommands(const config::TopsideConfig& con
   std::vector<wire::Command> out;
   for (int i = 0; i < config.command_size(); ++i) {
     wire::Command c;
-    if (Status s = ParseTextConfig(config.command(i), "command " + std::to_string(i + 1) + " '" +
-                                                          config.command(i) + "'",
-                                   &c);
+    if (Status s = ParseTextConfig(
+            config.command(i), "command " + std::to_string(i + 1) + " '" + config.command(i) + "'",
+            &c);
         !s.ok()) {
       return s;
     }
@@ -93,9 +93,8 @@ void Station::HandleMessage(std::span<const uint8_t> bytes, double now_s, Outbox
         ++counters_.partial_mosaics_received;
         if (pm.detail()) ++counters_.detail_mosaics_received;
         spdlog::info("{} mosaic {} from vehicle {}: frames {}..{}, {}x{} cells, {} bytes",
-                     pm.detail() ? "detail" : "partial", pm.id(), pm.vehicle_id(),
-                     pm.first_frame(), pm.last_frame(), pm.width_cells(), pm.height_cells(),
-                     bytes.size());
+                     pm.detail() ? "detail" : "partial", pm.id(), pm.vehicle_id(), pm.first_frame(),
+                     pm.last_frame(), pm.width_cells(), pm.height_cells(), bytes.size());
       }
       break;
     }
@@ -143,8 +142,8 @@ void Station::HandleMessage(std::span<const uint8_t> bytes, double now_s, Outbox
 void Station::Tick(double now_s, Outbox* out) {
   if (!vehicle_id_) return;
   for (const wire::Command& c : commands_.DueAt(now_s)) {
-    out->push_back(MakeEnvelope(kVesselId, *vehicle_id_, next_message_id_++, wire::KIND_COMMAND,
-                                now_s, c));
+    out->push_back(
+        MakeEnvelope(kVesselId, *vehicle_id_, next_message_id_++, wire::KIND_COMMAND, now_s, c));
     spdlog::info("command {} sent to vehicle {}", c.id(), *vehicle_id_);
   }
 }

@@ -64,8 +64,8 @@ Status TopsideApp::Run() {
                 }
                 check_complete();
               },
-              [](const std::string& what) { spdlog::warn("link: bad frame: {}", what); },
-              nullptr, [](const std::string& why) { spdlog::warn("link down: {}", why); }});
+              [](const std::string& what) { spdlog::warn("link: bad frame: {}", what); }, nullptr,
+              [](const std::string& why) { spdlog::warn("link down: {}", why); }});
 
   std::function<void()> tick = [&] {
     tick_timer.expires_after(clock.ToWall(Seconds(1.0)));

@@ -102,10 +102,13 @@ Status ValidateConfig(const config::DemoConfig& c) {
     return Status::InvalidArgument("scenario '" + c.scenario() +
                                    "' is not available; this build has: transect");
   }
-  if (c.frames() < 1 || c.frames() > 1000000) return Status::InvalidArgument("frames must be 1..1000000");
+  if (c.frames() < 1 || c.frames() > 1000000)
+    return Status::InvalidArgument("frames must be 1..1000000");
   if (!(c.bitrate_bps() > 0)) return Status::InvalidArgument("bitrate_bps must be > 0");
-  if (c.has_delay_ms() && !(c.delay_ms() >= 0)) return Status::InvalidArgument("delay_ms must be >= 0");
-  if (!(c.warp() > 0 && c.warp() <= 1000)) return Status::InvalidArgument("warp must be in (0, 1000]");
+  if (c.has_delay_ms() && !(c.delay_ms() >= 0))
+    return Status::InvalidArgument("delay_ms must be >= 0");
+  if (!(c.warp() > 0 && c.warp() <= 1000))
+    return Status::InvalidArgument("warp must be in (0, 1000]");
   if (!(c.timeout_s() >= 0)) return Status::InvalidArgument("timeout_s must be >= 0");
   return Status::Ok();
 }
@@ -123,25 +126,26 @@ Result<MissionOutcome> RunMission(const config::DemoConfig& c) {
 
   // Mission time allowed: the pings, the data over the link at the configured rate, margin.
   const double ping_rate_hz = 10.0;
-  const double timeout_s = c.timeout_s() > 0
-                               ? c.timeout_s()
-                               : c.frames() / ping_rate_hz * 2 + c.frames() * 20000.0 / c.bitrate_bps() + 60;
+  const double timeout_s = c.timeout_s() > 0 ? c.timeout_s()
+                                             : c.frames() / ping_rate_hz * 2 +
+                                                   c.frames() * 20000.0 / c.bitrate_bps() + 60;
   const std::string warp = Fmt(c.warp());
   const std::string link_stats = (out / "logs" / "link_stats.json").string();
   const std::string topside_stats = (out / "logs" / "topside_stats.json").string();
   const std::string subsea_stats = (out / "logs" / "subsea_stats.json").string();
   for (const auto& f : {link_stats, topside_stats, subsea_stats}) fs::remove(f);
 
-  std::vector<std::string> link_args = {"--subsea-port", "0", "--topside-port", "0",
-                                        "--bitrate-bps", Fmt(c.bitrate_bps()), "--warp", warp,
-                                        "--stats-json", link_stats};
+  std::vector<std::string> link_args = {
+      "--subsea-port", "0",  "--topside-port", "0",       "--bitrate-bps", Fmt(c.bitrate_bps()),
+      "--warp",        warp, "--stats-json",   link_stats};
   if (c.has_delay_ms()) link_args.insert(link_args.end(), {"--delay-ms", Fmt(c.delay_ms())});
-  auto link = ChildProcess::Start(bin + "/fls-link-sim", link_args,
-                                  (logs / "fls-link-sim.out").string(),
-                                  (logs / "fls-link-sim.log").string());
+  auto link =
+      ChildProcess::Start(bin + "/fls-link-sim", link_args, (logs / "fls-link-sim.out").string(),
+                          (logs / "fls-link-sim.log").string());
   if (!link.ok()) return link.status();
   unsigned subsea_port = 0, topside_port = 0;
-  if (Status s = ReadPorts((logs / "fls-link-sim.out").string(), *link, &subsea_port, &topside_port);
+  if (Status s =
+          ReadPorts((logs / "fls-link-sim.out").string(), *link, &subsea_port, &topside_port);
       !s.ok()) {
     return s;
   }
@@ -149,15 +153,15 @@ Result<MissionOutcome> RunMission(const config::DemoConfig& c) {
   auto topside = ChildProcess::Start(
       bin + "/fls-topside",
       {"--link", "127.0.0.1:" + std::to_string(topside_port), "--out", out.string(),
-       "--commands-file", commands_path, "--exit-when-complete", "--max-runtime-s",
-       Fmt(timeout_s), "--warp", warp, "--stats-json", topside_stats},
+       "--commands-file", commands_path, "--exit-when-complete", "--max-runtime-s", Fmt(timeout_s),
+       "--warp", warp, "--stats-json", topside_stats},
       (logs / "fls-topside.out").string(), (logs / "fls-topside.log").string());
   if (!topside.ok()) return topside.status();
   auto subsea = ChildProcess::Start(
       bin + "/fls-subsea",
-      {"--link", "127.0.0.1:" + std::to_string(subsea_port), "--frames",
-       std::to_string(c.frames()), "--seed", std::to_string(c.seed()), "--ping-rate-hz",
-       Fmt(ping_rate_hz), "--warp", warp, "--stats-json", subsea_stats},
+      {"--link", "127.0.0.1:" + std::to_string(subsea_port), "--frames", std::to_string(c.frames()),
+       "--seed", std::to_string(c.seed()), "--ping-rate-hz", Fmt(ping_rate_hz), "--warp", warp,
+       "--stats-json", subsea_stats},
       (logs / "fls-subsea.out").string(), (logs / "fls-subsea.log").string());
   if (!subsea.ok()) return subsea.status();
 
@@ -169,14 +173,14 @@ Result<MissionOutcome> RunMission(const config::DemoConfig& c) {
   while (!(topside_code = topside->Poll())) {
     for (ChildProcess* p : {&link.value(), &subsea.value()}) {
       if (auto code = p->Poll()) {
-        failure = p->name() + " exited early with " + std::to_string(*code) + "; see " +
-                  p->stderr_path();
+        failure =
+            p->name() + " exited early with " + std::to_string(*code) + "; see " + p->stderr_path();
       }
     }
     if (!failure.empty()) break;
     if (std::chrono::steady_clock::now() >= deadline) {
-      failure = "fls-topside did not finish within the wall-clock limit; see " +
-                topside->stderr_path();
+      failure =
+          "fls-topside did not finish within the wall-clock limit; see " + topside->stderr_path();
       break;
     }
     std::this_thread::sleep_for(milliseconds(50));
@@ -185,23 +189,24 @@ Result<MissionOutcome> RunMission(const config::DemoConfig& c) {
   const int link_code = link->Stop(milliseconds(5000));
   const int topside_rc = topside_code.value_or(topside->Stop(milliseconds(5000)));
   if (failure.empty() && topside_rc != 0) {
-    failure = "fls-topside exited with " + std::to_string(topside_rc) + "; see " +
-              topside->stderr_path();
+    failure =
+        "fls-topside exited with " + std::to_string(topside_rc) + "; see " + topside->stderr_path();
   }
   if (failure.empty() && subsea_code != 0) {
-    failure = "fls-subsea exited with " + std::to_string(subsea_code) + "; see " +
-              subsea->stderr_path();
+    failure =
+        "fls-subsea exited with " + std::to_string(subsea_code) + "; see " + subsea->stderr_path();
   }
   if (failure.empty() && link_code != 0) {
-    failure = "fls-link-sim exited with " + std::to_string(link_code) + "; see " +
-              link->stderr_path();
+    failure =
+        "fls-link-sim exited with " + std::to_string(link_code) + "; see " + link->stderr_path();
   }
 
   auto ls = ReadJson(link_stats);
   auto ts = ReadJson(topside_stats);
   auto ss = ReadJson(subsea_stats);
   for (const auto* r : {&ls, &ts, &ss}) {
-    if (!r->ok()) return Status::Unavailable((failure.empty() ? "" : failure + "; ") + r->status().message());
+    if (!r->ok())
+      return Status::Unavailable((failure.empty() ? "" : failure + "; ") + r->status().message());
   }
   const nlohmann::json& L = ls.value();
   const nlohmann::json& T = ts.value();
@@ -219,7 +224,8 @@ Result<MissionOutcome> RunMission(const config::DemoConfig& c) {
   r["commands_executed"] = T["commands_executed"];
   r["commands"] = T["commands"];
   r["mission_time_s"] = T["mission_time_s"];
-  r["wall_s"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count();
+  r["wall_s"] =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count();
   r["warp"] = c.warp();
   r["frames_requested"] = c.frames();
   r["link"] = L;
@@ -233,8 +239,8 @@ Result<MissionOutcome> RunMission(const config::DemoConfig& c) {
   if (!failure.empty()) {
     outcome.why = failure;
   } else if (sent == 0 || received != sent) {
-    outcome.why = std::to_string(received) + " of " + std::to_string(sent) +
-                  " partial mosaics received";
+    outcome.why =
+        std::to_string(received) + " of " + std::to_string(sent) + " partial mosaics received";
   } else if (commands_acked != commands_sent || commands_sent == 0) {
     outcome.why = std::to_string(commands_acked) + " of " + std::to_string(commands_sent) +
                   " commands acknowledged";

@@ -2,6 +2,5 @@
 // without including <utility>, which GCC 12 in C++20 mode rejects.
 #pragma once
 
-#include <utility>
-
 #include <boost/asio.hpp>
+#include <utility>

@@ -2,10 +2,9 @@
 // codes (0 success, 1 failure at run time, 2 bad usage) and a one-line reason on stderr.
 #pragma once
 
+#include <boost/program_options.hpp>
 #include <optional>
 #include <string>
-
-#include <boost/program_options.hpp>
 
 namespace fls {
 
@@ -26,9 +25,8 @@ struct CliSpec {
 // exit code when the program must stop now (help or version printed: 0; bad usage: 2, with a
 // one-line reason on stderr), or nullopt to go on.
 std::optional<int> ParseCommandLine(const CliSpec& spec,
-                                    boost::program_options::options_description& options,
-                                    int argc, char** argv,
-                                    boost::program_options::variables_map* vm);
+                                    boost::program_options::options_description& options, int argc,
+                                    char** argv, boost::program_options::variables_map* vm);
 
 // Prints "program: message" on stderr and returns `code`.
 int Fail(const std::string& program, const std::string& message, int code);

@@ -2,9 +2,9 @@
 // with every default filled in so `--print-config` shows what the daemon really runs with.
 #pragma once
 
-#include <string>
-
 #include <google/protobuf/message.h>
+
+#include <string>
 
 #include "fls/common/status.h"
 

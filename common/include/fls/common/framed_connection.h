@@ -12,7 +12,6 @@
 #include <vector>
 
 #include "fls/common/asio.h"
-
 #include "fls/common/framing.h"
 
 namespace fls {

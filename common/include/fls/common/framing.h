@@ -31,8 +31,8 @@ std::vector<uint8_t> EncodeFrame(std::span<const uint8_t> payload);
 // What DecodeFrame found at the start of a byte buffer.
 struct FrameDecode {
   enum class Kind {
-    kFrame,     // A good frame: `payload` points into the input; drop `consumed` bytes.
-    kBad,       // Not a good frame: drop `consumed` (>= 1) bytes and decode again; `error` says why.
+    kFrame,  // A good frame: `payload` points into the input; drop `consumed` bytes.
+    kBad,    // Not a good frame: drop `consumed` (>= 1) bytes and decode again; `error` says why.
     kNeedMore,  // A frame may start here but is incomplete; `consumed` is 0.
   };
   Kind kind = Kind::kNeedMore;
@@ -69,8 +69,8 @@ class FrameStream {
  private:
   size_t max_payload_bytes_;
   std::vector<uint8_t> buffer_;
-  size_t start_ = 0;             // First unconsumed byte in buffer_.
-  uint64_t stream_offset_ = 0;   // Stream offset of buffer_[start_].
+  size_t start_ = 0;            // First unconsumed byte in buffer_.
+  uint64_t stream_offset_ = 0;  // Stream offset of buffer_[start_].
   uint64_t frames_ok_ = 0;
   uint64_t frames_bad_ = 0;
   uint64_t bytes_discarded_ = 0;

@@ -10,7 +10,6 @@
 #include <vector>
 
 #include "fls/common/asio.h"
-
 #include "fls/common/clock.h"
 #include "fls/common/framed_connection.h"
 

@@ -2,9 +2,9 @@
 // per-pixel or per-ping inner loops. One line per event a person on watch would want.
 #pragma once
 
-#include <string>
-
 #include <spdlog/spdlog.h>
+
+#include <string>
 
 namespace fls {
 

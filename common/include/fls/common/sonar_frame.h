@@ -3,11 +3,10 @@
 #pragma once
 
 #include <cstdint>
+#include <opencv2/core.hpp>
 #include <optional>
 #include <string>
 #include <vector>
-
-#include <opencv2/core.hpp>
 
 namespace fls {
 
@@ -17,8 +16,8 @@ enum class NavSource { kNone = 0, kDgps = 1, kIns = 2, kUsbl = 3 };
 struct NavSample {
   double lat_deg = 0.0;
   double lon_deg = 0.0;
-  double x_m = 0.0;  // Local frame: east of the mission origin.
-  double y_m = 0.0;  // Local frame: north of the mission origin.
+  double x_m = 0.0;          // Local frame: east of the mission origin.
+  double y_m = 0.0;          // Local frame: north of the mission origin.
   double heading_deg = 0.0;  // Clockwise from north.
   double speed_mps = 0.0;
   double depth_m = 0.0;

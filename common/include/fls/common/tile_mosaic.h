@@ -1,9 +1,9 @@
 // The mosaic's tile store, shared by the vehicle (live and offline) and the vessel (global).
 //
 // Cells are squares of `cell_m` on a north-up grid anchored at easting 0, northing 0 of a UTM
-// zone: cell (col, row) covers easting [col, col+1) * cell_m and northing (-(row+1), -row] * cell_m,
-// so rows grow southward and a rendered box comes out north-up. Two mosaics with the same cell
-// size therefore share cell boundaries exactly, wherever they were made.
+// zone: cell (col, row) covers easting [col, col+1) * cell_m and northing (-(row+1), -row] *
+// cell_m, so rows grow southward and a rendered box comes out north-up. Two mosaics with the same
+// cell size therefore share cell boundaries exactly, wherever they were made.
 //
 // Only tiles that received data are allocated. Blending is a per-cell count-weighted running
 // mean: each cell keeps the sum of weighted values and the sum of weights.
@@ -11,9 +11,8 @@
 
 #include <cstdint>
 #include <memory>
-#include <unordered_map>
-
 #include <opencv2/core.hpp>
+#include <unordered_map>
 
 namespace fls {
 

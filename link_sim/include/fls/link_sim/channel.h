@@ -20,10 +20,10 @@ struct DirectionStats {
   uint64_t bytes_offered = 0;
   uint64_t frames_delivered = 0;
   uint64_t bytes_delivered = 0;
-  uint64_t frames_dropped = 0;   // Queue full.
-  uint64_t frames_bad = 0;       // Refused by the frame decoder (counted by the relay).
-  double busy_s = 0.0;           // Time on air.
-  double max_latency_s = 0.0;    // Offer to arrival.
+  uint64_t frames_dropped = 0;  // Queue full.
+  uint64_t frames_bad = 0;      // Refused by the frame decoder (counted by the relay).
+  double busy_s = 0.0;          // Time on air.
+  double max_latency_s = 0.0;   // Offer to arrival.
 };
 
 class ChannelDirection {

@@ -4,11 +4,10 @@
 #pragma once
 
 #include <memory>
+#include <nlohmann/json.hpp>
 #include <string>
 
 #include "fls/common/asio.h"
-#include <nlohmann/json.hpp>
-
 #include "fls/common/clock.h"
 #include "fls/common/framed_connection.h"
 #include "fls/common/status.h"

@@ -5,9 +5,8 @@
 #pragma once
 
 #include <cstdint>
-#include <vector>
-
 #include <opencv2/core.hpp>
+#include <vector>
 
 #include "fls/common/sonar_frame.h"
 #include "fls/common/tile_mosaic.h"
@@ -28,8 +27,8 @@ SonarPose2d SonarPoseFromVehicle(double easting_m, double northing_m, double veh
 
 // Region of interest within the fan.
 struct FanCut {
-  double near_m = 0.0;     // Drop ranges nearer than this (water column, blind zone).
-  double edge_deg = 0.0;   // Drop this much at each side of the fan.
+  double near_m = 0.0;    // Drop ranges nearer than this (water column, blind zone).
+  double edge_deg = 0.0;  // Drop this much at each side of the fan.
 };
 
 // A projected frame: `values` (CV_8UC1) and `mask` (CV_8UC1, 255 where the fan covers the cell)

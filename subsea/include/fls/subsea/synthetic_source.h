@@ -5,13 +5,12 @@
 // default source; this one stays as the small, fast source of tests.
 #pragma once
 
+#include <Eigen/Core>
 #include <cstdint>
 #include <deque>
 #include <optional>
 #include <random>
 #include <vector>
-
-#include <Eigen/Core>
 
 #include "fls/common/sonar_frame.h"
 #include "fls/proto/config.pb.h"

@@ -29,13 +29,13 @@ struct VehicleCounters {
   uint64_t partial_mosaics_sent = 0;  // Detail ones included.
   uint64_t partial_bytes_sent = 0;    // Envelope bytes of partial mosaics.
   uint64_t messages_sent = 0;
-  uint64_t commands_received = 0;     // Distinct command ids.
+  uint64_t commands_received = 0;  // Distinct command ids.
   uint64_t commands_duplicate = 0;
   uint64_t commands_accepted = 0;
   uint64_t commands_rejected = 0;
   uint64_t commands_executed = 0;
-  uint64_t messages_bad = 0;          // Envelopes that failed to parse or check.
-  uint64_t messages_ignored = 0;      // Well-formed but not for this vehicle.
+  uint64_t messages_bad = 0;      // Envelopes that failed to parse or check.
+  uint64_t messages_ignored = 0;  // Well-formed but not for this vehicle.
 };
 
 class Vehicle {
@@ -55,8 +55,7 @@ class Vehicle {
   void HandleMessage(std::span<const uint8_t> bytes, double now_s, Outbox* out);
 
   // A VehicleStatus envelope. `backlog_bytes` is what the link still has to send.
-  std::vector<uint8_t> MakeStatus(double now_s, uint64_t backlog_bytes,
-                                  uint32_t backlog_messages);
+  std::vector<uint8_t> MakeStatus(double now_s, uint64_t backlog_bytes, uint32_t backlog_messages);
 
   bool mission_complete() const { return source_.done(); }
   const VehicleCounters& counters() const { return counters_; }
@@ -79,8 +78,8 @@ class Vehicle {
   GridZone zone_;
   SyntheticSource source_;
   FanCut cut_;
-  TileMosaic mosaic_;    // Everything so far (detail requests are cut from it).
-  TileMosaic partial_;   // Frames since the last partial mosaic.
+  TileMosaic mosaic_;   // Everything so far (detail requests are cut from it).
+  TileMosaic partial_;  // Frames since the last partial mosaic.
   uint64_t partial_first_frame_ = 0;
   double partial_start_s_ = 0.0;
   uint32_t partial_frames_ = 0;
@@ -88,9 +87,9 @@ class Vehicle {
   double last_frame_s_ = 0.0;
   uint64_t next_message_id_ = 1;
   uint64_t next_partial_id_ = 1;
-  std::map<uint64_t, wire::CommandAck> acks_;           // Last ack per command id.
-  std::vector<uint64_t> awaiting_next_ping_;            // Settings applied from the next ping.
-  std::map<uint64_t, uint64_t> detour_to_command_;      // GO BACK detour id -> command id.
+  std::map<uint64_t, wire::CommandAck> acks_;       // Last ack per command id.
+  std::vector<uint64_t> awaiting_next_ping_;        // Settings applied from the next ping.
+  std::map<uint64_t, uint64_t> detour_to_command_;  // GO BACK detour id -> command id.
   VehicleCounters counters_;
 };
 

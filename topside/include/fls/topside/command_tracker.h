@@ -18,10 +18,10 @@ const char* CommandStateName(CommandState state);
 struct TrackedCommand {
   wire::Command command;
   CommandState state = CommandState::kQueued;
-  std::string reason;         // From the vehicle's latest ack.
-  double first_sent_s = -1;   // Mission time of the first send; -1 before.
+  std::string reason;        // From the vehicle's latest ack.
+  double first_sent_s = -1;  // Mission time of the first send; -1 before.
   double last_sent_s = -1;
-  double acked_s = -1;        // First ack.
+  double acked_s = -1;  // First ack.
   int sends = 0;
 };
 

@@ -1,9 +1,9 @@
 // Shared helpers for the test suites.
 #pragma once
 
-#include <string>
-
 #include <gtest/gtest.h>
+
+#include <string>
 
 #include "fls/common/status.h"
 
@@ -22,15 +22,15 @@ int RunCommand(const std::string& command, std::string* output);
 }  // namespace fls::test
 
 // EXPECT_OK(status_or_result): shows the message on failure.
-#define EXPECT_OK(expr)                                        \
-  do {                                                         \
-    const auto& _st = (expr);                                  \
-    EXPECT_TRUE(_st.ok()) << ::fls::testing_detail::Msg(_st);  \
+#define EXPECT_OK(expr)                                       \
+  do {                                                        \
+    const auto& _st = (expr);                                 \
+    EXPECT_TRUE(_st.ok()) << ::fls::testing_detail::Msg(_st); \
   } while (0)
-#define ASSERT_OK(expr)                                        \
-  do {                                                         \
-    const auto& _st = (expr);                                  \
-    ASSERT_TRUE(_st.ok()) << ::fls::testing_detail::Msg(_st);  \
+#define ASSERT_OK(expr)                                       \
+  do {                                                        \
+    const auto& _st = (expr);                                 \
+    ASSERT_TRUE(_st.ok()) << ::fls::testing_detail::Msg(_st); \
   } while (0)
 
 namespace fls::testing_detail {

@@ -17,8 +17,7 @@ class ChildProcess {
  public:
   // Starts `path` with `args` (argv[1..]); stdout to `stdout_path`, stderr to `stderr_path`.
   static Result<ChildProcess> Start(const std::string& path, const std::vector<std::string>& args,
-                                    const std::string& stdout_path,
-                                    const std::string& stderr_path);
+                                    const std::string& stdout_path, const std::string& stderr_path);
   ChildProcess(ChildProcess&& other) noexcept;
   ChildProcess& operator=(ChildProcess&& other) noexcept;
   ChildProcess(const ChildProcess&) = delete;
