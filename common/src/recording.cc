@@ -170,6 +170,11 @@ std::string FrameProblem(const SonarFrame& f) {
     return StrCat("image has ", f.image.cols, " beams (columns), more than the limit of ",
                   kRecordingMaxBeams);
   }
+  const uint64_t image_bytes = f.image.total() * f.image.elemSize();
+  if (image_bytes >= kRecordingMaxRecordBytes) {
+    return StrCat("image is ", image_bytes, " bytes, beyond the record limit of ",
+                  kRecordingMaxRecordBytes);
+  }
   if (f.bearings_deg.size() != static_cast<size_t>(f.image.cols)) {
     return StrCat("bearings_deg holds ", f.bearings_deg.size(), " bearings for ", f.image.cols,
                   " beams");
@@ -628,15 +633,15 @@ Result<RecordingWriter> RecordingWriter::Create(const std::string& path,
     return Status::InvalidArgument(
         StrCat(path, ": zstd level ", options.zstd_level, " is outside 1 to 19"));
   }
+  rec::Record record;
+  ToProto(header, record.mutable_header());
+  auto bytes = EncodeRecord(record, options);
+  if (!bytes.ok()) return bytes.status().WithContext(path + ": recording header refused");
   std::ofstream file(path, std::ios::binary | std::ios::trunc);
   if (!file) {
     return Status::IoError(StrCat(path, ": cannot create recording: ", std::strerror(errno)));
   }
   RecordingWriter writer(path, std::move(file), options);
-  rec::Record record;
-  ToProto(header, record.mutable_header());
-  auto bytes = EncodeRecord(record, options);
-  if (!bytes.ok()) return bytes.status().WithContext(path + ": recording header refused");
   if (Status s = writer.WriteRecord(EncodePreamble()); !s.ok()) return s;
   if (Status s = writer.WriteRecord(*bytes); !s.ok()) return s;
   return writer;
@@ -664,11 +669,6 @@ Status RecordingWriter::Append(const SonarFrame& frame) {
   };
   const std::string problem = FrameProblem(frame);
   if (!problem.empty()) return refused(problem);
-  const uint64_t image_bytes = frame.image.total() * frame.image.elemSize();
-  if (image_bytes >= kRecordingMaxRecordBytes) {  // Refused before copying it.
-    return refused(StrCat("the image is ", image_bytes, " bytes, beyond the record limit of ",
-                          kRecordingMaxRecordBytes));
-  }
   rec::Record record;
   ToProto(frame, record.mutable_frame());
   auto bytes = EncodeRecord(record, options_);

@@ -100,6 +100,8 @@ Bytes ReadBytes(const std::string& path) {
 }
 
 void WriteBytes(const std::string& path, std::span<const uint8_t> bytes) {
+  // Removed first: on ext4, closing a file truncated on open waits for its data to reach disk.
+  std::filesystem::remove(path);
   std::ofstream out(path, std::ios::binary | std::ios::trunc);
   out.write(reinterpret_cast<const char*>(bytes.data()),
             static_cast<std::streamsize>(bytes.size()));
@@ -371,6 +373,39 @@ TEST(Recording, StartsWithTheDocumentedPreamble) {
   EXPECT_EQ(Bytes(b.begin(), b.begin() + 16), want);
   EXPECT_EQ(GetU32(b, 16), Crc32c(std::span(b).first(16)));
   EXPECT_TRUE(LooksLikeRecording(b));
+}
+
+TEST(Recording, FramesRecordsAsDocumented) {
+  const TempDir dir;
+  const std::string path = dir.Path("raw.flsrec");
+  const std::vector<uint64_t> starts = Write(path, TestHeader(), {Frame16(3)}, {.compress = false});
+  const Bytes b = ReadBytes(path);
+  // Record 1 (the frame): u32 length, CRC-32C over the length and the body, body = encoding 0 +
+  // the serialized Record.
+  const Bytes record(b.begin() + starts[1], b.begin() + starts[2]);
+  EXPECT_EQ(GetU32(record, 0), record.size() - 8);
+  const Bytes body(record.begin() + 8, record.end());
+  EXPECT_EQ(FrameBody(body), record);
+  ASSERT_EQ(body[0], 0);
+  rec::Record parsed;
+  ASSERT_TRUE(parsed.ParseFromArray(body.data() + 1, static_cast<int>(body.size() - 1)));
+  ASSERT_TRUE(parsed.has_frame());
+  const rec::Frame& f = parsed.frame();
+  EXPECT_EQ(f.sample_bits(), 16u);
+  EXPECT_EQ(f.range_samples(), 6u);
+  EXPECT_EQ(f.beam_count(), 4u);
+  // 16-bit samples are little-endian whatever the host: samples (0, 1) and (0, 2) of ping 3
+  // are 0x1234 and 0xfffe.
+  ASSERT_EQ(f.image().size(), 6u * 4u * 2u);
+  EXPECT_EQ(static_cast<uint8_t>(f.image()[2]), 0x34);
+  EXPECT_EQ(static_cast<uint8_t>(f.image()[3]), 0x12);
+  EXPECT_EQ(static_cast<uint8_t>(f.image()[4]), 0xfe);
+  EXPECT_EQ(static_cast<uint8_t>(f.image()[5]), 0xff);
+  // The End record counts the frames.
+  const Bytes end(b.begin() + starts[2] + 9, b.end());
+  ASSERT_TRUE(parsed.ParseFromArray(end.data(), static_cast<int>(end.size())));
+  ASSERT_TRUE(parsed.has_end());
+  EXPECT_EQ(parsed.end().frame_count(), 1u);
 }
 
 // ---------------------------------------------------------------------------------------------

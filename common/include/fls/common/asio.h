@@ -2,5 +2,7 @@
 // without including <utility>, which GCC 12 in C++20 mode rejects.
 #pragma once
 
+// clang-format off
+#include <utility>  // Must come first.
 #include <boost/asio.hpp>
-#include <utility>
+// clang-format on

@@ -112,7 +112,7 @@ struct RecordParse {
 RecordParse ParseRecord(std::span<const uint8_t> bytes);
 
 // OK when `frame` can be recorded and read back: non-empty CV_8UC1 or CV_16UC1 image within the
-// limits, one bearing per beam, bearings finite, within +-180 deg and strictly ascending, range
+// limits (rows, beams, and under kRecordingMaxRecordBytes), one bearing per beam, bearings finite, within +-180 deg and strictly ascending, range
 // resolution and sound speed finite and positive, every other number finite, nav latitude and
 // longitude in range, a known nav source. Otherwise InvalidArgument naming the field.
 Status ValidateRecordingFrame(const SonarFrame& frame);
