@@ -697,6 +697,15 @@ TEST(RecordingWriter, RefusesInvalidFramesWithoutWritingThem) {
     EXPECT_EQ(ValidateRecordingFrame(f).code(), Status::Code::kInvalidArgument);
     EXPECT_EQ(writer->bytes_written(), before);
   }
+  SonarFrame huge = Frame8(5);  // 8192 x 4096 x 2 bytes = 64 MiB: over the record limit.
+  huge.image = cv::Mat(8192, 4096, CV_16UC1, cv::Scalar(0));
+  huge.bearings_deg.resize(4096);
+  for (int b = 0; b < 4096; ++b) huge.bearings_deg[b] = -64.0 + b / 32.0;
+  const Status too_big = writer->Append(huge);
+  EXPECT_EQ(too_big.code(), Status::Code::kInvalidArgument);
+  EXPECT_TRUE(Contains(too_big.message(), "beyond the record limit")) << too_big.message();
+  EXPECT_EQ(writer->bytes_written(), before);
+
   ASSERT_TRUE(writer->Append(Frame8(6)).ok());
   ASSERT_TRUE(writer->Close().ok());
   EXPECT_FALSE(writer->Append(Frame8(7)).ok());

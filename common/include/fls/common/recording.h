@@ -38,7 +38,7 @@ inline constexpr uint32_t kRecordingMaxBeams = 4096;             // Image column
 // Body encodings: the first byte of a record's body.
 enum class RecordEncoding : uint8_t { kRaw = 0, kZstd = 1 };
 
-// What the whole recording is; the first record of the file.
+// What the whole recording is; the first record of the file. Text fields are UTF-8.
 struct RecordingHeader {
   std::string writer;       // Program and version that wrote it, e.g. "fls-sim 0.4.0".
   std::string sonar_model;  // Of the frames; may be empty.
@@ -112,9 +112,10 @@ struct RecordParse {
 RecordParse ParseRecord(std::span<const uint8_t> bytes);
 
 // OK when `frame` can be recorded and read back: non-empty CV_8UC1 or CV_16UC1 image within the
-// limits (rows, beams, and under kRecordingMaxRecordBytes), one bearing per beam, bearings finite, within +-180 deg and strictly ascending, range
-// resolution and sound speed finite and positive, every other number finite, nav latitude and
-// longitude in range, a known nav source. Otherwise InvalidArgument naming the field.
+// limits (rows, beams, and under kRecordingMaxRecordBytes), one bearing per beam, bearings finite,
+// within +-180 deg and strictly ascending, range resolution and sound speed finite and positive,
+// every other number finite, nav latitude and longitude in range, a known nav source, sonar_model
+// UTF-8. Otherwise InvalidArgument naming the field.
 Status ValidateRecordingFrame(const SonarFrame& frame);
 
 // Options for RecordingWriter.
