@@ -17,6 +17,7 @@ fls_library(fls_common
     src/mosaic_export.cc
     src/oculus_reader.cc
     src/partial_codec.cc
+    src/recording.cc
     src/status.cc
     src/tile_mosaic.cc
   PUBLIC_DEPS

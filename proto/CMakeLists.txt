@@ -1,5 +1,5 @@
 # The wire schema and the daemon configs; generated code is one library, nothing else lives here.
-add_library(fls_proto STATIC fls/proto/wire.proto fls/proto/config.proto)
+add_library(fls_proto STATIC fls/proto/wire.proto fls/proto/config.proto fls/proto/recording.proto)
 protobuf_generate(TARGET fls_proto LANGUAGE cpp
                   IMPORT_DIRS ${CMAKE_CURRENT_SOURCE_DIR}
                   PROTOC_OUT_DIR ${CMAKE_CURRENT_BINARY_DIR})
