@@ -2,6 +2,7 @@
 
 #include <zstd.h>
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <opencv2/imgcodecs.hpp>
@@ -34,8 +35,53 @@ Result<std::vector<uint8_t>> EncodeGrey(const cv::Mat& image, GreyCodec codec, i
   return out;
 }
 
+Result<cv::Size> PeekImageSize(std::span<const uint8_t> b) {
+  auto be16 = [&](size_t i) { return (static_cast<int>(b[i]) << 8) | b[i + 1]; };
+  static constexpr uint8_t kPng[8] = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1A, '\n'};
+  if (b.size() >= 8 && std::equal(kPng, kPng + 8, b.begin())) {
+    // The IHDR chunk comes first: length, "IHDR", u32 width, u32 height (big-endian).
+    if (b.size() < 24 || b[12] != 'I' || b[13] != 'H' || b[14] != 'D' || b[15] != 'R') {
+      return Status::Corruption("PNG without an IHDR header");
+    }
+    if (b[16] || b[17] || b[20] || b[21]) return Status::Corruption("PNG larger than 65535 cells");
+    return cv::Size(be16(18), be16(22));
+  }
+  if (b.size() >= 2 && b[0] == 0xFF && b[1] == 0xD8) {
+    // Walk the JPEG markers to the first start-of-frame.
+    size_t i = 2;
+    while (i + 4 <= b.size()) {
+      if (b[i] != 0xFF)
+        return Status::Corruption("JPEG marker expected at byte " + std::to_string(i));
+      const uint8_t m = b[i + 1];
+      if (m == 0xFF) {
+        ++i;
+        continue;
+      }
+      const bool sof = m >= 0xC0 && m <= 0xCF && m != 0xC4 && m != 0xC8 && m != 0xCC;
+      if (sof) {
+        if (i + 9 > b.size()) break;
+        return cv::Size(be16(i + 7), be16(i + 5));
+      }
+      if (m == 0xD8 || m == 0x01 || (m >= 0xD0 && m <= 0xD7)) {
+        i += 2;
+        continue;
+      }
+      i += 2 + static_cast<size_t>(be16(i + 2));
+    }
+    return Status::Corruption("JPEG header ends before its frame size");
+  }
+  return Status::Corruption("image bytes are neither JPEG nor PNG");
+}
+
 Result<cv::Mat> DecodeGrey(std::span<const uint8_t> bytes, int width, int height) {
   if (bytes.empty()) return Status::Corruption("empty image bytes");
+  auto declared = PeekImageSize(bytes);
+  if (!declared.ok()) return declared.status();
+  if (declared->width != width || declared->height != height) {
+    return Status::Corruption("image declares " + std::to_string(declared->width) + "x" +
+                              std::to_string(declared->height) + ", header says " +
+                              std::to_string(width) + "x" + std::to_string(height));
+  }
   cv::Mat image;
   try {
     const cv::Mat buf(1, static_cast<int>(bytes.size()), CV_8UC1,

@@ -45,6 +45,35 @@ TEST(ImageCodec, RefusesImageOfTheWrongSize) {
   auto back = DecodeGrey(bytes.value(), 11, 10);
   ASSERT_FALSE(back.ok());
   EXPECT_NE(back.status().message().find("10x10"), std::string::npos) << back.status().message();
+  EXPECT_NE(back.status().message().find("11x10"), std::string::npos) << back.status().message();
+}
+
+TEST(ImageCodec, PeeksTheDeclaredSizeOfJpegAndPng) {
+  for (const GreyCodec codec : {GreyCodec::kJpeg, GreyCodec::kPng}) {
+    auto bytes = EncodeGrey(Texture(123, 45), codec, 80);
+    ASSERT_OK(bytes);
+    auto size = PeekImageSize(bytes.value());
+    ASSERT_OK(size);
+    EXPECT_EQ(size->width, 123);
+    EXPECT_EQ(size->height, 45);
+  }
+}
+
+TEST(ImageCodec, RefusesAStreamDeclaringAHugeImageBeforeDecodingIt) {
+  auto bytes = EncodeGrey(Texture(16, 16), GreyCodec::kJpeg, 80);
+  ASSERT_OK(bytes);
+  std::vector<uint8_t> b = bytes.value();
+  // Rewrite the start-of-frame to declare 60000 x 60000 (3.6 GB if decoded).
+  for (size_t i = 2; i + 9 < b.size(); ++i) {
+    if (b[i] == 0xFF && b[i + 1] == 0xC0) {
+      b[i + 5] = b[i + 7] = 0xEA;
+      b[i + 6] = b[i + 8] = 0x60;
+      break;
+    }
+  }
+  auto r = DecodeGrey(b, 16, 16);
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.status().message().find("60000x60000"), std::string::npos) << r.status().message();
 }
 
 TEST(ImageCodec, RefusesGarbageAsAnImage) {

@@ -77,7 +77,7 @@ TEST(PartialCodec, RefusesEachBrokenField) {
        "limit"},
       {"width", [](wire::PartialMosaic* p) { p->set_width_cells(p->width_cells() + 1); },
        "header says"},
-      {"image", [](wire::PartialMosaic* p) { p->set_image("not a jpeg"); }, "decodable"},
+      {"image", [](wire::PartialMosaic* p) { p->set_image("not a jpeg"); }, "neither JPEG nor PNG"},
       {"mask", [](wire::PartialMosaic* p) { p->set_mask("nope"); }, "mask"},
       {"codec", [](wire::PartialMosaic* p) { p->set_codec(static_cast<wire::ImageCodec>(9)); },
        "codec"},

@@ -6,7 +6,8 @@
 namespace fls::topside {
 namespace {
 
-constexpr uint64_t kMaxPartialCells = 64'000'000;
+// A partial larger than this (4,000 x 4,000 cells) is refused before it is decoded.
+constexpr uint64_t kMaxPartialCells = 16'000'000;
 
 }  // namespace
 

@@ -16,7 +16,12 @@ enum class GreyCodec { kJpeg, kPng };
 // Encodes a CV_8UC1 image. `quality` is JPEG quality 1..100 (ignored for PNG).
 Result<std::vector<uint8_t>> EncodeGrey(const cv::Mat& image, GreyCodec codec, int quality);
 
-// Decodes a grey image and checks it is `width` x `height`.
+// The width and height a JPEG or PNG stream declares in its header, read without decoding;
+// an error if the bytes are neither or the header is cut short.
+Result<cv::Size> PeekImageSize(std::span<const uint8_t> bytes);
+
+// Decodes a grey image and checks it is `width` x `height`. The size is checked from the
+// header first, so a hostile stream cannot make the decoder allocate a huge image.
 Result<cv::Mat> DecodeGrey(std::span<const uint8_t> bytes, int width, int height);
 
 // A CV_8UC1 mask (non-zero = data) as one bit per cell, row-major, LSB first, each row padded
