@@ -2,7 +2,8 @@
 
 # Warnings for our own code only (never for generated or third-party code).
 function(fls_warnings target)
-  target_compile_options(${target} PRIVATE -Wall -Wextra -Wpedantic)
+  # -Wno-restrict: GCC 12 reports a false overlap in std::string's operator+ at -O2 (PR105651).
+  target_compile_options(${target} PRIVATE -Wall -Wextra -Wpedantic -Wno-restrict)
   if(FLS_WERROR)
     target_compile_options(${target} PRIVATE -Werror)
   endif()
@@ -35,9 +36,9 @@ function(fls_test name)
   target_link_libraries(${name} PRIVATE ${ARG_DEPS} fls_test_support GTest::gtest GTest::gtest_main)
   set_target_properties(${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/tests)
   fls_warnings(${name})
-  # GCC 12 reports false array-bounds, restrict and stringop-overflow/overread
+  # GCC 12 reports false array-bounds and stringop-overflow/overread
   # errors inside libstdc++ for test code that builds vectors of computed sizes.
-  target_compile_options(${name} PRIVATE -Wno-array-bounds -Wno-restrict -Wno-stringop-overflow
+  target_compile_options(${name} PRIVATE -Wno-array-bounds -Wno-stringop-overflow
                          -Wno-stringop-overread)
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 30)
 endfunction()

@@ -8,6 +8,7 @@ fls_library(fls_common
     src/crc32c.cc
     src/envelope.cc
     src/files.cc
+    src/frame_source.cc
     src/framed_connection.cc
     src/framing.cc
     src/geo.cc

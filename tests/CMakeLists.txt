@@ -27,5 +27,12 @@ fls_test(subsea_test SOURCES subsea/projector_test.cc subsea/vehicle_test.cc DEP
 fls_test(topside_test
   SOURCES topside/command_tracker_test.cc topside/global_mosaic_test.cc topside/station_test.cc
   DEPS fls_topside)
-fls_test(integration_test SOURCES integration/cli_test.cc integration/demo_test.cc DEPS fls_common)
-add_dependencies(integration_test fls-demo fls-link-sim fls-subsea fls-topside)
+fls_test(frame_source_test SOURCES common/frame_source_test.cc DEPS fls_common)
+fls_test(sim_test
+  SOURCES sim/nav_errors_test.cc sim/trajectory_test.cc sim/simulator_test.cc
+  DEPS fls_sim)
+fls_test(integration_test
+  SOURCES integration/cli_test.cc integration/demo_test.cc integration/inspect_test.cc
+          integration/sim_cli_test.cc
+  DEPS fls_common)
+add_dependencies(integration_test fls-demo fls-link-sim fls-subsea fls-topside fls-inspect fls-sim)

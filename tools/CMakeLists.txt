@@ -1,1 +1,4 @@
 add_subdirectory(demo)
+add_subdirectory(inspect)
+add_subdirectory(sim)
+add_subdirectory(bench)

@@ -13,31 +13,33 @@ namespace po = boost::program_options;
 int main(int argc, char** argv) {
   const fls::CliSpec spec{
       "fls-subsea", "[--config FILE.pb.txt] [--link HOST:PORT] [options]",
-      "Runs on the vehicle's payload computer: pings the sonar source (the built-in synthetic\n"
-      "sonar over a textured seabed), mosaics each frame from navigation, publishes a\n"
-      "georeferenced partial mosaic (JPEG + coverage mask) every N frames to the link, and\n"
-      "answers the vessel's commands (GO BACK, set range, set tilt, request detail) with\n"
-      "acknowledgements. After the planned pings it keeps obeying commands until SIGINT or\n"
+      "Runs on the vehicle's payload computer: pings the sonar source (the simulator by default,\n"
+      "or a recording / Oculus log replayed with --input), mosaics each frame from navigation,\n"
+      "publishes a georeferenced partial mosaic (JPEG + coverage mask) every N frames to the\n"
+      "link, and answers the vessel's commands (GO BACK, set range, set tilt, request detail)\n"
+      "with acknowledgements. After the last ping it keeps obeying commands until SIGINT or\n"
       "SIGTERM, then writes --stats-json."};
   po::options_description options("Options");
-  options.add_options()("config", po::value<std::string>(),
-                        "config file, protobuf text format (fls.config.SubseaConfig)")(
-      "print-config", "print the effective config and exit")(
-      "link", po::value<std::string>(),
-      "HOST:PORT of the link (fls-link-sim's subsea port; default 127.0.0.1:4001)")(
-      "vehicle-id", po::value<unsigned>(), "this vehicle's id, 1..65535 (default 1)")(
-      "frames", po::value<unsigned>(), "pings in the mission (default 120)")(
-      "ping-rate-hz", po::value<double>(), "sonar ping rate (default 10)")(
-      "seed", po::value<uint64_t>(), "seed of the synthetic seabed and speckle (default 1)")(
-      "partial-every", po::value<unsigned>(),
-      "publish a partial mosaic every N frames (default 10)")(
-      "jpeg-quality", po::value<unsigned>(),
-      "JPEG quality of partial mosaics, 1..100 (default 85)")(
-      "cell-m", po::value<double>(), "mosaic cell in metres (default: twice the range resolution)")(
-      "warp", po::value<double>(), "run mission time this many times faster than the wall clock")(
-      "stats-json", po::value<std::string>(), "write counters here at exit")(
-      "log-level", po::value<std::string>()->default_value("info"),
-      "trace|debug|info|warn|error|off");
+  // clang-format off
+  options.add_options()
+      ("config", po::value<std::string>(), "config file, protobuf text format (fls.config.SubseaConfig)")
+      ("print-config", "print the effective config and exit")
+      ("link", po::value<std::string>(), "HOST:PORT of the link (fls-link-sim's subsea port; default 127.0.0.1:4001)")
+      ("vehicle-id", po::value<unsigned>(), "this vehicle's id, 1..65535 (default 1)")
+      ("input", po::value<std::string>(), "replay this recording or Oculus log (at 10 Hz) instead of simulating")
+      ("scenario", po::value<std::string>(), "simulated mission: lawnmower|circle|cross|transect|static (default transect)")
+      ("sonar", po::value<std::string>(), "simulated sonar: blueview-p900-130|reson-7128|oculus-m750d")
+      ("frames", po::value<unsigned>(), "pings in the simulated mission (default 120)")
+      ("ping-rate-hz", po::value<double>(), "sonar ping rate (default: the sonar model's)")
+      ("seed", po::value<uint64_t>(), "seed of the simulated world (default 1)")
+      ("partial-every", po::value<unsigned>(), "publish a partial mosaic every N frames (default 10)")
+      ("jpeg-quality", po::value<unsigned>(), "JPEG quality of partial mosaics, 1..100 (default 85)")
+      ("cell-m", po::value<double>(), "mosaic cell in metres (default: twice the range resolution)")
+      ("warp", po::value<double>(), "run mission time this many times faster than the wall clock")
+      ("stats-json", po::value<std::string>(), "write counters here at exit")
+      ("truth-json", po::value<std::string>(), "write the simulator's ground truth here at exit")
+      ("log-level", po::value<std::string>()->default_value("info"), "trace|debug|info|warn|error|off");
+  // clang-format on
   po::variables_map vm;
   if (auto code = fls::ParseCommandLine(spec, options, argc, argv, &vm)) return *code;
 
@@ -57,10 +59,13 @@ int main(int argc, char** argv) {
     config.mutable_link()->set_port(port);
   }
   if (vm.count("vehicle-id")) config.set_vehicle_id(vm["vehicle-id"].as<unsigned>());
-  if (vm.count("frames")) config.mutable_source()->set_frames(vm["frames"].as<unsigned>());
-  if (vm.count("ping-rate-hz"))
-    config.mutable_source()->set_ping_rate_hz(vm["ping-rate-hz"].as<double>());
-  if (vm.count("seed")) config.mutable_source()->set_seed(vm["seed"].as<uint64_t>());
+  if (vm.count("input")) config.set_input(vm["input"].as<std::string>());
+  auto* sim = config.mutable_sim();
+  if (vm.count("scenario")) sim->set_scenario(vm["scenario"].as<std::string>());
+  if (vm.count("sonar")) sim->set_sonar(vm["sonar"].as<std::string>());
+  if (vm.count("frames")) sim->set_frames(vm["frames"].as<unsigned>());
+  if (vm.count("ping-rate-hz")) sim->set_ping_rate_hz(vm["ping-rate-hz"].as<double>());
+  if (vm.count("seed")) sim->set_seed(vm["seed"].as<uint64_t>());
   if (vm.count("partial-every"))
     config.mutable_partials()->set_every_frames(vm["partial-every"].as<unsigned>());
   if (vm.count("jpeg-quality"))
@@ -68,6 +73,7 @@ int main(int argc, char** argv) {
   if (vm.count("cell-m")) config.mutable_mosaic()->set_cell_m(vm["cell-m"].as<double>());
   if (vm.count("warp")) config.set_warp(vm["warp"].as<double>());
   if (vm.count("stats-json")) config.set_stats_json(vm["stats-json"].as<std::string>());
+  if (vm.count("truth-json")) config.set_truth_json(vm["truth-json"].as<std::string>());
   if (auto s = fls::subsea::ValidateConfig(config); !s.ok()) {
     return fls::Fail(spec.program, "config: " + s.message(), fls::kExitUsage);
   }

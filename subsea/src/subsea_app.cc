@@ -84,6 +84,11 @@ Status SubseaApp::Run() {
   });
   io.run();
 
+  if (!config_.truth_json().empty() && vehicle.simulator()) {
+    if (Status s = WriteJsonFile(config_.truth_json(), vehicle.simulator()->TruthJson()); !s.ok()) {
+      return s;
+    }
+  }
   if (config_.stats_json().empty()) return Status::Ok();
   const VehicleCounters& c = vehicle.counters();
   return WriteJsonFile(config_.stats_json(), {{"vehicle_id", config_.vehicle_id()},

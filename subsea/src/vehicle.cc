@@ -38,25 +38,15 @@ Status ValidateConfig(const config::SubseaConfig& c) {
   if (auto o = geo::LocalFrame::Create({c.origin_lat_deg(), c.origin_lon_deg()}); !o.ok()) {
     return bad("origin_lat_deg/origin_lon_deg: " + o.status().message());
   }
-  const auto& s = c.source();
-  if (s.frames() < 1) return bad("source.frames must be >= 1");
-  if (!(s.ping_rate_hz() > 0 && s.ping_rate_hz() <= 100))
-    return bad("source.ping_rate_hz must be in (0, 100]");
-  if (s.beams() < 2 || s.beams() > 2048) return bad("source.beams must be 2..2048");
-  if (s.samples() < 2 || s.samples() > 8192) return bad("source.samples must be 2..8192");
-  if (!(s.fov_deg() > 0 && s.fov_deg() < 180)) return bad("source.fov_deg must be in (0, 180)");
-  if (!(s.speed_mps() >= 0 && s.speed_mps() < 20))
-    return bad("source.speed_mps must be in [0, 20)");
+  if (c.input().empty()) {
+    if (Status s = sim::ValidateSimulatorConfig(c.sim()); !s.ok()) return bad("sim." + s.message());
+  }
   const auto& l = c.limits();
   if (!(l.min_range_m() > 0 && l.min_range_m() < l.max_range_m())) {
     return bad("limits: need 0 < min_range_m < max_range_m");
   }
   if (!(l.min_tilt_deg() <= l.max_tilt_deg()))
     return bad("limits: need min_tilt_deg <= max_tilt_deg");
-  if (s.range_m() < l.min_range_m() || s.range_m() > l.max_range_m()) {
-    return bad("source.range_m " + Num(s.range_m()) + " is outside limits " + Num(l.min_range_m()) +
-               ".." + Num(l.max_range_m()));
-  }
   if (!(c.mosaic().cell_m() >= 0 && c.mosaic().cell_m() < 100))
     return bad("mosaic.cell_m must be in [0, 100)");
   if (c.mosaic().tile_cells() < 16 || c.mosaic().tile_cells() > 4096)
@@ -73,34 +63,92 @@ Status ValidateConfig(const config::SubseaConfig& c) {
 Result<std::unique_ptr<Vehicle>> Vehicle::Create(const config::SubseaConfig& config) {
   auto frame = geo::LocalFrame::Create({config.origin_lat_deg(), config.origin_lon_deg()});
   if (!frame.ok()) return frame.status();
+  std::unique_ptr<FrameSource> source;
+  sim::Simulator* simulator = nullptr;
+  if (config.input().empty()) {
+    auto created = sim::Simulator::Create(config.sim(), frame->origin());
+    if (!created.ok()) return created.status();
+    simulator = created.value().get();
+    source = std::move(created.value());
+  } else {
+    auto opened = OpenRecordedSource(config.input());
+    if (!opened.ok()) return opened.status();
+    source = std::move(opened.value());
+  }
+  // The first frame sizes the mosaic's default cell: twice the raw range resolution.
+  std::optional<SonarFrame> first = source->Next();
+  if (!first) {
+    return source->status().ok() ? Status::InvalidArgument(source->Describe() + " has no frames")
+                                 : source->status();
+  }
   double cell_m = config.mosaic().cell_m();
-  if (cell_m <= 0) cell_m = 2.0 * config.source().range_m() / config.source().samples();
-  return std::unique_ptr<Vehicle>(new Vehicle(config, std::move(frame.value()), cell_m));
+  if (cell_m <= 0) cell_m = 2.0 * first->range_resolution_m;
+  return std::unique_ptr<Vehicle>(new Vehicle(config, std::move(frame.value()), std::move(source),
+                                              simulator, std::move(first), cell_m));
 }
 
-Vehicle::Vehicle(const config::SubseaConfig& config, geo::LocalFrame frame, double cell_m)
+Vehicle::Vehicle(const config::SubseaConfig& config, geo::LocalFrame frame,
+                 std::unique_ptr<FrameSource> source, sim::Simulator* sim,
+                 std::optional<SonarFrame> first, double cell_m)
     : config_(config),
       frame_(std::move(frame)),
       zone_{frame_.origin_utm().zone, frame_.origin_utm().north},
-      source_(config.source()),
+      source_(std::move(source)),
+      sim_(sim),
+      pending_(std::move(first)),
       cut_{config.mosaic().near_cut_m(), config.mosaic().edge_cut_deg()},
       mosaic_(cell_m, static_cast<int>(config.mosaic().tile_cells())),
-      partial_(cell_m, static_cast<int>(config.mosaic().tile_cells())) {}
+      partial_(cell_m, static_cast<int>(config.mosaic().tile_cells())) {
+  range_m_ = pending_->settings.range_m > 0 ? pending_->settings.range_m : pending_->range_max_m();
+  tilt_deg_ = pending_->settings.tilt_deg;
+  last_pose_ = LocalPose(*pending_);
+  spdlog::info("source: {}", source_->Describe());
+}
+
+double Vehicle::ping_interval_s() const {
+  // Recordings replay at 10 Hz: their timestamps are not always trustworthy (Oculus V1).
+  return sim_ ? sim_->ping_interval_s() : 0.1;
+}
+
+Eigen::Vector2d Vehicle::position() const { return last_pose_.head<2>(); }
+
+Eigen::Vector3d Vehicle::LocalPose(const SonarFrame& f) const {
+  if (!f.nav) return {0, 0, 0};  // A static sonar at the origin, heading north.
+  const NavSample& n = *f.nav;
+  if (n.lat_deg != 0.0 || n.lon_deg != 0.0) {
+    if (auto xy = frame_.ToLocal({n.lat_deg, n.lon_deg}); xy.ok()) {
+      return {xy->x(), xy->y(), n.heading_deg};
+    }
+  }
+  return {n.x_m, n.y_m, n.heading_deg};
+}
 
 bool Vehicle::Ping(double now_s, Outbox* out) {
-  std::optional<SonarFrame> frame = source_.Next();
-  if (!frame) return false;
+  if (source_done_) return false;
+  std::optional<SonarFrame> frame = std::exchange(pending_, std::nullopt);
+  // The read-ahead first frame was made before any command; later ones after them.
+  const bool fresh = !frame.has_value();
+  if (!frame) frame = source_->Next();
+  if (!frame) {
+    source_done_ = true;
+    if (!source_->status().ok()) spdlog::error("source: {}", source_->status().message());
+    if (partial_frames_ > 0) PublishPartial(now_s, out);
+    spdlog::info("mission complete after {} pings", counters_.frames_processed);
+    return false;
+  }
   // Settings changed before this ping are now in effect.
-  for (uint64_t id : std::exchange(awaiting_next_ping_, {})) {
+  for (uint64_t id : fresh ? std::exchange(awaiting_next_ping_, {}) : std::vector<uint64_t>{}) {
     wire::CommandAck ack = acks_[id];
     ack.set_executed(true);
     ++counters_.commands_executed;
     SendAck(ack, now_s, out);
   }
-  const NavSample& nav = *frame->nav;
-  const geo::UtmCoord utm = frame_.LocalToUtm({nav.x_m, nav.y_m});
+  last_pose_ = LocalPose(*frame);
+  range_m_ = frame->settings.range_m > 0 ? frame->settings.range_m : frame->range_max_m();
+  tilt_deg_ = frame->settings.tilt_deg;
+  const geo::UtmCoord utm = frame_.LocalToUtm(last_pose_.head<2>());
   const SonarPose2d pose =
-      SonarPoseFromVehicle(utm.easting_m, utm.northing_m, nav.heading_deg, frame->mount);
+      SonarPoseFromVehicle(utm.easting_m, utm.northing_m, last_pose_.z(), frame->mount);
   const GridRaster raster = ProjectFrame(*frame, pose, mosaic_.cell_m(), cut_);
   mosaic_.AddRaster(raster.col0, raster.row0, raster.values, raster.mask);
   partial_.AddRaster(raster.col0, raster.row0, raster.values, raster.mask);
@@ -113,7 +161,7 @@ bool Vehicle::Ping(double now_s, Outbox* out) {
   last_frame_s_ = now_s;
   ++counters_.frames_processed;
 
-  for (uint64_t detour : source_.TakeCompletedDetours()) {
+  for (uint64_t detour : sim_ ? sim_->TakeCompletedDetours() : std::vector<uint64_t>{}) {
     const auto it = detour_to_command_.find(detour);
     if (it == detour_to_command_.end()) continue;
     wire::CommandAck ack = acks_[it->second];
@@ -122,10 +170,14 @@ bool Vehicle::Ping(double now_s, Outbox* out) {
     SendAck(ack, now_s, out);
     detour_to_command_.erase(it);
   }
-  if (partial_frames_ >= config_.partials().every_frames() || source_.done()) {
+  if (sim_ && sim_->done()) {
+    // The simulator knows its last ping: finish now rather than on the next tick.
+    source_done_ = true;
+    PublishPartial(now_s, out);
+    spdlog::info("mission complete after {} pings", counters_.frames_processed);
+  } else if (partial_frames_ >= config_.partials().every_frames()) {
     PublishPartial(now_s, out);
   }
-  if (source_.done()) spdlog::info("mission complete after {} pings", counters_.frames_processed);
   return true;
 }
 
@@ -212,8 +264,8 @@ wire::CommandAck Vehicle::Decide(const wire::Command& c, double now_s, Outbox* o
                    "range_m " + Num(r) + " is outside the sonar's " + Num(limits.min_range_m()) +
                        ".." + Num(limits.max_range_m()) + " m");
       }
-      source_.SetRange(r);
-      if (source_.done()) return Ack(c.id(), true, "mission complete: set for later pings", true);
+      if (Status st = source_->SetRange(r); !st.ok()) return Ack(c.id(), false, st.message());
+      if (source_done_) return Ack(c.id(), true, "mission complete: set for later pings", true);
       awaiting_next_ping_.push_back(c.id());
       return Ack(c.id(), true, "from the next ping");
     }
@@ -224,18 +276,19 @@ wire::CommandAck Vehicle::Decide(const wire::Command& c, double now_s, Outbox* o
                    "tilt_deg " + Num(t) + " is outside the sonar's " + Num(limits.min_tilt_deg()) +
                        ".." + Num(limits.max_tilt_deg()) + " deg");
       }
-      source_.SetTilt(t);
-      if (source_.done()) return Ack(c.id(), true, "mission complete: set for later pings", true);
+      if (Status st = source_->SetTilt(t); !st.ok()) return Ack(c.id(), false, st.message());
+      if (source_done_) return Ack(c.id(), true, "mission complete: set for later pings", true);
       awaiting_next_ping_.push_back(c.id());
       return Ack(c.id(), true, "from the next ping");
     }
     case wire::Command::kGoBack: {
       const auto& g = c.go_back();
-      if (source_.done())
+      if (!sim_) return Ack(c.id(), false, source_->Describe() + " cannot be steered");
+      if (source_done_)
         return Ack(c.id(), false, "mission complete: no pings left for a second look");
       auto xy = frame_.ToLocal({g.lat_deg(), g.lon_deg()});
       if (!xy.ok()) return Ack(c.id(), false, "go_back position: " + xy.status().message());
-      const double dist = (xy.value() - source_.position()).norm();
+      const double dist = (xy.value() - position()).norm();
       if (dist > kMaxGoBackDistanceM) {
         return Ack(c.id(), false,
                    "go_back point is " + Num(std::round(dist)) + " m away, more than " +
@@ -246,7 +299,7 @@ wire::CommandAck Vehicle::Decide(const wire::Command& c, double now_s, Outbox* o
             c.id(), false,
             "radius_m " + Num(g.radius_m()) + " must be in (0, " + Num(kMaxGoBackRadiusM) + "]");
       }
-      const uint64_t detour = source_.GoBack(xy->x(), xy->y(), g.radius_m());
+      const uint64_t detour = sim_->GoBack(xy->x(), xy->y(), g.radius_m());
       detour_to_command_[detour] = c.id();
       return Ack(
           c.id(), true,
@@ -317,13 +370,13 @@ std::vector<uint8_t> Vehicle::MakeStatus(double now_s, uint64_t backlog_bytes,
                                          uint32_t backlog_messages) {
   wire::VehicleStatus st;
   *st.mutable_pose() = CurrentPose(now_s);
-  st.set_speed_mps(config_.source().speed_mps());
-  st.set_mission_state(source_.done()                    ? wire::MISSION_COMPLETE
-                       : source_.on_detour()             ? wire::MISSION_GOING_BACK
+  st.set_speed_mps(sim_ ? sim_->speed_mps() : 0.0);
+  st.set_mission_state(source_done_                      ? wire::MISSION_COMPLETE
+                       : sim_ && sim_->on_detour()       ? wire::MISSION_GOING_BACK
                        : counters_.frames_processed == 0 ? wire::MISSION_STARTING
                                                          : wire::MISSION_SURVEYING);
-  st.set_sonar_range_m(source_.range_m());
-  st.set_sonar_tilt_deg(source_.tilt_deg());
+  st.set_sonar_range_m(range_m_);
+  st.set_sonar_tilt_deg(tilt_deg_);
   st.set_queue_backlog_bytes(backlog_bytes);
   st.set_queue_backlog_messages(backlog_messages);
   st.set_frames_processed(counters_.frames_processed);
@@ -339,15 +392,15 @@ std::vector<uint8_t> Vehicle::Envelope(wire::MessageKind kind, double now_s,
 
 wire::Pose Vehicle::CurrentPose(double now_s) const {
   wire::Pose p;
-  const Eigen::Vector2d xy = source_.position();
+  const Eigen::Vector2d xy = position();
   p.set_x_m(xy.x());
   p.set_y_m(xy.y());
   if (auto ll = frame_.ToLatLon(xy); ll.ok()) {
     p.set_lat_deg(ll->lat_deg);
     p.set_lon_deg(ll->lon_deg);
   }
-  p.set_heading_deg(source_.heading_deg());
-  p.set_altitude_m(config_.source().altitude_m());
+  p.set_heading_deg(last_pose_.z());
+  if (sim_) p.set_altitude_m(sim_->true_pose().altitude_m);
   p.set_timestamp_s(now_s);
   return p;
 }

@@ -10,15 +10,15 @@ namespace {
 
 TEST(ConfigUtil, ParsesTextFormatOverDefaults) {
   config::SubseaConfig c;
-  ASSERT_OK(ParseTextConfig("vehicle_id: 7\nsource { frames: 33 }", "test", &c));
+  ASSERT_OK(ParseTextConfig("vehicle_id: 7\nsim { frames: 33 }", "test", &c));
   EXPECT_EQ(c.vehicle_id(), 7u);
-  EXPECT_EQ(c.source().frames(), 33u);
+  EXPECT_EQ(c.sim().frames(), 33u);
   EXPECT_EQ(c.partials().jpeg_quality(), 85u);  // Default.
 }
 
 TEST(ConfigUtil, ErrorNamesTheSourceLineAndColumn) {
   config::SubseaConfig c;
-  const Status s = ParseTextConfig("vehicle_id: 7\nsource { framez: 3 }", "mission.pb.txt", &c);
+  const Status s = ParseTextConfig("vehicle_id: 7\nsim { framez: 3 }", "mission.pb.txt", &c);
   ASSERT_FALSE(s.ok());
   EXPECT_NE(s.message().find("mission.pb.txt"), std::string::npos) << s.message();
   EXPECT_NE(s.message().find("line 2"), std::string::npos) << s.message();

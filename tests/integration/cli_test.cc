@@ -9,7 +9,8 @@
 namespace fls {
 namespace {
 
-const char* const kExecutables[] = {"fls-subsea", "fls-link-sim", "fls-topside", "fls-demo"};
+const char* const kExecutables[] = {"fls-subsea", "fls-link-sim", "fls-topside", "fls-demo",
+                                    "fls-sim",    "fls-inspect",  "fls-bench"};
 
 std::string Exe(const std::string& name) { return test::BinDir() + "/" + name; }
 

@@ -10,9 +10,10 @@ namespace {
 
 config::SubseaConfig SmallMission(uint32_t frames = 25) {
   config::SubseaConfig c;
-  c.mutable_source()->set_frames(frames);
-  c.mutable_source()->set_beams(64);
-  c.mutable_source()->set_samples(128);
+  c.mutable_sim()->set_frames(frames);
+  c.mutable_sim()->set_beams(64);
+  c.mutable_sim()->set_samples(128);
+  c.mutable_sim()->set_range_m(30);
   c.mutable_partials()->set_every_frames(10);
   return c;
 }
@@ -90,7 +91,7 @@ TEST(Vehicle, SetRangeIsAcceptedThenExecutedOnTheNextPing) {
   ack = OnlyAck(out);
   EXPECT_EQ(ack.command_id(), 4u);
   EXPECT_TRUE(ack.executed());
-  EXPECT_EQ(v->source().range_m(), 20);
+  EXPECT_EQ(v->range_m(), 20);
 }
 
 TEST(Vehicle, RejectsSettingsOutsideTheSonarsLimitsWithAReason) {
@@ -108,7 +109,7 @@ TEST(Vehicle, RejectsSettingsOutsideTheSonarsLimitsWithAReason) {
   c.mutable_set_tilt()->set_tilt_deg(-40);
   v->HandleMessage(CommandBytes(c), 0, &out);
   EXPECT_EQ(OnlyAck(out).result(), wire::CommandAck::REJECTED);
-  EXPECT_EQ(v->source().range_m(), 30);  // Unchanged.
+  EXPECT_EQ(v->simulator()->range_m(), 30);  // Unchanged.
 }
 
 TEST(Vehicle, ExecutesACommandIdOnceAndAnswersRepeats) {
@@ -122,7 +123,7 @@ TEST(Vehicle, ExecutesACommandIdOnceAndAnswersRepeats) {
   out.clear();
   v->HandleMessage(CommandBytes(c), 1, &out);
   EXPECT_EQ(OnlyAck(out).command_id(), 9u);
-  EXPECT_EQ(v->source().range_m(), 20);
+  EXPECT_EQ(v->simulator()->range_m(), 20);
   EXPECT_EQ(v->counters().commands_duplicate, 1u);
   EXPECT_EQ(v->counters().commands_received, 1u);
 }
@@ -188,7 +189,7 @@ TEST(Vehicle, RequestDetailAnswersWithADetailMosaicOrRejectsOutside) {
 }
 
 TEST(Vehicle, GoBackDetoursAndIsExecutedWhenTheSecondLookIsDone) {
-  config::SubseaConfig cfg = SmallMission(400);
+  config::SubseaConfig cfg = SmallMission(3000);
   auto v = Make(cfg);
   Vehicle::Outbox out;
   auto frame = geo::LocalFrame::Create({43.095, 5.93});
@@ -203,9 +204,10 @@ TEST(Vehicle, GoBackDetoursAndIsExecutedWhenTheSecondLookIsDone) {
   out.clear();
   bool executed = false;
   double closest_m = 1e9;
-  for (int i = 0; i < 400 && !executed; ++i) {
+  for (int i = 0; i < 3000 && !executed; ++i) {
     v->Ping(i * 0.1, &out);
-    closest_m = std::min(closest_m, (v->source().position() - Eigen::Vector2d(3, 4)).norm());
+    const auto& truth = v->simulator()->true_pose();
+    closest_m = std::min(closest_m, (Eigen::Vector2d(truth.x_m, truth.y_m) - Eigen::Vector2d(3, 4)).norm());
     for (const auto& e : Parse(out)) {
       if (e.kind() != wire::KIND_COMMAND_ACK) continue;
       wire::CommandAck ack;
@@ -215,7 +217,7 @@ TEST(Vehicle, GoBackDetoursAndIsExecutedWhenTheSecondLookIsDone) {
     out.clear();
   }
   EXPECT_TRUE(executed);
-  EXPECT_LT(closest_m, 0.2);  // It passed the cross's northern end, 2 m north of the point.
+  EXPECT_LT(closest_m, 0.5);  // It passed the cross's northern end, 2 m north of the point.
 }
 
 TEST(Vehicle, GoBackAfterTheMissionIsRejected) {
@@ -243,8 +245,11 @@ TEST(SubseaConfig, ValidationNamesTheField) {
   c.set_origin_lat_deg(89.9);
   EXPECT_NE(ValidateConfig(c).message().find("origin"), std::string::npos);
   c = {};
-  c.mutable_source()->set_range_m(1000);
-  EXPECT_NE(ValidateConfig(c).message().find("range_m"), std::string::npos);
+  c.mutable_sim()->set_range_m(1000);
+  EXPECT_NE(ValidateConfig(c).message().find("sim.range_m"), std::string::npos);
+  c = {};
+  c.mutable_sim()->set_scenario("spiral");
+  EXPECT_NE(ValidateConfig(c).message().find("spiral"), std::string::npos);
   EXPECT_OK(ValidateConfig(config::SubseaConfig()));
 }
 

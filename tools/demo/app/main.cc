@@ -20,7 +20,7 @@ int main(int argc, char** argv) {
       "was acknowledged."};
   po::options_description options("Options");
   options.add_options()("out", po::value<std::string>(), "output directory (created if missing)")(
-      "scenario", po::value<std::string>(), "mission scenario (this build: transect)")(
+      "scenario", po::value<std::string>(), "mission: lawnmower|circle|cross|transect|static (default transect)")(
       "frames", po::value<unsigned>(), "sonar pings in the mission (default 120)")(
       "bitrate-bps", po::value<double>(), "link bit rate each way (default 5400)")(
       "delay-ms", po::value<double>(), "one-way link delay (default: 1,000 m of water, 667 ms)")(

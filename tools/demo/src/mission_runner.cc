@@ -13,6 +13,7 @@
 #include "fls/common/files.h"
 #include "fls/common/geo.h"
 #include "fls/demo/child_process.h"
+#include "fls/sim/trajectory.h"
 
 namespace fls::demo {
 namespace {
@@ -23,6 +24,8 @@ using std::chrono::milliseconds;
 // The subsea daemon's default mission origin and first leg (see SubseaConfig).
 constexpr double kOriginLatDeg = 43.0950;
 constexpr double kOriginLonDeg = 5.9300;
+// Partial mosaics at 20 cm cells: light enough for a 5,400 bps link; details on request.
+constexpr double kDemoCellM = 0.2;
 
 std::string BinDir(const config::DemoConfig& c) {
   if (!c.bin_dir().empty()) return c.bin_dir();
@@ -98,9 +101,8 @@ Result<nlohmann::json> ReadJson(const std::string& path) {
 
 Status ValidateConfig(const config::DemoConfig& c) {
   if (c.out_dir().empty()) return Status::InvalidArgument("--out DIR is required");
-  if (c.scenario() != "transect") {
-    return Status::InvalidArgument("scenario '" + c.scenario() +
-                                   "' is not available; this build has: transect");
+  if (auto p = sim::ParsePattern(c.scenario()); !p.ok()) {
+    return Status::InvalidArgument("--scenario: " + p.status().message());
   }
   if (c.frames() < 1 || c.frames() > 1000000)
     return Status::InvalidArgument("frames must be 1..1000000");

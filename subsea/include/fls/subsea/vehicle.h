@@ -10,14 +10,15 @@
 #include <span>
 #include <vector>
 
+#include "fls/common/frame_source.h"
 #include "fls/common/geo.h"
 #include "fls/common/partial_codec.h"
 #include "fls/common/status.h"
 #include "fls/common/tile_mosaic.h"
 #include "fls/proto/config.pb.h"
 #include "fls/proto/wire.pb.h"
+#include "fls/sim/simulator.h"
 #include "fls/subsea/projector.h"
-#include "fls/subsea/synthetic_source.h"
 
 namespace fls::subsea {
 
@@ -57,14 +58,23 @@ class Vehicle {
   // A VehicleStatus envelope. `backlog_bytes` is what the link still has to send.
   std::vector<uint8_t> MakeStatus(double now_s, uint64_t backlog_bytes, uint32_t backlog_messages);
 
-  bool mission_complete() const { return source_.done(); }
+  bool mission_complete() const { return source_done_; }
   const VehicleCounters& counters() const { return counters_; }
   const TileMosaic& mosaic() const { return mosaic_; }
-  const SyntheticSource& source() const { return source_; }
-  double ping_interval_s() const { return 1.0 / config_.source().ping_rate_hz(); }
+  // The simulator when it is the source (it can fly a GO BACK), else null.
+  const sim::Simulator* simulator() const { return sim_; }
+  double ping_interval_s() const;
+  double range_m() const { return range_m_; }
+  double tilt_deg() const { return tilt_deg_; }
+  // The navigation estimate of the last ping, in the local frame.
+  Eigen::Vector2d position() const;
 
  private:
-  Vehicle(const config::SubseaConfig& config, geo::LocalFrame frame, double cell_m);
+  Vehicle(const config::SubseaConfig& config, geo::LocalFrame frame,
+          std::unique_ptr<FrameSource> source, sim::Simulator* sim,
+          std::optional<SonarFrame> first, double cell_m);
+  // The local pose (x, y, heading) a frame was taken from; the origin heading north without nav.
+  Eigen::Vector3d LocalPose(const SonarFrame& frame) const;
   void PublishPartial(double now_s, Outbox* out);
   void HandleCommand(const wire::Command& command, double now_s, Outbox* out);
   wire::CommandAck Decide(const wire::Command& command, double now_s, Outbox* out);
@@ -76,7 +86,13 @@ class Vehicle {
   config::SubseaConfig config_;
   geo::LocalFrame frame_;
   GridZone zone_;
-  SyntheticSource source_;
+  std::unique_ptr<FrameSource> source_;
+  sim::Simulator* sim_;                   // source_ when it is the simulator.
+  std::optional<SonarFrame> pending_;     // Read ahead at start to size the mosaic.
+  bool source_done_ = false;
+  Eigen::Vector3d last_pose_{0, 0, 0};    // x, y, heading of the last ping.
+  double range_m_ = 0.0;
+  double tilt_deg_ = 0.0;
   FanCut cut_;
   TileMosaic mosaic_;   // Everything so far (detail requests are cut from it).
   TileMosaic partial_;  // Frames since the last partial mosaic.

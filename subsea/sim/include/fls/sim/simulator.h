@@ -1,0 +1,86 @@
+// The sonar simulator as a FrameSource: a vehicle flies a scenario's trajectory over a
+// generated seabed with mine-like objects and clutter; each ping is rendered from the true
+// pose and carries the measured (erroneous) navigation; the ground truth is kept beside it.
+// The same config gives identical frames; another seed gives other data.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "fls/common/frame_source.h"
+#include "fls/common/geo.h"
+#include "fls/proto/config.pb.h"
+#include "fls/sim/nav_errors.h"
+#include "fls/sim/seabed.h"
+#include "fls/sim/sonar_model.h"
+#include "fls/sim/sonar_renderer.h"
+#include "fls/sim/trajectory.h"
+
+namespace fls::sim {
+
+// Checks a simulator config; the message names the field.
+Status ValidateSimulatorConfig(const config::SimulatorConfig& config);
+
+class Simulator final : public FrameSource {
+ public:
+  // `config` must be valid; `origin` is the mission origin (local 0, 0).
+  static Result<std::unique_ptr<Simulator>> Create(const config::SimulatorConfig& config,
+                                                   const geo::LatLon& origin);
+
+  std::optional<SonarFrame> Next() override;
+  const Status& status() const override { return status_; }
+  std::string Describe() const override;
+  // Range within the sonar's limits and tilt within 0..60 deg; the next ping uses them.
+  Status SetRange(double range_m) override;
+  Status SetTilt(double tilt_deg) override;
+
+  // GO BACK: a second-look cross of half-size `radius_m` at a local point, then the plan resumes.
+  uint64_t GoBack(double x_m, double y_m, double radius_m);
+  std::vector<uint64_t> TakeCompletedDetours() { return trajectory_.TakeCompletedDetours(); }
+  bool on_detour() const { return trajectory_.on_detour(); }
+
+  bool done() const { return next_ping_ >= config_.frames(); }
+  uint64_t frames_made() const { return next_ping_; }
+  double ping_interval_s() const { return 1.0 / ping_rate_hz_; }
+  double range_m() const { return range_m_; }
+  double tilt_deg() const { return tilt_deg_; }
+  double speed_mps() const { return config_.speed_mps(); }
+  const TruePose& true_pose() const { return trajectory_.pose(); }
+  const SonarModel& model() const { return model_; }
+  const std::vector<SeabedObject>& objects() const { return objects_; }
+  const SeabedMap& seabed() const { return seabed_; }
+  const SonarRenderer& renderer() const { return renderer_; }
+  const geo::LocalFrame& frame() const { return frame_; }
+  const config::SimulatorConfig& config() const { return config_; }
+
+  // The ground truth so far, as fls-sim's --truth file: origin, targets (the contract's keys),
+  // sonar, scenario, seed, and the true and measured pose of every frame made.
+  nlohmann::json TruthJson() const;
+
+ private:
+  Simulator(const config::SimulatorConfig& config, geo::LocalFrame frame, SonarModel model,
+            TrajectoryConfig trajectory, NavErrorConfig nav, SeabedMap seabed,
+            std::vector<SeabedObject> objects, double height_m);
+
+  config::SimulatorConfig config_;
+  geo::LocalFrame frame_;
+  SonarModel model_;
+  Trajectory trajectory_;
+  NavErrorModel nav_;
+  SeabedMap seabed_;
+  std::vector<SeabedObject> objects_;
+  SonarRenderer renderer_;
+  double height_m_;
+  double ping_rate_hz_;
+  double range_m_;
+  double tilt_deg_;
+  uint64_t next_ping_ = 0;
+  Status status_;
+  nlohmann::json frames_truth_ = nlohmann::json::array();
+};
+
+}  // namespace fls::sim

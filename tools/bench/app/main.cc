@@ -1,0 +1,63 @@
+// fls-bench SUITE [--json] [options]: the project's benchmarks.
+#include <iostream>
+
+#include "fls/bench/suites.h"
+#include "fls/common/cli.h"
+
+namespace po = boost::program_options;
+
+int main(int argc, char** argv) {
+  const fls::CliSpec spec{
+      "fls-bench", "SUITE [--json] [options]",
+      "Benchmarks. Suites in this build:\n"
+      "  sim   the simulator's rendering rate for 512 beams x 1024 samples on one core,\n"
+      "        against the floor of writing the same bytes (median of --repetitions runs).\n"
+      "With --json the last line of stdout is one JSON object."};
+  po::options_description options("Options");
+  // clang-format off
+  options.add_options()
+      ("suite", po::value<std::string>(), "the suite to run")
+      ("json", "print the figures as one JSON object on the last line")
+      ("frames", po::value<int>()->default_value(200), "frames per run")
+      ("repetitions", po::value<int>()->default_value(5), "runs; the median is reported")
+      ("beams", po::value<int>()->default_value(512), "beams (sim)")
+      ("samples", po::value<int>()->default_value(1024), "range samples (sim)");
+  // clang-format on
+  po::positional_options_description positional;
+  positional.add("suite", 1);
+  po::variables_map vm;
+  try {
+    options.add_options()("help,h", "print this help and exit")("version", "print the version");
+    po::store(po::command_line_parser(argc, argv).options(options).positional(positional).run(), vm);
+    if (vm.count("help")) {
+      std::cout << "Usage: " << spec.program << " " << spec.synopsis << "\n\n" << spec.summary << "\n\n" << options;
+      return fls::kExitOk;
+    }
+    if (vm.count("version")) {
+      std::cout << spec.program << " " << fls::VersionString() << "\n";
+      return fls::kExitOk;
+    }
+    po::notify(vm);
+  } catch (const po::error& e) {
+    return fls::Fail(spec.program, e.what(), fls::kExitUsage);
+  }
+  if (!vm.count("suite")) return fls::Fail(spec.program, "name a SUITE (sim)", fls::kExitUsage);
+  const std::string suite = vm["suite"].as<std::string>();
+  if (vm["frames"].as<int>() < 1 || vm["repetitions"].as<int>() < 1) {
+    return fls::Fail(spec.program, "--frames and --repetitions must be >= 1", fls::kExitUsage);
+  }
+  fls::Result<nlohmann::json> result = fls::Status::InvalidArgument("unknown suite '" + suite + "' (this build has: sim)");
+  if (suite == "sim") {
+    fls::bench::SimBenchOptions o;
+    o.frames = vm["frames"].as<int>();
+    o.repetitions = vm["repetitions"].as<int>();
+    o.beams = vm["beams"].as<int>();
+    o.samples = vm["samples"].as<int>();
+    result = fls::bench::RunSimBench(o);
+  } else {
+    return fls::Fail(spec.program, result.status().message(), fls::kExitUsage);
+  }
+  if (!result.ok()) return fls::Fail(spec.program, result.status().message(), fls::kExitFailure);
+  if (vm.count("json")) std::cout << result->dump() << "\n";
+  return fls::kExitOk;
+}
