@@ -109,6 +109,7 @@ Status ValidateSimulatorConfig(const config::SimulatorConfig& c) {
   if (c.has_altitude_m() && !(c.altitude_m() > 0.5 && c.altitude_m() < 200))
     return bad("altitude_m must be in (0.5, 200)");
   if (c.has_heads() && (c.heads() < 1 || c.heads() > 12)) return bad("heads must be 1..12");
+  if (c.has_pan_deg() && !(c.pan_deg() >= -180 && c.pan_deg() <= 180)) return bad("pan_deg must be -180..180");
   if (!(c.insonification_variability() >= 0 && c.insonification_variability() <= 5)) {
     return bad("insonification_variability must be 0..5");
   }
@@ -150,6 +151,15 @@ Result<std::unique_ptr<Simulator>> Simulator::Create(const config::SimulatorConf
   t.cross_arm_m = c.lane_length_m() / 2;
   t.heading_deg = 90.0;
   t.altitude_m = height_m;
+  if (pattern == Pattern::kCircle) {
+    // Start on the orbit's west point heading north: clockwise, the target to starboard.
+    t.start_x_m = t.centre_x_m - t.circle_radius_m;
+    t.heading_deg = 0.0;
+  } else if (pattern == Pattern::kCross) {
+    // Start at the beginning of the first pass, so the vehicle does not loop out first.
+    t.start_x_m = t.centre_x_m - t.cross_arm_m * std::sin(t.heading_deg * kDegToRad);
+    t.start_y_m = t.centre_y_m - t.cross_arm_m * std::cos(t.heading_deg * kDegToRad);
+  }
   if (pattern == Pattern::kTransect) {
     t.lane_length_m = std::max(c.lane_length_m(), c.speed_mps() * c.frames() / rate_hz + 10.0);
   }
@@ -232,6 +242,7 @@ Result<std::unique_ptr<Simulator>> Simulator::Create(const config::SimulatorConf
   sim->ping_rate_hz_ = rate_hz;
   sim->range_m_ = range_m;
   sim->tilt_deg_ = c.has_tilt_deg() ? c.tilt_deg() : model.default_tilt_deg;
+  sim->pan_deg_ = c.has_pan_deg() ? c.pan_deg() : pattern == Pattern::kCircle ? 90.0 : 0.0;
   return sim;
 }
 
@@ -294,9 +305,10 @@ std::optional<SonarFrame> Simulator::Next() {
   f.range_resolution_m = range_m_ / renderer_.samples();
   f.sound_speed_mps = 1500.0;
   f.mount.tilt_deg = tilt_deg_;
+  f.mount.pan_deg = pan_deg_;
   f.settings = {range_m_, 50.0, tilt_deg_};
   renderer_.Render(seabed_, objects_,
-                   {truth.x_m, truth.y_m, truth.heading_deg, height_m_, range_m_, tilt_deg_},
+                   {truth.x_m, truth.y_m, truth.heading_deg + pan_deg_, height_m_, range_m_, tilt_deg_},
                    next_ping_, &f.image);
   NavSample nav = nav_.Measure(truth);
   if (auto ll = frame_.ToLatLon({nav.x_m, nav.y_m}); ll.ok()) {

@@ -62,7 +62,7 @@ cv::Mat RenderPreview(const SonarFrame& frame, const sim::Simulator& sim) {
   const sim::TruePose& pose = sim.true_pose();
   for (const sim::SeabedObject& o : sim.objects()) {
     const double dx = o.x_m - pose.x_m, dy = o.y_m - pose.y_m;
-    const double h = pose.heading_deg * kDegToRad;
+    const double h = (pose.heading_deg + frame.mount.pan_deg) * kDegToRad;
     const double fwd = dx * std::sin(h) + dy * std::cos(h);
     const double stb = dx * std::cos(h) - dy * std::sin(h);
     const double ground = std::hypot(fwd, stb);

@@ -1,6 +1,7 @@
 #include "fls/simtool/sim_tool.h"
 
 #include <cmath>
+#include <filesystem>
 #include <iostream>
 #include <numbers>
 #include <vector>
@@ -20,13 +21,13 @@ namespace {
 constexpr double kDegToRad = std::numbers::pi / 180.0;
 
 // Mine-like targets inside the fan of the current ping.
-int TargetsInView(const sim::Simulator& sim, double range_m, double half_fov_deg) {
+int TargetsInView(const sim::Simulator& sim, double range_m, double half_fov_deg, double pan_deg) {
   int n = 0;
   const sim::TruePose& p = sim.true_pose();
   for (const sim::SeabedObject& o : sim.objects()) {
     if (!o.mine_like) continue;
     const double dx = o.x_m - p.x_m, dy = o.y_m - p.y_m;
-    const double h = p.heading_deg * kDegToRad;
+    const double h = (p.heading_deg + pan_deg) * kDegToRad;
     const double fwd = dx * std::sin(h) + dy * std::cos(h);
     const double stb = dx * std::cos(h) - dy * std::sin(h);
     if (std::hypot(fwd, stb) < 0.9 * range_m && fwd > 0 &&
@@ -66,7 +67,7 @@ Status RunSimTool(const SimToolOptions& o) {
       const bool chosen = o.preview_frame >= 0 ? static_cast<int64_t>(frame->ping_id) == o.preview_frame
                                                : false;
       const int in_view = o.preview_frame < 0 ? TargetsInView(sim, frame->range_max_m(),
-                                                              sim.model().fov_deg / 2)
+                                                              sim.model().fov_deg / 2, frame->mount.pan_deg)
                                               : 0;
       if (chosen || (o.preview_frame < 0 && in_view > best_in_view)) {
         best_in_view = in_view;
@@ -86,9 +87,14 @@ Status RunSimTool(const SimToolOptions& o) {
       return Status::InvalidArgument("--preview-frame " + std::to_string(o.preview_frame) +
                                      " is past the last frame");
     }
-    std::vector<uint8_t> png;
-    if (!cv::imencode(".png", preview, png)) return Status::IoError(o.preview_path + ": PNG encoding failed");
-    if (Status s = WriteFileAtomic(o.preview_path, png); !s.ok()) return s;
+    // PNG unless the name asks for JPEG (smaller, for documents).
+    const std::string ext = std::filesystem::path(o.preview_path).extension().string();
+    const bool jpeg = ext == ".jpg" || ext == ".jpeg";
+    std::vector<uint8_t> bytes;
+    if (!cv::imencode(jpeg ? ".jpg" : ".png", preview, bytes, {cv::IMWRITE_JPEG_QUALITY, 90})) {
+      return Status::IoError(o.preview_path + ": image encoding failed");
+    }
+    if (Status s = WriteFileAtomic(o.preview_path, bytes); !s.ok()) return s;
   }
   return Status::Ok();
 }

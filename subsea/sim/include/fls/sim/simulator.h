@@ -75,6 +75,7 @@ class Simulator final : public FrameSource {
   std::vector<SeabedObject> objects_;
   SonarRenderer renderer_;
   double height_m_;
+  double pan_deg_ = 0.0;
   double ping_rate_hz_;
   double range_m_;
   double tilt_deg_;
