@@ -20,20 +20,20 @@ int main(int argc, char** argv) {
       "picks a free port; the ports bound are printed on stdout. Stops on SIGINT/SIGTERM and\n"
       "then writes per-direction statistics to --stats-json."};
   po::options_description options("Options");
-  options.add_options()("config", po::value<std::string>(),
-                        "config file, protobuf text format (fls.config.LinkSimConfig)")(
-      "print-config", "print the effective config and exit")(
-      "subsea-port", po::value<unsigned>(), "TCP port for fls-subsea (0: any free port)")(
-      "topside-port", po::value<unsigned>(), "TCP port for fls-topside (0: any free port)")(
-      "bind", po::value<std::string>(), "address to listen on (default 127.0.0.1)")(
-      "bitrate-bps", po::value<double>(), "bit rate of each direction (default 5400)")(
-      "delay-ms", po::value<double>(), "one-way delay in milliseconds")(
-      "distance-m", po::value<double>(),
-      "range between vehicle and vessel; delay = distance / 1500 m/s (default 1000)")(
-      "warp", po::value<double>(), "run mission time this many times faster than the wall clock")(
-      "stats-json", po::value<std::string>(), "write statistics here at exit")(
-      "log-level", po::value<std::string>()->default_value("info"),
-      "trace|debug|info|warn|error|off");
+  // clang-format off
+  options.add_options()
+      ("config", po::value<std::string>(), "config file, protobuf text format (fls.config.LinkSimConfig)")
+      ("print-config", "print the effective config and exit")
+      ("subsea-port", po::value<unsigned>(), "TCP port for fls-subsea (0: any free port)")
+      ("topside-port", po::value<unsigned>(), "TCP port for fls-topside (0: any free port)")
+      ("bind", po::value<std::string>(), "address to listen on (default 127.0.0.1)")
+      ("bitrate-bps", po::value<double>(), "bit rate of each direction (default 5400)")
+      ("delay-ms", po::value<double>(), "one-way delay in milliseconds")
+      ("distance-m", po::value<double>(), "range between vehicle and vessel; delay = distance / 1500 m/s (default 1000)")
+      ("warp", po::value<double>(), "run mission time this many times faster than the wall clock")
+      ("stats-json", po::value<std::string>(), "write statistics here at exit")
+      ("log-level", po::value<std::string>()->default_value("info"), "trace|debug|info|warn|error|off");
+  // clang-format on
   po::variables_map vm;
   if (auto code = fls::ParseCommandLine(spec, options, argc, argv, &vm)) return *code;
   if (vm.count("delay-ms") && vm.count("distance-m")) {

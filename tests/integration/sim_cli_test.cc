@@ -1,12 +1,12 @@
 // fls-sim end to end: recordings are byte-identical for a seed, differ for another, and are
 // read back by fls-inspect; the truth and the preview are written.
+#include <gtest/gtest.h>
+
 #include <filesystem>
 #include <fstream>
-#include <sstream>
-
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
-#include <gtest/gtest.h>
+#include <sstream>
 
 #include "fls/testing/test_support.h"
 
@@ -24,10 +24,19 @@ std::string Sim(const std::string& args) { return test::BinDir() + "/fls-sim --q
 
 TEST(FlsSim, SameFlagsGiveIdenticalBytesAndAnotherSeedDiffers) {
   const std::string dir = test::TempDir("fls_sim");
-  const std::string common = " --scenario circle --sonar reson-7128 --frames 12 --beams 128 --samples 400 --echosounder";
+  const std::string common =
+      " --scenario circle --sonar reson-7128 --frames 12 --beams 128 --samples 400 --echosounder";
   std::string out;
-  ASSERT_EQ(test::RunCommand(Sim(common + " --seed 4 --out " + dir + "/a.flsrec --truth " + dir + "/a.json"), &out), 0) << out;
-  ASSERT_EQ(test::RunCommand(Sim(common + " --seed 4 --out " + dir + "/b.flsrec --truth " + dir + "/b.json"), &out), 0) << out;
+  ASSERT_EQ(
+      test::RunCommand(
+          Sim(common + " --seed 4 --out " + dir + "/a.flsrec --truth " + dir + "/a.json"), &out),
+      0)
+      << out;
+  ASSERT_EQ(
+      test::RunCommand(
+          Sim(common + " --seed 4 --out " + dir + "/b.flsrec --truth " + dir + "/b.json"), &out),
+      0)
+      << out;
   ASSERT_EQ(test::RunCommand(Sim(common + " --seed 5 --out " + dir + "/c.flsrec"), &out), 0) << out;
   const std::string a = Slurp(dir + "/a.flsrec");
   EXPECT_GT(a.size(), 10000u);
@@ -42,8 +51,15 @@ TEST(FlsSim, SameFlagsGiveIdenticalBytesAndAnotherSeedDiffers) {
 TEST(FlsSim, InspectReadsEveryFrameWithNavigation) {
   const std::string dir = test::TempDir("fls_sim");
   std::string out;
-  ASSERT_EQ(test::RunCommand(Sim("--scenario lawnmower --frames 7 --beams 64 --samples 128 --seed 2 --out " + dir + "/m.flsrec"), &out), 0) << out;
-  ASSERT_EQ(test::RunCommand(test::BinDir() + "/fls-inspect " + dir + "/m.flsrec 2>/dev/null", &out), 0) << out;
+  ASSERT_EQ(test::RunCommand(
+                Sim("--scenario lawnmower --frames 7 --beams 64 --samples 128 --seed 2 --out " +
+                    dir + "/m.flsrec"),
+                &out),
+            0)
+      << out;
+  ASSERT_EQ(
+      test::RunCommand(test::BinDir() + "/fls-inspect " + dir + "/m.flsrec 2>/dev/null", &out), 0)
+      << out;
   std::istringstream lines(out);
   std::string line;
   int n = 0;
@@ -62,8 +78,8 @@ TEST(FlsSim, InspectReadsEveryFrameWithNavigation) {
 TEST(FlsSim, PreviewIsAPictureOfBothViews) {
   const std::string dir = test::TempDir("fls_sim");
   std::string out;
-  ASSERT_EQ(test::RunCommand(Sim("--scenario static --frames 3 --beams 128 --samples 300 --out " + dir +
-                                 "/s.flsrec --preview " + dir + "/p.png"),
+  ASSERT_EQ(test::RunCommand(Sim("--scenario static --frames 3 --beams 128 --samples 300 --out " +
+                                 dir + "/s.flsrec --preview " + dir + "/p.png"),
                              &out),
             0)
       << out;

@@ -2,7 +2,10 @@
 
 #include <gtest/gtest.h>
 
+#include <filesystem>
+
 #include "fls/common/envelope.h"
+#include "fls/common/recording.h"
 #include "fls/testing/test_support.h"
 
 namespace fls::subsea {
@@ -207,7 +210,8 @@ TEST(Vehicle, GoBackDetoursAndIsExecutedWhenTheSecondLookIsDone) {
   for (int i = 0; i < 3000 && !executed; ++i) {
     v->Ping(i * 0.1, &out);
     const auto& truth = v->simulator()->true_pose();
-    closest_m = std::min(closest_m, (Eigen::Vector2d(truth.x_m, truth.y_m) - Eigen::Vector2d(3, 4)).norm());
+    closest_m =
+        std::min(closest_m, (Eigen::Vector2d(truth.x_m, truth.y_m) - Eigen::Vector2d(3, 4)).norm());
     for (const auto& e : Parse(out)) {
       if (e.kind() != wire::KIND_COMMAND_ACK) continue;
       wire::CommandAck ack;
@@ -235,6 +239,69 @@ TEST(Vehicle, GoBackAfterTheMissionIsRejected) {
   const wire::CommandAck ack = OnlyAck(out);
   EXPECT_EQ(ack.result(), wire::CommandAck::REJECTED);
   EXPECT_NE(ack.reason().find("mission complete"), std::string::npos);
+}
+
+TEST(Vehicle, ReplaysARecordingAndRefusesToSteerIt) {
+  // Record 12 simulated pings, then run the vehicle on the recording.
+  const std::string path = test::TempDir("vehicle") + "/mission.flsrec";
+  {
+    config::SimulatorConfig sc = SmallMission().sim();
+    sc.set_frames(12);
+    auto sim = sim::Simulator::Create(sc, {43.095, 5.93});
+    ASSERT_OK(sim);
+    RecordingHeader header;
+    header.writer = "vehicle_test";
+    auto writer = RecordingWriter::Create(path, header);
+    ASSERT_OK(writer);
+    while (auto f = sim.value()->Next()) ASSERT_OK(writer->Append(*f));
+    ASSERT_OK(writer->Close());
+  }
+  config::SubseaConfig c = SmallMission();
+  c.set_input(path);
+  c.mutable_partials()->set_every_frames(5);
+  auto v = Make(c);
+  ASSERT_NE(v, nullptr);
+  EXPECT_EQ(v->simulator(), nullptr);
+  Vehicle::Outbox out;
+  int pings = 0;
+  while (v->Ping(pings * 0.1, &out)) ++pings;
+  EXPECT_EQ(pings, 12);
+  EXPECT_EQ(v->counters().partial_mosaics_sent, 3u);  // 5 + 5 + 2.
+  EXPECT_TRUE(v->mission_complete());
+  out.clear();
+  wire::Command cmd;
+  cmd.set_id(1);
+  cmd.mutable_set_range()->set_range_m(20);
+  v->HandleMessage(CommandBytes(cmd), 2.0, &out);
+  const wire::CommandAck ack = OnlyAck(out);
+  EXPECT_EQ(ack.result(), wire::CommandAck::REJECTED);
+  EXPECT_NE(ack.reason().find("recording"), std::string::npos) << ack.reason();
+}
+
+TEST(Vehicle, MosaicsARealOculusLogAsAStaticSonarAtTheOriginHeadingNorth) {
+  const std::string path = test::SourceDir() + "/../shared/data/oculus/one_ping_8bit.raw";
+  if (!std::filesystem::exists(path)) GTEST_SKIP() << "no Oculus capture at " << path;
+  config::SubseaConfig c;
+  c.set_input(path);
+  c.mutable_mosaic()->set_near_cut_m(0.2);
+  auto v = Make(c);
+  ASSERT_NE(v, nullptr);
+  Vehicle::Outbox out;
+  EXPECT_TRUE(v->Ping(0, &out));
+  EXPECT_FALSE(v->Ping(0.1, &out));
+  ASSERT_EQ(out.size(), 1u);
+  wire::PartialMosaic pm;
+  ASSERT_OK(ParsePayload(ParseEnvelope(out[0]).value(), &pm));
+  // The fan (2 m, +-30 deg) lies north of the origin, centred on its easting.
+  const geo::UtmCoord o =
+      geo::LocalFrame::Create({c.origin_lat_deg(), c.origin_lon_deg()})->origin_utm();
+  const auto& g = pm.georef();
+  const double width_m = pm.width_cells() * g.cell_m(), height_m = pm.height_cells() * g.cell_m();
+  EXPECT_NEAR(g.top_left_northing_m() - o.northing_m, 2.0, 0.05);            // The far arc.
+  EXPECT_NEAR(g.top_left_northing_m() - height_m - o.northing_m, 0.2, 0.1);  // The near cut.
+  EXPECT_NEAR(g.top_left_easting_m() + width_m / 2, o.easting_m, 0.05);      // Symmetric.
+  EXPECT_NEAR(width_m, 2 * 2.0 * std::sin(28.0 * 3.14159265 / 180),
+              0.1);  // 30 deg less the edge cut.
 }
 
 TEST(SubseaConfig, ValidationNamesTheField) {

@@ -22,25 +22,21 @@ int main(int argc, char** argv) {
       "             max_lat_deg: 43.0951 max_lon_deg: 5.9304 } }'\n"
       "or a file of them (fls.wire.CommandScript: 'command { set_tilt { tilt_deg: 12 } }')."};
   po::options_description options("Options");
-  options.add_options()("config", po::value<std::string>(),
-                        "config file, protobuf text format (fls.config.TopsideConfig)")(
-      "print-config", "print the effective config and exit")(
-      "link", po::value<std::string>(),
-      "HOST:PORT of the link (fls-link-sim's topside port; default 127.0.0.1:4002)")(
-      "out", po::value<std::string>(), "output directory (created if missing)")(
-      "command", po::value<std::vector<std::string>>(),
-      "a command to send, text format (repeatable)")(
-      "commands-file", po::value<std::string>(),
-      "a file of commands (fls.wire.CommandScript, text format)")(
-      "cell-m", po::value<double>(), "global mosaic cell in metres (default: the first partial's)")(
-      "exit-when-complete",
-      "exit once the vehicle reports its mission complete, every partial is in and every command "
-      "answered")("max-runtime-s", po::value<double>(),
-                  "give up after this much mission time (exit 1)")(
-      "warp", po::value<double>(), "run mission time this many times faster than the wall clock")(
-      "stats-json", po::value<std::string>(), "write counters and command states here at exit")(
-      "log-level", po::value<std::string>()->default_value("info"),
-      "trace|debug|info|warn|error|off");
+  // clang-format off
+  options.add_options()
+      ("config", po::value<std::string>(), "config file, protobuf text format (fls.config.TopsideConfig)")
+      ("print-config", "print the effective config and exit")
+      ("link", po::value<std::string>(), "HOST:PORT of the link (fls-link-sim's topside port; default 127.0.0.1:4002)")
+      ("out", po::value<std::string>(), "output directory (created if missing)")
+      ("command", po::value<std::vector<std::string>>(), "a command to send, text format (repeatable)")
+      ("commands-file", po::value<std::string>(), "a file of commands (fls.wire.CommandScript, text format)")
+      ("cell-m", po::value<double>(), "global mosaic cell in metres (default: the first partial's)")
+      ("exit-when-complete", "exit once the vehicle reports its mission complete, every partial is in and every command answered")
+      ("max-runtime-s", po::value<double>(), "give up after this much mission time (exit 1)")
+      ("warp", po::value<double>(), "run mission time this many times faster than the wall clock")
+      ("stats-json", po::value<std::string>(), "write counters and command states here at exit")
+      ("log-level", po::value<std::string>()->default_value("info"), "trace|debug|info|warn|error|off");
+  // clang-format on
   po::variables_map vm;
   if (auto code = fls::ParseCommandLine(spec, options, argc, argv, &vm)) return *code;
 

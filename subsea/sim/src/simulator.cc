@@ -109,7 +109,8 @@ Status ValidateSimulatorConfig(const config::SimulatorConfig& c) {
   if (c.has_altitude_m() && !(c.altitude_m() > 0.5 && c.altitude_m() < 200))
     return bad("altitude_m must be in (0.5, 200)");
   if (c.has_heads() && (c.heads() < 1 || c.heads() > 12)) return bad("heads must be 1..12");
-  if (c.has_pan_deg() && !(c.pan_deg() >= -180 && c.pan_deg() <= 180)) return bad("pan_deg must be -180..180");
+  if (c.has_pan_deg() && !(c.pan_deg() >= -180 && c.pan_deg() <= 180))
+    return bad("pan_deg must be -180..180");
   if (!(c.insonification_variability() >= 0 && c.insonification_variability() <= 5)) {
     return bad("insonification_variability must be 0..5");
   }
@@ -307,9 +308,10 @@ std::optional<SonarFrame> Simulator::Next() {
   f.mount.tilt_deg = tilt_deg_;
   f.mount.pan_deg = pan_deg_;
   f.settings = {range_m_, 50.0, tilt_deg_};
-  renderer_.Render(seabed_, objects_,
-                   {truth.x_m, truth.y_m, truth.heading_deg + pan_deg_, height_m_, range_m_, tilt_deg_},
-                   next_ping_, &f.image);
+  renderer_.Render(
+      seabed_, objects_,
+      {truth.x_m, truth.y_m, truth.heading_deg + pan_deg_, height_m_, range_m_, tilt_deg_},
+      next_ping_, &f.image);
   NavSample nav = nav_.Measure(truth);
   if (auto ll = frame_.ToLatLon({nav.x_m, nav.y_m}); ll.ok()) {
     nav.lat_deg = ll->lat_deg;

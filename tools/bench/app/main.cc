@@ -28,9 +28,12 @@ int main(int argc, char** argv) {
   po::variables_map vm;
   try {
     options.add_options()("help,h", "print this help and exit")("version", "print the version");
-    po::store(po::command_line_parser(argc, argv).options(options).positional(positional).run(), vm);
+    po::store(po::command_line_parser(argc, argv).options(options).positional(positional).run(),
+              vm);
     if (vm.count("help")) {
-      std::cout << "Usage: " << spec.program << " " << spec.synopsis << "\n\n" << spec.summary << "\n\n" << options;
+      std::cout << "Usage: " << spec.program << " " << spec.synopsis << "\n\n"
+                << spec.summary << "\n\n"
+                << options;
       return fls::kExitOk;
     }
     if (vm.count("version")) {
@@ -46,7 +49,8 @@ int main(int argc, char** argv) {
   if (vm["frames"].as<int>() < 1 || vm["repetitions"].as<int>() < 1) {
     return fls::Fail(spec.program, "--frames and --repetitions must be >= 1", fls::kExitUsage);
   }
-  fls::Result<nlohmann::json> result = fls::Status::InvalidArgument("unknown suite '" + suite + "' (this build has: sim)");
+  fls::Result<nlohmann::json> result =
+      fls::Status::InvalidArgument("unknown suite '" + suite + "' (this build has: sim)");
   if (suite == "sim") {
     fls::bench::SimBenchOptions o;
     o.frames = vm["frames"].as<int>();

@@ -1,9 +1,8 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
-#include <vector>
-
 #include <opencv2/core.hpp>
+#include <vector>
 
 #include "fls/bench/suites.h"
 #include "fls/sim/simulator.h"
@@ -66,13 +65,14 @@ Result<nlohmann::json> RunSimBench(const SimBenchOptions& o) {
   std::printf("  %-40s %10.1f frames/s (median)\n", "floor: write the bytes from xorshift", floor);
   std::printf("  ratio simulator / floor: %.3f   (checksum %llu)\n", fps / floor,
               static_cast<unsigned long long>(checksum % 1000));
-  return nlohmann::json{{"beams", o.beams},
-                        {"samples", o.samples},
-                        {"frames", o.frames * o.repetitions},
-                        {"frames_per_s", fps},
-                        {"floor", {{"name", "xorshift fill of the same bytes"}, {"frames_per_s", floor}}},
-                        {"ratio_to_floor", fps / floor},
-                        {"runs_frames_per_s", sim_fps}};
+  return nlohmann::json{
+      {"beams", o.beams},
+      {"samples", o.samples},
+      {"frames", o.frames * o.repetitions},
+      {"frames_per_s", fps},
+      {"floor", {{"name", "xorshift fill of the same bytes"}, {"frames_per_s", floor}}},
+      {"ratio_to_floor", fps / floor},
+      {"runs_frames_per_s", sim_fps}};
 }
 
 }  // namespace fls::bench

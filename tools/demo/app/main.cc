@@ -19,19 +19,19 @@ int main(int argc, char** argv) {
       "DIR/logs/. Exit 0 only if every partial mosaic sent was received and every command\n"
       "was acknowledged."};
   po::options_description options("Options");
-  options.add_options()("out", po::value<std::string>(), "output directory (created if missing)")(
-      "scenario", po::value<std::string>(), "mission: lawnmower|circle|cross|transect|static (default transect)")(
-      "frames", po::value<unsigned>(), "sonar pings in the mission (default 120)")(
-      "bitrate-bps", po::value<double>(), "link bit rate each way (default 5400)")(
-      "delay-ms", po::value<double>(), "one-way link delay (default: 1,000 m of water, 667 ms)")(
-      "seed", po::value<uint64_t>(), "seed of the synthetic seabed (default 1)")(
-      "warp", po::value<double>(),
-      "run mission time this many times faster than the wall clock (default 1)")(
-      "timeout-s", po::value<double>(),
-      "give up after this much mission time (default: from frames and bit rate)")(
-      "config", po::value<std::string>(),
-      "config file, protobuf text format (fls.config.DemoConfig)")(
-      "print-config", "print the effective config and exit");
+  // clang-format off
+  options.add_options()
+      ("out", po::value<std::string>(), "output directory (created if missing)")
+      ("scenario", po::value<std::string>(), "mission: lawnmower|circle|cross|transect|static (default transect)")
+      ("frames", po::value<unsigned>(), "sonar pings in the mission (default 120)")
+      ("bitrate-bps", po::value<double>(), "link bit rate each way (default 5400)")
+      ("delay-ms", po::value<double>(), "one-way link delay (default: 1,000 m of water, 667 ms)")
+      ("seed", po::value<uint64_t>(), "seed of the synthetic seabed (default 1)")
+      ("warp", po::value<double>(), "run mission time this many times faster than the wall clock (default 1)")
+      ("timeout-s", po::value<double>(), "give up after this much mission time (default: from frames and bit rate)")
+      ("config", po::value<std::string>(), "config file, protobuf text format (fls.config.DemoConfig)")
+      ("print-config", "print the effective config and exit");
+  // clang-format on
   po::variables_map vm;
   if (auto code = fls::ParseCommandLine(spec, options, argc, argv, &vm)) return *code;
   fls::config::DemoConfig config;

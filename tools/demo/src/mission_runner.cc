@@ -162,9 +162,9 @@ Result<MissionOutcome> RunMission(const config::DemoConfig& c) {
   auto subsea = ChildProcess::Start(
       bin + "/fls-subsea",
       {"--link", "127.0.0.1:" + std::to_string(subsea_port), "--frames", std::to_string(c.frames()),
-       "--seed", std::to_string(c.seed()), "--scenario", c.scenario(), "--cell-m",
-       Fmt(kDemoCellM), "--ping-rate-hz", Fmt(ping_rate_hz), "--warp", warp, "--stats-json",
-       subsea_stats, "--truth-json", (out / "truth.json").string()},
+       "--seed", std::to_string(c.seed()), "--scenario", c.scenario(), "--cell-m", Fmt(kDemoCellM),
+       "--ping-rate-hz", Fmt(ping_rate_hz), "--warp", warp, "--stats-json", subsea_stats,
+       "--truth-json", (out / "truth.json").string()},
       (logs / "fls-subsea.out").string(), (logs / "fls-subsea.log").string());
   if (!subsea.ok()) return subsea.status();
 

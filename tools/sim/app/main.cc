@@ -24,35 +24,37 @@ int main(int argc, char** argv) {
       "Sonars: blueview-p900-130 (130 deg, 50 m, two heads), reson-7128 (128 deg, up to 100 m,\n"
       "finer range), oculus-m750d (130 deg, uneven bearings, up to 40 Hz)."};
   po::options_description options("Options");
-  options.add_options()
-      ("scenario", po::value<std::string>(), "lawnmower|circle|cross|transect|static (default transect)")
-      ("sonar", po::value<std::string>(), "blueview-p900-130|reson-7128|oculus-m750d")
-      ("frames", po::value<unsigned>(), "pings (default 120)")
-      ("seed", po::value<uint64_t>(), "seed (default 1)")
-      ("out", po::value<std::string>(), "the recording to write")
-      ("truth", po::value<std::string>(), "write the ground truth here (JSON)")
-      ("preview", po::value<std::string>(), "write a preview PNG here")
-      ("preview-frame", po::value<int>(), "ping to preview (default: the one with most targets in view)")
-      ("seabed", po::value<std::string>(), "ripples|rock|seagrass|flat (default ripples)")
-      ("vehicle", po::value<std::string>(), "asv|rov|auv (default: asv, rov for cross)")
-      ("range-m", po::value<double>(), "sonar range (default: the model's)")
-      ("tilt-deg", po::value<double>(), "sonar tilt down from horizontal (default: the model's)")
-      ("beams", po::value<unsigned>(), "beams (default: the model's)")
-      ("samples", po::value<unsigned>(), "range samples (default: the model's)")
-      ("heads", po::value<unsigned>(), "sonar heads (default: the model's)")
-      ("bits", po::value<unsigned>(), "8 or 16 (default 8)")
-      ("ping-rate-hz", po::value<double>(), "ping rate (default: the model's)")
-      ("targets", po::value<unsigned>(), "mine-like objects (default 5)")
-      ("clutter", po::value<unsigned>(), "rocks (default 8)")
-      ("echosounder", "add echosounder interference (a blob per head)")
-      ("dvl", "add DVL interference (streaks in range)")
-      ("dgps-jump-m", po::value<double>(), "inject a DGPS jump of this size mid-mission")
-      ("no-nav-errors", "measured navigation = true navigation")
-      ("origin-lat", po::value<double>(), "mission origin latitude (default 43.095)")
-      ("origin-lon", po::value<double>(), "mission origin longitude (default 5.93)")
-      ("config", po::value<std::string>(), "simulator config, protobuf text format (fls.config.SimulatorConfig)")
-      ("print-config", "print the effective simulator config and exit")
-      ("quiet", "no progress on stderr");
+  options.add_options()("scenario", po::value<std::string>(),
+                        "lawnmower|circle|cross|transect|static (default transect)")(
+      "sonar", po::value<std::string>(), "blueview-p900-130|reson-7128|oculus-m750d")(
+      "frames", po::value<unsigned>(), "pings (default 120)")(
+      "seed", po::value<uint64_t>(), "seed (default 1)")("out", po::value<std::string>(),
+                                                         "the recording to write")(
+      "truth", po::value<std::string>(), "write the ground truth here (JSON)")(
+      "preview", po::value<std::string>(), "write a preview PNG here")(
+      "preview-frame", po::value<int>(),
+      "ping to preview (default: the one with most targets in view)")(
+      "seabed", po::value<std::string>(), "ripples|rock|seagrass|flat (default ripples)")(
+      "vehicle", po::value<std::string>(), "asv|rov|auv (default: asv, rov for cross)")(
+      "range-m", po::value<double>(), "sonar range (default: the model's)")(
+      "tilt-deg", po::value<double>(), "sonar tilt down from horizontal (default: the model's)")(
+      "beams", po::value<unsigned>(), "beams (default: the model's)")(
+      "samples", po::value<unsigned>(), "range samples (default: the model's)")(
+      "heads", po::value<unsigned>(), "sonar heads (default: the model's)")(
+      "bits", po::value<unsigned>(), "8 or 16 (default 8)")("ping-rate-hz", po::value<double>(),
+                                                            "ping rate (default: the model's)")(
+      "targets", po::value<unsigned>(), "mine-like objects (default 5)")(
+      "clutter", po::value<unsigned>(), "rocks (default 8)")(
+      "echosounder", "add echosounder interference (a blob per head)")(
+      "dvl", "add DVL interference (streaks in range)")(
+      "dgps-jump-m", po::value<double>(), "inject a DGPS jump of this size mid-mission")(
+      "no-nav-errors", "measured navigation = true navigation")(
+      "origin-lat", po::value<double>(), "mission origin latitude (default 43.095)")(
+      "origin-lon", po::value<double>(), "mission origin longitude (default 5.93)")(
+      "config", po::value<std::string>(),
+      "simulator config, protobuf text format (fls.config.SimulatorConfig)")(
+      "print-config", "print the effective simulator config and exit")("quiet",
+                                                                       "no progress on stderr");
   po::variables_map vm;
   if (auto code = fls::ParseCommandLine(spec, options, argc, argv, &vm)) return *code;
   fls::simtool::SimToolOptions o;
@@ -96,6 +98,7 @@ int main(int argc, char** argv) {
   if (vm.count("preview")) o.preview_path = vm["preview"].as<std::string>();
   if (vm.count("preview-frame")) o.preview_frame = vm["preview-frame"].as<int>();
   o.quiet = vm.count("quiet") > 0;
-  if (auto s = fls::simtool::RunSimTool(o); !s.ok()) return fls::Fail(spec.program, s.message(), fls::kExitFailure);
+  if (auto s = fls::simtool::RunSimTool(o); !s.ok())
+    return fls::Fail(spec.program, s.message(), fls::kExitFailure);
   return fls::kExitOk;
 }

@@ -3,9 +3,8 @@
 #include <algorithm>
 #include <cmath>
 #include <numbers>
-#include <string>
-
 #include <opencv2/imgproc.hpp>
+#include <string>
 
 namespace fls::simtool {
 namespace {
@@ -25,7 +24,8 @@ cv::Mat To8Bit(const cv::Mat& image) {
 cv::Mat RenderPreview(const SonarFrame& frame, const sim::Simulator& sim) {
   const cv::Mat polar8 = To8Bit(frame.image);
   const double range_max = frame.range_max_m();
-  const double half_fov = std::max(std::abs(frame.bearings_deg.front()), std::abs(frame.bearings_deg.back()));
+  const double half_fov =
+      std::max(std::abs(frame.bearings_deg.front()), std::abs(frame.bearings_deg.back()));
 
   // Left: the polar image, range growing upwards, one column per beam scaled to the panel.
   cv::Mat flipped;
@@ -36,7 +36,8 @@ cv::Mat RenderPreview(const SonarFrame& frame, const sim::Simulator& sim) {
 
   // Right: the fan, sonar at the bottom centre, its axis up.
   const double px_per_m = (kPanelHeight - 20) / range_max;
-  const int fan_w = static_cast<int>(2 * range_max * std::sin(half_fov * kDegToRad) * px_per_m) + 20;
+  const int fan_w =
+      static_cast<int>(2 * range_max * std::sin(half_fov * kDegToRad) * px_per_m) + 20;
   cv::Mat fan(kPanelHeight, fan_w, CV_8UC1, cv::Scalar(0));
   const double cx = fan_w / 2.0, cy = kPanelHeight - 10;
   const auto& b = frame.bearings_deg;
@@ -49,8 +50,9 @@ cv::Mat RenderPreview(const SonarFrame& frame, const sim::Simulator& sim) {
       if (bearing < b.front() || bearing > b.back()) continue;
       const auto it = std::upper_bound(b.begin(), b.end(), bearing);
       const int beam = std::clamp(static_cast<int>(it - b.begin()) - 1, 0, frame.beams() - 1);
-      const int sample = std::clamp(static_cast<int>((r - frame.range_start_m) / frame.range_resolution_m), 0,
-                                    frame.samples() - 1);
+      const int sample =
+          std::clamp(static_cast<int>((r - frame.range_start_m) / frame.range_resolution_m), 0,
+                     frame.samples() - 1);
       fan.at<uint8_t>(y, x) = polar8.at<uint8_t>(sample, beam);
     }
   }
@@ -76,7 +78,8 @@ cv::Mat RenderPreview(const SonarFrame& frame, const sim::Simulator& sim) {
     const cv::Point pf(static_cast<int>(cx + k * stb * px_per_m),
                        static_cast<int>(cy - k * fwd * px_per_m));
     cv::circle(right, pf, 14, colour, 2, cv::LINE_AA);
-    cv::putText(right, label, pf + cv::Point(16, -8), cv::FONT_HERSHEY_SIMPLEX, 0.5, colour, 1, cv::LINE_AA);
+    cv::putText(right, label, pf + cv::Point(16, -8), cv::FONT_HERSHEY_SIMPLEX, 0.5, colour, 1,
+                cv::LINE_AA);
     // Polar: at its slant range and beam.
     const double slant = slant_m;
     const auto it = std::upper_bound(b.begin(), b.end(), bearing);
@@ -84,14 +87,18 @@ cv::Mat RenderPreview(const SonarFrame& frame, const sim::Simulator& sim) {
     const cv::Point pp(static_cast<int>(beam / frame.beams() * polar_w),
                        static_cast<int>(kPanelHeight * (1.0 - slant / range_max)));
     cv::circle(left, pp, 12, colour, 2, cv::LINE_AA);
-    cv::putText(left, label, pp + cv::Point(14, -8), cv::FONT_HERSHEY_SIMPLEX, 0.5, colour, 1, cv::LINE_AA);
+    cv::putText(left, label, pp + cv::Point(14, -8), cv::FONT_HERSHEY_SIMPLEX, 0.5, colour, 1,
+                cv::LINE_AA);
   }
   const cv::Scalar text(230, 230, 230);
-  cv::putText(left, "polar: " + std::to_string(frame.beams()) + " beams x " + std::to_string(frame.samples()) + " samples",
+  cv::putText(left,
+              "polar: " + std::to_string(frame.beams()) + " beams x " +
+                  std::to_string(frame.samples()) + " samples",
               {8, 20}, cv::FONT_HERSHEY_SIMPLEX, 0.5, text, 1, cv::LINE_AA);
   char caption[160];
-  std::snprintf(caption, sizeof(caption), "fan: %s, ping %llu, range %.0f m, tilt %.0f deg", frame.sonar_model.c_str(),
-                static_cast<unsigned long long>(frame.ping_id), range_max, frame.settings.tilt_deg);
+  std::snprintf(caption, sizeof(caption), "fan: %s, ping %llu, range %.0f m, tilt %.0f deg",
+                frame.sonar_model.c_str(), static_cast<unsigned long long>(frame.ping_id),
+                range_max, frame.settings.tilt_deg);
   cv::putText(right, caption, {8, 20}, cv::FONT_HERSHEY_SIMPLEX, 0.5, text, 1, cv::LINE_AA);
   cv::Mat out;
   cv::Mat gap(kPanelHeight, 8, CV_8UC3, cv::Scalar(60, 60, 60));

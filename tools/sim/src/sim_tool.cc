@@ -1,13 +1,13 @@
 #include "fls/simtool/sim_tool.h"
 
+#include <google/protobuf/text_format.h>
+
 #include <cmath>
 #include <filesystem>
 #include <iostream>
 #include <numbers>
-#include <vector>
-
-#include <google/protobuf/text_format.h>
 #include <opencv2/imgcodecs.hpp>
+#include <vector>
 
 #include "fls/common/cli.h"
 #include "fls/common/files.h"
@@ -51,10 +51,11 @@ Status RunSimTool(const SimToolOptions& o) {
   header.mission_origin = o.origin;
   std::string config_text;
   google::protobuf::TextFormat::PrintToString(o.sim, &config_text);
-  header.metadata_json = nlohmann::json{{"scenario", o.sim.scenario()},
-                                        {"seed", o.sim.seed()},
-                                        {"simulator_config", config_text}}
-                             .dump();
+  header.metadata_json = nlohmann::json{
+      {"scenario", o.sim.scenario()},
+      {"seed", o.sim.seed()},
+      {"simulator_config",
+       config_text}}.dump();
   auto writer = RecordingWriter::Create(o.out_path, header);
   if (!writer.ok()) return writer.status();
 
@@ -64,18 +65,20 @@ Status RunSimTool(const SimToolOptions& o) {
   while (auto frame = sim.Next()) {
     if (Status s = writer->Append(*frame); !s.ok()) return s;
     if (!o.preview_path.empty()) {
-      const bool chosen = o.preview_frame >= 0 ? static_cast<int64_t>(frame->ping_id) == o.preview_frame
-                                               : false;
-      const int in_view = o.preview_frame < 0 ? TargetsInView(sim, frame->range_max_m(),
-                                                              sim.model().fov_deg / 2, frame->mount.pan_deg)
-                                              : 0;
+      const bool chosen =
+          o.preview_frame >= 0 ? static_cast<int64_t>(frame->ping_id) == o.preview_frame : false;
+      const int in_view = o.preview_frame < 0
+                              ? TargetsInView(sim, frame->range_max_m(), sim.model().fov_deg / 2,
+                                              frame->mount.pan_deg)
+                              : 0;
       if (chosen || (o.preview_frame < 0 && in_view > best_in_view)) {
         best_in_view = in_view;
         preview = RenderPreview(*frame, sim);
       }
     }
     ++frames;
-    if (!o.quiet && frames % 100 == 0) std::cerr << "\rfls-sim: " << frames << " frames" << std::flush;
+    if (!o.quiet && frames % 100 == 0)
+      std::cerr << "\rfls-sim: " << frames << " frames" << std::flush;
   }
   if (!o.quiet && frames >= 100) std::cerr << "\n";
   if (Status s = writer->Close(); !s.ok()) return s;

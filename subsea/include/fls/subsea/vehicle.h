@@ -71,8 +71,8 @@ class Vehicle {
 
  private:
   Vehicle(const config::SubseaConfig& config, geo::LocalFrame frame,
-          std::unique_ptr<FrameSource> source, sim::Simulator* sim,
-          std::optional<SonarFrame> first, double cell_m);
+          std::unique_ptr<FrameSource> source, sim::Simulator* sim, std::optional<SonarFrame> first,
+          double cell_m);
   // The local pose (x, y, heading) a frame was taken from; the origin heading north without nav.
   Eigen::Vector3d LocalPose(const SonarFrame& frame) const;
   void PublishPartial(double now_s, Outbox* out);
@@ -87,10 +87,10 @@ class Vehicle {
   geo::LocalFrame frame_;
   GridZone zone_;
   std::unique_ptr<FrameSource> source_;
-  sim::Simulator* sim_;                   // source_ when it is the simulator.
-  std::optional<SonarFrame> pending_;     // Read ahead at start to size the mosaic.
+  sim::Simulator* sim_;                // source_ when it is the simulator.
+  std::optional<SonarFrame> pending_;  // Read ahead at start to size the mosaic.
   bool source_done_ = false;
-  Eigen::Vector3d last_pose_{0, 0, 0};    // x, y, heading of the last ping.
+  Eigen::Vector3d last_pose_{0, 0, 0};  // x, y, heading of the last ping.
   double range_m_ = 0.0;
   double tilt_deg_ = 0.0;
   FanCut cut_;

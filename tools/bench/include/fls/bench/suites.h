@@ -10,7 +10,7 @@
 namespace fls::bench {
 
 struct SimBenchOptions {
-  int frames = 200;      // Per repetition.
+  int frames = 200;  // Per repetition.
   int repetitions = 5;
   int beams = 512;
   int samples = 1024;
