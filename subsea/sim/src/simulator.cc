@@ -12,20 +12,6 @@ constexpr double kDegToRad = std::numbers::pi / 180.0;
 constexpr double kSeabedCellM = 0.05;
 constexpr double kMaxSeabedCells = 60e6;  // 60 MB of seabed at most; coarser cells beyond.
 
-const char* NavSourceName(NavSource s) {
-  switch (s) {
-    case NavSource::kNone:
-      return "none";
-    case NavSource::kDgps:
-      return "dgps";
-    case NavSource::kIns:
-      return "ins";
-    case NavSource::kUsbl:
-      return "usbl";
-  }
-  return "none";
-}
-
 // Mine-like shapes in turn: cylinder, truncated cone, sphere.
 SeabedObject MineLike(uint32_t id, uint32_t n, double x, double y, std::mt19937_64& rng) {
   std::uniform_real_distribution<double> u(0.0, 1.0);

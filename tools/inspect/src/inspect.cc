@@ -17,20 +17,6 @@ namespace {
 
 using Json = nlohmann::ordered_json;
 
-const char* NavSourceName(NavSource source) {
-  switch (source) {
-    case NavSource::kNone:
-      return "none";
-    case NavSource::kDgps:
-      return "dgps";
-    case NavSource::kIns:
-      return "ins";
-    case NavSource::kUsbl:
-      return "usbl";
-  }
-  return "unknown";
-}
-
 // "recording" or "oculus": OpenRecordedSource has accepted the file, so it is one of the two.
 std::string FormatOf(const std::string& path) {
   std::vector<uint8_t> head(sizeof(kRecordingMagic));

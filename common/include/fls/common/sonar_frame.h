@@ -12,6 +12,21 @@ namespace fls {
 
 enum class NavSource { kNone = 0, kDgps = 1, kIns = 2, kUsbl = 3 };
 
+// "none", "dgps", "ins", "usbl" (for logs and JSON).
+inline const char* NavSourceName(NavSource source) {
+  switch (source) {
+    case NavSource::kNone:
+      return "none";
+    case NavSource::kDgps:
+      return "dgps";
+    case NavSource::kIns:
+      return "ins";
+    case NavSource::kUsbl:
+      return "usbl";
+  }
+  return "unknown";
+}
+
 // One navigation sample of the vehicle's reference point at the time of a ping.
 struct NavSample {
   double lat_deg = 0.0;
