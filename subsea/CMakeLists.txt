@@ -1,6 +1,6 @@
 # fls-subsea: the vehicle's daemon and its rooms (source, projection, vehicle logic).
 add_subdirectory(sim)
 fls_library(fls_subsea
-  SOURCES src/projector.cc src/subsea_app.cc src/vehicle.cc
+  SOURCES src/offline.cc src/projector.cc src/subsea_app.cc src/vehicle.cc
   PUBLIC_DEPS fls_common fls_proto fls_sim)
 fls_executable(fls-subsea SOURCES app/main.cc DEPS fls_subsea)

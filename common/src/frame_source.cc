@@ -21,16 +21,21 @@ constexpr size_t kSniffBytes = std::max(sizeof(kRecordingMagic), kOculusHeaderBy
 template <typename Reader>
 class ReaderSource : public FrameSource {
  public:
-  ReaderSource(Reader reader, std::string description)
-      : reader_(std::move(reader)), description_(std::move(description)) {}
+  ReaderSource(Reader reader, std::string description, uint64_t file_bytes)
+      : reader_(std::move(reader)), description_(std::move(description)), file_bytes_(file_bytes) {}
 
   std::optional<SonarFrame> Next() override { return reader_.Next(); }
   const Status& status() const override { return reader_.status(); }
   std::string Describe() const override { return description_; }
+  double Progress() const override {
+    return file_bytes_ > 0 ? std::min(1.0, static_cast<double>(reader_.offset()) / file_bytes_)
+                           : -1.0;
+  }
 
  private:
   Reader reader_;
   std::string description_;
+  uint64_t file_bytes_;
 };
 
 enum class Format { kRecording, kOculus, kNeither };
@@ -71,18 +76,20 @@ Result<std::unique_ptr<FrameSource>> OpenRecordedSource(const std::string& path)
   head.resize(static_cast<size_t>(file.gcount()));
   file.close();
 
+  std::error_code size_error;
+  const uint64_t file_bytes = std::filesystem::file_size(path, size_error);
   switch (Sniff(head)) {
     case Format::kRecording: {
       Result<RecordingReader> reader = RecordingReader::Open(path);
       if (!reader.ok()) return reader.status();
       return std::unique_ptr<FrameSource>(std::make_unique<ReaderSource<RecordingReader>>(
-          std::move(reader).value(), "recording " + path));
+          std::move(reader).value(), "recording " + path, size_error ? 0 : file_bytes));
     }
     case Format::kOculus: {
       Result<OculusLogReader> reader = OculusLogReader::Open(path);
       if (!reader.ok()) return reader.status();
       return std::unique_ptr<FrameSource>(std::make_unique<ReaderSource<OculusLogReader>>(
-          std::move(reader).value(), "Oculus log " + path));
+          std::move(reader).value(), "Oculus log " + path, size_error ? 0 : file_bytes));
     }
     case Format::kNeither:
       break;

@@ -17,10 +17,8 @@ std::string WorldFileText(double top_left_easting_m, double top_left_northing_m,
   return buf;
 }
 
-Status WriteMosaicPng(const TileMosaic& mosaic, const CellBox& box, const std::string& png_path) {
-  if (box.empty()) return Status::InvalidArgument(png_path + ": the mosaic is empty");
-  cv::Mat values, alpha;
-  mosaic.Render(box, &values, &alpha);
+Status WriteRasterPng(const cv::Mat& values, const cv::Mat& alpha, double top_left_easting_m,
+                      double top_left_northing_m, double cell_m, const std::string& png_path) {
   cv::Mat bgra;
   const std::vector<cv::Mat> planes = {values, values, values, alpha};
   cv::merge(planes, bgra);
@@ -33,8 +31,16 @@ Status WriteMosaicPng(const TileMosaic& mosaic, const CellBox& box, const std::s
   }
   if (Status s = WriteFileAtomic(png_path, png); !s.ok()) return s;
   const std::string pgw = std::filesystem::path(png_path).replace_extension(".pgw").string();
-  return WriteFileAtomic(
-      pgw, WorldFileText(mosaic.EastingOf(box.col0), mosaic.NorthingOf(box.row0), mosaic.cell_m()));
+  return WriteFileAtomic(pgw, WorldFileText(top_left_easting_m, top_left_northing_m, cell_m));
+}
+
+Status WriteMosaicPng(const TileMosaic& mosaic, const CellBox& box, const std::string& png_path,
+                      double origin_easting_m, double origin_northing_m) {
+  if (box.empty()) return Status::InvalidArgument(png_path + ": the mosaic is empty");
+  cv::Mat values, alpha;
+  mosaic.Render(box, &values, &alpha);
+  return WriteRasterPng(values, alpha, mosaic.EastingOf(box.col0) - origin_easting_m,
+                        mosaic.NorthingOf(box.row0) - origin_northing_m, mosaic.cell_m(), png_path);
 }
 
 }  // namespace fls

@@ -1,10 +1,13 @@
 // fls-subsea: the vehicle's payload daemon: sonar -> mosaic -> partial mosaics -> link; obeys
 // commands from the vessel.
+#include <unistd.h>
+
 #include <iostream>
 
 #include "fls/common/cli.h"
 #include "fls/common/config_util.h"
 #include "fls/common/log.h"
+#include "fls/subsea/offline.h"
 #include "fls/subsea/subsea_app.h"
 #include "fls/subsea/vehicle.h"
 
@@ -12,13 +15,21 @@ namespace po = boost::program_options;
 
 int main(int argc, char** argv) {
   const fls::CliSpec spec{
-      "fls-subsea", "[--config FILE.pb.txt] [--link HOST:PORT] [options]",
+      "fls-subsea",
+      "[--config FILE.pb.txt] [--link HOST:PORT] [options]\n"
+      "       fls-subsea --input FILE --offline --out DIR [--cell-m M] [--full-fov]",
       "Runs on the vehicle's payload computer: pings the sonar source (the simulator by default,\n"
       "or a recording / Oculus log replayed with --input), mosaics each frame from navigation,\n"
       "publishes a georeferenced partial mosaic (JPEG + coverage mask) every N frames to the\n"
       "link, and answers the vessel's commands (GO BACK, set range, set tilt, request detail)\n"
       "with acknowledgements. After the last ping it keeps obeying commands until SIGINT or\n"
-      "SIGTERM, then writes --stats-json."};
+      "SIGTERM, then writes --stats-json.\n\n"
+      "Offline (post-mission analysis): --offline mosaics the whole --input (a recording or an\n"
+      "Oculus log, told apart by its bytes; or the simulated mission without --input) as fast as\n"
+      "it goes and writes DIR/mosaic.png + .pgw, DIR/partials/partial_NNNN.png + .pgw and\n"
+      "DIR/offline.json, with a progress bar on a terminal. Without navigation in the input the\n"
+      "sonar is static at the local origin heading north, and the world files are in that local\n"
+      "frame (metres east and north of the origin); otherwise in the origin's UTM zone."};
   po::options_description options("Options");
   // clang-format off
   options.add_options()
@@ -35,6 +46,9 @@ int main(int argc, char** argv) {
       ("partial-every", po::value<unsigned>(), "publish a partial mosaic every N frames (default 10)")
       ("jpeg-quality", po::value<unsigned>(), "JPEG quality of partial mosaics, 1..100 (default 85)")
       ("cell-m", po::value<double>(), "mosaic cell in metres (default: twice the range resolution)")
+      ("offline", "mosaic the whole input now, without a link, into --out")
+      ("out", po::value<std::string>(), "offline: the output directory")
+      ("full-fov", "mosaic the whole field of view: no near-range or edge cut (static setups)")
       ("warp", po::value<double>(), "run mission time this many times faster than the wall clock")
       ("stats-json", po::value<std::string>(), "write counters here at exit")
       ("truth-json", po::value<std::string>(), "write the simulator's ground truth here at exit")
@@ -71,6 +85,17 @@ int main(int argc, char** argv) {
   if (vm.count("jpeg-quality"))
     config.mutable_partials()->set_jpeg_quality(vm["jpeg-quality"].as<unsigned>());
   if (vm.count("cell-m")) config.mutable_mosaic()->set_cell_m(vm["cell-m"].as<double>());
+  if (vm.count("full-fov")) {
+    config.mutable_mosaic()->set_near_cut_m(0.0);
+    config.mutable_mosaic()->set_edge_cut_deg(0.0);
+  }
+  const bool offline = vm.count("offline") > 0;
+  if (offline && !vm.count("out")) {
+    return fls::Fail(spec.program, "--offline needs --out DIR", fls::kExitUsage);
+  }
+  if (!offline && vm.count("out")) {
+    return fls::Fail(spec.program, "--out goes with --offline", fls::kExitUsage);
+  }
   if (vm.count("warp")) config.set_warp(vm["warp"].as<double>());
   if (vm.count("stats-json")) config.set_stats_json(vm["stats-json"].as<std::string>());
   if (vm.count("truth-json")) config.set_truth_json(vm["truth-json"].as<std::string>());
@@ -85,6 +110,13 @@ int main(int argc, char** argv) {
     return fls::Fail(spec.program, "unknown --log-level", fls::kExitUsage);
   }
 
+  if (offline) {
+    auto result = fls::subsea::RunOffline(config, vm["out"].as<std::string>(), ::isatty(2) == 1);
+    if (!result.ok()) return fls::Fail(spec.program, result.status().message(), fls::kExitFailure);
+    std::cout << "fls-subsea: " << result->frames << " frames, " << result->partials
+              << " partial mosaics; mosaic in " << vm["out"].as<std::string>() << "/mosaic.png\n";
+    return fls::kExitOk;
+  }
   fls::subsea::SubseaApp app(config);
   if (auto s = app.Run(); !s.ok()) return fls::Fail(spec.program, s.message(), fls::kExitFailure);
   return fls::kExitOk;

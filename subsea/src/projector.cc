@@ -1,8 +1,10 @@
 #include "fls/subsea/projector.h"
 
 #include <algorithm>
+#include <cassert>
 #include <cmath>
 #include <numbers>
+#include <utility>
 
 namespace fls::subsea {
 namespace {
@@ -27,6 +29,99 @@ double Bilinear(const cv::Mat& image, double row, double col) {
   const double a = image.at<T>(r0, c0), b = image.at<T>(r0, c1);
   const double c = image.at<T>(r1, c0), d = image.at<T>(r1, c1);
   return (a * (1 - fc) + b * fc) * (1 - fr) + (c * (1 - fc) + d * fc) * fr;
+}
+
+// Points in the sonar's frame (forward, starboard) whose box is the fan's box: its apex plus
+// points along the near and far arcs.
+std::vector<std::pair<double, double>> FanOutline(double r_min, double r_max, double b_min,
+                                                  double b_max) {
+  std::vector<std::pair<double, double>> points;
+  points.reserve(2 * 33);
+  for (int i = 0; i <= 32; ++i) {
+    const double b = (b_min + (b_max - b_min) * i / 32.0) * kDegToRad;
+    for (double r : {r_min, r_max}) points.emplace_back(r * std::cos(b), r * std::sin(b));
+  }
+  return points;
+}
+
+// Sets `out`'s origin to the box of the apex and `outline` seen from `pose`, and allocates its
+// values and mask (zeros) over that box.
+void AllocateFanBox(const SonarPose2d& pose, const std::vector<std::pair<double, double>>& outline,
+                    double cell_m, GridRaster* out) {
+  const double h = pose.heading_deg * kDegToRad;
+  const double fe = std::sin(h), fn = std::cos(h);   // Forward unit vector (east, north).
+  const double se = std::cos(h), sn = -std::sin(h);  // Starboard unit vector.
+  double e_lo = pose.easting_m, e_hi = pose.easting_m, n_lo = pose.northing_m,
+         n_hi = pose.northing_m;
+  for (const auto& [fwd, stb] : outline) {
+    const double e = pose.easting_m + fwd * fe + stb * se;
+    const double n = pose.northing_m + fwd * fn + stb * sn;
+    e_lo = std::min(e_lo, e), e_hi = std::max(e_hi, e);
+    n_lo = std::min(n_lo, n), n_hi = std::max(n_hi, n);
+  }
+  const int64_t col0 = static_cast<int64_t>(std::floor(e_lo / cell_m));
+  const int64_t col1 = static_cast<int64_t>(std::floor(e_hi / cell_m)) + 1;
+  const int64_t row0 = static_cast<int64_t>(std::floor(-n_hi / cell_m));
+  const int64_t row1 = static_cast<int64_t>(std::floor(-n_lo / cell_m)) + 1;
+  out->col0 = col0;
+  out->row0 = row0;
+  out->values =
+      cv::Mat::zeros(static_cast<int>(row1 - row0), static_cast<int>(col1 - col0), CV_8UC1);
+  out->mask = cv::Mat::zeros(out->values.size(), CV_8UC1);
+}
+
+// The x interval (as [lo, hi], possibly empty) where a + b x >= 0, intersected into *lo, *hi.
+void ClipHalfPlane(double a, double b, double* lo, double* hi) {
+  if (b > 0) {
+    *lo = std::max(*lo, -a / b);
+  } else if (b < 0) {
+    *hi = std::min(*hi, -a / b);
+  } else if (a < 0) {
+    *hi = *lo - 1;
+  }
+}
+
+// Everything the inner loop of FanProjector needs for one frame.
+struct RowMapping {
+  float f0, s0, dfx, dsx;  // Cell x of the row is at (f0 + x dfx, s0 + x dsx) in the sonar frame.
+  float r2_min, r2_max;    // Kept squared ranges.
+  float t_lo, t_hi, t_scale;
+  const float* beam_of_tan;
+  int lut_last;                 // Index of the last LUT entry but one.
+  float row_scale, row_offset;  // Fractional sample = r * row_scale + row_offset.
+  float max_row, max_beam;
+  int r0_max, c0_max;  // Largest top-left indices of a bilinear 2x2 patch.
+};
+
+template <typename T>
+void MapRow(const RowMapping& m, const cv::Mat& image, int x0, int x1, uint8_t* v, uint8_t* mask) {
+  constexpr float kScale = sizeof(T) == 1 ? 1.0f : 1.0f / 256.0f;
+  const size_t step = image.step1();
+  const T* base = image.ptr<T>(0);
+  for (int x = x0; x < x1; ++x) {
+    const float xf = static_cast<float>(x);
+    const float f = m.f0 + xf * m.dfx;
+    const float s = m.s0 + xf * m.dsx;
+    const float r2 = f * f + s * s;
+    if (!(r2 >= m.r2_min && r2 <= m.r2_max) || !(f > 0.0f)) continue;
+    const float t = s / f;
+    if (!(t >= m.t_lo && t <= m.t_hi)) continue;
+    const float u = (t - m.t_lo) * m.t_scale;
+    const int i = std::min(static_cast<int>(u), m.lut_last);
+    const float lb = m.beam_of_tan[i];
+    const float beam =
+        std::min(lb + (u - static_cast<float>(i)) * (m.beam_of_tan[i + 1] - lb), m.max_beam);
+    const float row = std::clamp(std::sqrt(r2) * m.row_scale + m.row_offset, 0.0f, m.max_row);
+    const int r0 = std::min(static_cast<int>(row), m.r0_max);
+    const int c0 = std::min(static_cast<int>(beam), m.c0_max);
+    const float fr = row - static_cast<float>(r0), fc = beam - static_cast<float>(c0);
+    const T* p = base + static_cast<size_t>(r0) * step + c0;
+    const float a = p[0], b = p[1], c = p[step], d = p[step + 1];
+    const float top = a + fc * (b - a), bottom = c + fc * (d - c);
+    const float value = (top + fr * (bottom - top)) * kScale;
+    v[x] = static_cast<uint8_t>(std::min(static_cast<int>(value + 0.5f), 255));
+    mask[x] = 255;
+  }
 }
 
 }  // namespace
@@ -59,28 +154,8 @@ GridRaster ProjectFrame(const SonarFrame& frame, const SonarPose2d& pose, double
   const double fe = std::sin(h), fn = std::cos(h);   // Forward unit vector (east, north).
   const double se = std::cos(h), sn = -std::sin(h);  // Starboard unit vector.
 
-  // Bounding box of the fan: its apex plus points along the far arc and the edges.
-  double e_lo = pose.easting_m, e_hi = pose.easting_m, n_lo = pose.northing_m,
-         n_hi = pose.northing_m;
-  for (int i = 0; i <= 32; ++i) {
-    const double b = (b_min + (b_max - b_min) * i / 32.0) * kDegToRad;
-    for (double r : {r_min, r_max}) {
-      const double fwd = r * std::cos(b), stb = r * std::sin(b);
-      const double e = pose.easting_m + fwd * fe + stb * se;
-      const double n = pose.northing_m + fwd * fn + stb * sn;
-      e_lo = std::min(e_lo, e), e_hi = std::max(e_hi, e);
-      n_lo = std::min(n_lo, n), n_hi = std::max(n_hi, n);
-    }
-  }
-  const int64_t col0 = static_cast<int64_t>(std::floor(e_lo / cell_m));
-  const int64_t col1 = static_cast<int64_t>(std::floor(e_hi / cell_m)) + 1;
-  const int64_t row0 = static_cast<int64_t>(std::floor(-n_hi / cell_m));
-  const int64_t row1 = static_cast<int64_t>(std::floor(-n_lo / cell_m)) + 1;
-  out.col0 = col0;
-  out.row0 = row0;
-  out.values =
-      cv::Mat::zeros(static_cast<int>(row1 - row0), static_cast<int>(col1 - col0), CV_8UC1);
-  out.mask = cv::Mat::zeros(out.values.size(), CV_8UC1);
+  AllocateFanBox(pose, FanOutline(r_min, r_max, b_min, b_max), cell_m, &out);
+  const int64_t col0 = out.col0, row0 = out.row0;
 
   const bool sixteen = frame.image.depth() == CV_16U;
   const double max_row = frame.samples() - 1;
@@ -104,6 +179,108 @@ GridRaster ProjectFrame(const SonarFrame& frame, const SonarPose2d& pose, double
                                    : Bilinear<uint8_t>(frame.image, row, beam);
       v[x] = static_cast<uint8_t>(std::clamp(std::lround(value), 0L, 255L));
       m[x] = 255;
+    }
+  }
+  return out;
+}
+
+FanProjector::FanProjector(double cell_m, const FanCut& cut) : cell_m_(cell_m), cut_(cut) {
+  assert(cell_m > 0.0);
+}
+
+bool FanProjector::Prepare(const SonarFrame& frame) {
+  if (frame.image.empty() || frame.bearings_deg.size() != static_cast<size_t>(frame.beams()) ||
+      frame.beams() < 2 || frame.samples() < 2 || frame.range_resolution_m <= 0.0 ||
+      (frame.image.type() != CV_8UC1 && frame.image.type() != CV_16UC1)) {
+    return false;
+  }
+  if (rebuilds_ > 0 && key_.samples == frame.samples() &&
+      key_.range_start_m == frame.range_start_m &&
+      key_.range_resolution_m == frame.range_resolution_m &&
+      key_.tilt_deg == frame.settings.tilt_deg && key_.bearings_deg == frame.bearings_deg) {
+    return valid_;
+  }
+  ++rebuilds_;
+  key_ = {frame.bearings_deg, frame.samples(), frame.range_start_m, frame.range_resolution_m,
+          frame.settings.tilt_deg};
+  const std::vector<double>& table = frame.bearings_deg;
+  r_min_m_ = std::max(frame.range_start_m, cut_.near_m);
+  r_max_m_ = frame.range_max_m();
+  // Bearings outside the table map to no beam in ProjectFrame; clip the cut to the table.
+  b_min_deg_ = std::max(table.front() + cut_.edge_deg, table.front());
+  b_max_deg_ = std::min(table.back() - cut_.edge_deg, table.back());
+  valid_ = r_min_m_ < r_max_m_ && b_min_deg_ < b_max_deg_;
+  fallback_ = valid_ && (b_min_deg_ <= -89.0 || b_max_deg_ >= 89.0);
+  if (!valid_ || fallback_) return valid_;
+  t_lo_ = std::tan(b_min_deg_ * kDegToRad);
+  t_hi_ = std::tan(b_max_deg_ * kDegToRad);
+  // 16 entries per beam: linear interpolation between entries is then far below a beam's width.
+  const int entries = std::max(1024, 16 * frame.beams());
+  t_scale_ = entries / (t_hi_ - t_lo_);
+  beam_of_tan_.resize(entries + 2);
+  for (int i = 0; i < entries + 2; ++i) {
+    const double t = std::min(t_lo_ + i / t_scale_, t_hi_);
+    const double beam =
+        BeamIndex(table, std::clamp(std::atan(t) / kDegToRad, table.front(), table.back()));
+    beam_of_tan_[i] = static_cast<float>(std::max(beam, 0.0));
+  }
+  outline_ = FanOutline(r_min_m_, r_max_m_, b_min_deg_, b_max_deg_);
+  return true;
+}
+
+GridRaster FanProjector::Project(const SonarFrame& frame, const SonarPose2d& pose) {
+  GridRaster out;
+  if (!Prepare(frame)) return out;
+  if (fallback_) return ProjectFrame(frame, pose, cell_m_, cut_);
+  AllocateFanBox(pose, outline_, cell_m_, &out);
+
+  const double h = pose.heading_deg * kDegToRad;
+  const double fe = std::sin(h), fn = std::cos(h);   // Forward unit vector (east, north).
+  const double se = std::cos(h), sn = -std::sin(h);  // Starboard unit vector.
+  RowMapping m;
+  m.dfx = static_cast<float>(cell_m_ * fe);
+  m.dsx = static_cast<float>(cell_m_ * se);
+  m.r2_min = static_cast<float>(r_min_m_ * r_min_m_);
+  m.r2_max = static_cast<float>(r_max_m_ * r_max_m_);
+  m.t_lo = static_cast<float>(t_lo_);
+  m.t_hi = static_cast<float>(t_hi_);
+  m.t_scale = static_cast<float>(t_scale_);
+  m.beam_of_tan = beam_of_tan_.data();
+  m.lut_last = static_cast<int>(beam_of_tan_.size()) - 2;
+  m.row_scale = static_cast<float>(1.0 / frame.range_resolution_m);
+  m.row_offset = static_cast<float>(-frame.range_start_m / frame.range_resolution_m - 0.5);
+  m.max_row = static_cast<float>(frame.samples() - 1);
+  m.max_beam = static_cast<float>(frame.beams() - 1);
+  m.r0_max = frame.samples() - 2;
+  m.c0_max = frame.beams() - 2;
+  const bool sixteen = frame.image.depth() == CV_16U;
+  const double e0 = (static_cast<double>(out.col0) + 0.5) * cell_m_ - pose.easting_m;
+  const double d2 = cell_m_ * cell_m_;
+  const double big_r2 = r_max_m_ * r_max_m_;
+  for (int y = 0; y < out.values.rows; ++y) {
+    const double n = -(static_cast<double>(out.row0 + y) + 0.5) * cell_m_ - pose.northing_m;
+    const double f0 = e0 * fe + n * fn, s0 = e0 * se + n * sn;
+    const double dfx = cell_m_ * fe, dsx = cell_m_ * se;
+    // Clip the row to the fan's convex hull (the two edges and the far arc), one cell wider.
+    double lo = 0.0, hi = out.values.cols - 1.0;
+    ClipHalfPlane(s0 - t_lo_ * f0, dsx - t_lo_ * dfx, &lo, &hi);
+    ClipHalfPlane(t_hi_ * f0 - s0, t_hi_ * dfx - dsx, &lo, &hi);
+    const double b = f0 * dfx + s0 * dsx, c = f0 * f0 + s0 * s0 - big_r2;
+    const double disc = b * b - d2 * c;
+    if (disc < 0 || lo > hi) continue;
+    lo = std::max(lo, (-b - std::sqrt(disc)) / d2);
+    hi = std::min(hi, (-b + std::sqrt(disc)) / d2);
+    if (lo > hi + 2) continue;
+    const int x0 = std::max(0, static_cast<int>(std::floor(lo)) - 1);
+    const int x1 = std::min(out.values.cols, static_cast<int>(std::ceil(hi)) + 2);
+    m.f0 = static_cast<float>(f0);
+    m.s0 = static_cast<float>(s0);
+    uint8_t* v = out.values.ptr<uint8_t>(y);
+    uint8_t* mask = out.mask.ptr<uint8_t>(y);
+    if (sixteen) {
+      MapRow<uint16_t>(m, frame.image, x0, x1, v, mask);
+    } else {
+      MapRow<uint8_t>(m, frame.image, x0, x1, v, mask);
     }
   }
   return out;

@@ -101,6 +101,7 @@ Vehicle::Vehicle(const config::SubseaConfig& config, geo::LocalFrame frame,
       partial_(cell_m, static_cast<int>(config.mosaic().tile_cells())) {
   range_m_ = pending_->settings.range_m > 0 ? pending_->settings.range_m : pending_->range_max_m();
   tilt_deg_ = pending_->settings.tilt_deg;
+  has_nav_ = pending_->nav.has_value();
   last_pose_ = LocalPose(*pending_);
   spdlog::info("source: {}", source_->Describe());
 }

@@ -4,6 +4,8 @@
 
 #include <cmath>
 #include <numbers>
+#include <opencv2/core.hpp>
+#include <random>
 
 namespace fls::subsea {
 namespace {
@@ -85,6 +87,114 @@ TEST(Projector, LeverArmAndPanMoveTheSonar) {
   EXPECT_NEAR(p.easting_m, 102.0, 1e-9);
   EXPECT_NEAR(p.northing_m, 199.0, 1e-9);  // Starboard of an east-going vehicle is south.
   EXPECT_NEAR(p.heading_deg, 100.0, 1e-9);
+}
+
+// How a FanProjector raster differs from ProjectFrame's.
+struct Agreement {
+  bool same_box = false;
+  int max_abs_diff = 0;        // Over cells both cover.
+  double mask_disagree = 0.0;  // Fraction of the reference's covered cells.
+};
+
+Agreement Compare(const GridRaster& fast, const GridRaster& ref) {
+  Agreement a;
+  a.same_box =
+      fast.col0 == ref.col0 && fast.row0 == ref.row0 && fast.values.size() == ref.values.size();
+  if (!a.same_box || ref.values.empty()) return a;
+  cv::Mat both, diff, xor_mask;
+  cv::bitwise_and(fast.mask, ref.mask, both);
+  cv::absdiff(fast.values, ref.values, diff);
+  double maxv = 0;
+  cv::minMaxLoc(diff, nullptr, &maxv, nullptr, nullptr, both);
+  a.max_abs_diff = static_cast<int>(maxv);
+  cv::bitwise_xor(fast.mask, ref.mask, xor_mask);
+  a.mask_disagree =
+      static_cast<double>(cv::countNonZero(xor_mask)) / std::max(1, cv::countNonZero(ref.mask));
+  return a;
+}
+
+TEST(FanProjector, PutsABrightSampleWhereTheGeometrySays) {
+  constexpr double kCellM = 0.1;
+  constexpr double kToleranceM = 0.1;  // One cell.
+  SonarFrame f = UnevenFrame(128, 400, 20.0);
+  const int beam = 97, sample = 300;
+  f.image.at<uint8_t>(sample, beam) = 255;
+  const SonarPose2d pose{500123.4, 4770001.7, 30.0};
+  FanProjector projector(kCellM, {});
+  const GridRaster g = projector.Project(f, pose);
+  ASSERT_FALSE(g.values.empty());
+  double sw = 0, se = 0, sn = 0;
+  for (int y = 0; y < g.values.rows; ++y) {
+    for (int x = 0; x < g.values.cols; ++x) {
+      const double w = g.values.at<uint8_t>(y, x);
+      sw += w;
+      se += w * ((g.col0 + x + 0.5) * kCellM);
+      sn += w * (-(g.row0 + y + 0.5) * kCellM);
+    }
+  }
+  ASSERT_GT(sw, 0);
+  const double r = (sample + 0.5) * f.range_resolution_m;
+  const double a = (pose.heading_deg + f.bearings_deg[beam]) * kDegToRad;
+  EXPECT_NEAR(se / sw, pose.easting_m + r * std::sin(a), kToleranceM);
+  EXPECT_NEAR(sn / sw, pose.northing_m + r * std::cos(a), kToleranceM);
+}
+
+// Random speckle (the worst case for interpolation differences), random poses far from the
+// origin (UTM-sized coordinates), uneven bearings, 8 and 16 bit, with and without cuts.
+TEST(FanProjector, AgreesWithTheReferenceOnRandomPoses) {
+  constexpr int kMaxGreyDiff = 2;  // Float vs double interpolation of speckle, then rounding.
+  constexpr double kMaxMaskDisagree = 1e-3;  // Cells whose centre is on the fan's border.
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> east(400000.0, 600000.0), north(4.7e6, 4.8e6),
+      heading(-360.0, 360.0);
+  for (int depth : {CV_8UC1, CV_16UC1}) {
+    for (const FanCut cut : {FanCut{}, FanCut{3.0, 7.5}}) {
+      SonarFrame f = UnevenFrame(96, 300, 30.0, depth);
+      f.range_start_m = 0.7;
+      cv::randu(f.image, 0, depth == CV_8UC1 ? 256 : 65536);
+      for (int i = 0; i < 6; ++i) {
+        const SonarPose2d pose{east(rng), north(rng), heading(rng)};
+        FanProjector projector(0.1, cut);
+        const GridRaster fast = projector.Project(f, pose);
+        const GridRaster ref = ProjectFrame(f, pose, 0.1, cut);
+        const Agreement a = Compare(fast, ref);
+        SCOPED_TRACE(testing::Message() << "depth " << depth << " near " << cut.near_m
+                                        << " heading " << pose.heading_deg);
+        ASSERT_TRUE(a.same_box);
+        EXPECT_LE(a.max_abs_diff, kMaxGreyDiff);
+        EXPECT_LE(a.mask_disagree, kMaxMaskDisagree);
+      }
+    }
+  }
+}
+
+TEST(FanProjector, RebuildsItsTablesWhenTheRangeChanges) {
+  constexpr double kCellM = 0.05;
+  FanProjector projector(kCellM, {});
+  SonarFrame near = UnevenFrame(64, 200, 10.0);
+  near.image.setTo(cv::Scalar(200));
+  SonarFrame far = UnevenFrame(64, 200, 20.0);
+  far.image.setTo(cv::Scalar(200));
+  const double span = 120.0 * kDegToRad;
+  for (const SonarFrame* f : {&near, &far, &near}) {
+    const double r = f->range_max_m();
+    const GridRaster g = projector.Project(*f, {10.0, 20.0, 45.0});
+    const double covered = cv::countNonZero(g.mask) * kCellM * kCellM;
+    EXPECT_NEAR(covered, span / 2 * r * r, 0.02 * span / 2 * r * r) << "range " << r;
+    const Agreement a = Compare(g, ProjectFrame(*f, {10.0, 20.0, 45.0}, kCellM, {}));
+    EXPECT_TRUE(a.same_box);
+    EXPECT_LE(a.mask_disagree, 1e-3);
+  }
+  EXPECT_EQ(projector.rebuilds(), 3);
+  projector.Project(near, {0.0, 0.0, 10.0});  // Same configuration, another pose: no rebuild.
+  EXPECT_EQ(projector.rebuilds(), 3);
+}
+
+TEST(FanProjector, RefusesWhatTheReferenceRefuses) {
+  SonarFrame f = UnevenFrame(32, 50, 5.0);
+  EXPECT_TRUE(FanProjector(0.1, {6.0, 0}).Project(f, {0, 0, 0}).values.empty());
+  f.bearings_deg.pop_back();
+  EXPECT_TRUE(FanProjector(0.1, {}).Project(f, {0, 0, 0}).values.empty());
 }
 
 }  // namespace

@@ -22,6 +22,8 @@ class FrameSource {
   virtual const Status& status() const = 0;
   // A short description for logs, e.g. "recording mission.flsrec" or "simulator blueview-p900-130".
   virtual std::string Describe() const = 0;
+  // How far through its frames the source is, 0..1, or a negative value when unknown.
+  virtual double Progress() const { return -1.0; }
 
   // Live control, for sources that have a real (or simulated) sonar behind them. A recording
   // cannot change what was recorded: the default answers with an error that says so.

@@ -14,7 +14,14 @@ namespace fls {
 std::string WorldFileText(double top_left_easting_m, double top_left_northing_m, double cell_m);
 
 // Writes `box` of `mosaic` to `png_path` (BGRA) and the world file beside it (same name, .pgw),
-// both atomically. An empty mosaic is an error naming the path.
-Status WriteMosaicPng(const TileMosaic& mosaic, const CellBox& box, const std::string& png_path);
+// both atomically. The world file's coordinates are the grid's less `origin_*_m` (0 for UTM;
+// the origin's UTM coordinate for a world file in the mission-local frame). An empty mosaic is
+// an error naming the path.
+Status WriteMosaicPng(const TileMosaic& mosaic, const CellBox& box, const std::string& png_path,
+                      double origin_easting_m = 0.0, double origin_northing_m = 0.0);
+
+// The same for a raster already rendered: CV_8UC1 values and alpha, top-left corner given.
+Status WriteRasterPng(const cv::Mat& values, const cv::Mat& alpha, double top_left_easting_m,
+                      double top_left_northing_m, double cell_m, const std::string& png_path);
 
 }  // namespace fls

@@ -6,6 +6,7 @@
 
 #include <cstdint>
 #include <opencv2/core.hpp>
+#include <utility>
 #include <vector>
 
 #include "fls/common/sonar_frame.h"
@@ -42,7 +43,58 @@ struct GridRaster {
 
 // Projects `frame` (8- or 16-bit; 16-bit is scaled by 1/256) seen from `pose` onto cells of
 // `cell_m` on the grid convention of TileMosaic. Empty raster if nothing is left after the cut.
+// The simple reference implementation (atan2, hypot and a table search per cell); the
+// production path is FanProjector, which the tests check against this.
 GridRaster ProjectFrame(const SonarFrame& frame, const SonarPose2d& pose, double cell_m,
                         const FanCut& cut);
+
+// The fast projection: the same raster as ProjectFrame (same box, values within one grey level
+// where both cover, masks equal but for cells whose centre lies within float rounding of the
+// fan's border) with no trigonometry and no search per cell. Per sonar configuration it caches
+// a table from tan(bearing) to fractional beam (built from the frame's own bearing table) and
+// the fan's bounds; it rebuilds them whenever beams, the bearing table, samples, range start or
+// resolution, tilt, the cell size or the cut change. Per frame, each grid row is clipped
+// analytically to the fan's sector and each cell inside is mapped with a few multiply-adds,
+// one square root and one division, then sampled bilinearly from the polar image.
+// Not thread-safe (the cache mutates); use one per thread.
+class FanProjector {
+ public:
+  // `cell_m` > 0 is the mosaic's cell size.
+  FanProjector(double cell_m, const FanCut& cut);
+  FanProjector(const FanProjector&) = delete;
+  FanProjector& operator=(const FanProjector&) = delete;
+
+  // As ProjectFrame(frame, pose, cell_m, cut). Empty raster for a frame ProjectFrame refuses
+  // or whose cut leaves nothing. Fans reaching +-90 deg or wider fall back to ProjectFrame.
+  GridRaster Project(const SonarFrame& frame, const SonarPose2d& pose);
+
+  // How many times the cached tables were (re)built: for tests and logs.
+  int rebuilds() const { return rebuilds_; }
+
+ private:
+  struct Key {
+    std::vector<double> bearings_deg;
+    int samples = 0;
+    double range_start_m = 0.0;
+    double range_resolution_m = 0.0;
+    double tilt_deg = 0.0;
+    bool operator==(const Key&) const = default;
+  };
+  // Rebuilds the cache for `frame` unless its key matches; false if the frame is refused.
+  bool Prepare(const SonarFrame& frame);
+
+  double cell_m_;
+  FanCut cut_;
+  int rebuilds_ = 0;
+  bool valid_ = false;     // The cache holds a usable configuration.
+  bool fallback_ = false;  // The fan is too wide for the tan table: use ProjectFrame.
+  Key key_;
+  double r_min_m_ = 0.0, r_max_m_ = 0.0;            // Kept ranges after the cut.
+  double b_min_deg_ = 0.0, b_max_deg_ = 0.0;        // Kept bearings after the cut.
+  double t_lo_ = 0.0, t_hi_ = 0.0;                  // tan of the kept bearings.
+  double t_scale_ = 0.0;                            // LUT entries per unit of tan.
+  std::vector<float> beam_of_tan_;                  // Fractional beam at t_lo_ + i / t_scale_.
+  std::vector<std::pair<double, double>> outline_;  // Fan's outline (forward, starboard), m.
+};
 
 }  // namespace fls::subsea

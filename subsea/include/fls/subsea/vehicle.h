@@ -68,6 +68,10 @@ class Vehicle {
   double tilt_deg() const { return tilt_deg_; }
   // The navigation estimate of the last ping, in the local frame.
   Eigen::Vector2d position() const;
+  // Whether the source's frames carry navigation (judged on the first frame).
+  bool has_nav() const { return has_nav_; }
+  double source_progress() const { return source_->Progress(); }
+  const Status& source_status() const { return source_->status(); }
 
  private:
   Vehicle(const config::SubseaConfig& config, geo::LocalFrame frame,
@@ -90,6 +94,7 @@ class Vehicle {
   sim::Simulator* sim_;                // source_ when it is the simulator.
   std::optional<SonarFrame> pending_;  // Read ahead at start to size the mosaic.
   bool source_done_ = false;
+  bool has_nav_ = true;
   Eigen::Vector3d last_pose_{0, 0, 0};  // x, y, heading of the last ping.
   double range_m_ = 0.0;
   double tilt_deg_ = 0.0;

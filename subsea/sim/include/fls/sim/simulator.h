@@ -34,6 +34,9 @@ class Simulator final : public FrameSource {
   std::optional<SonarFrame> Next() override;
   const Status& status() const override { return status_; }
   std::string Describe() const override;
+  double Progress() const override {
+    return static_cast<double>(next_ping_) / static_cast<double>(config_.frames());
+  }
   // Range within the sonar's limits and tilt within 0..60 deg; the next ping uses them.
   Status SetRange(double range_m) override;
   Status SetTilt(double tilt_deg) override;

@@ -1,0 +1,73 @@
+// Registration of a projected frame against the mosaic (the paper's section 3): a translation
+// search in a neighbourhood of the navigation guess, by masked normalised cross-correlation
+// (the paper's "normalised correlation coefficient") or by phase correlation (its future work,
+// after Hurtos et al.), plus the measures a caller needs to tell a featureless seabed, where it
+// should keep the navigation pose, from one where the correlation can be trusted.
+//
+// Conventions shared by both methods:
+//  - `frame_values`/`frame_mask` (CV_8UC1, h x w) is the frame projected at its navigation
+//    position (a GridRaster); `mosaic_values`/`mosaic_alpha` (CV_8UC1) is the mosaic rendered over
+//    the frame's box grown by r = `search_radius_cells` on every side, so it is (h + 2r) x (w + 2r)
+//    and the frame's top-left cell sits at (r, r) in it. Masks: non-zero = data.
+//  - The result (dx, dy) is in cells, east = +x (cols), south = +y (rows), and is the shift to ADD
+//    to the frame's position: frame(x, y) ~ mosaic(x + r + dx, y + r + dy). So the corrected
+//    raster goes at col0 + dx, row0 + dy, i.e. easting += dx * cell_m, northing -= dy * cell_m.
+//  - Only cells where both sides hold data count.
+//
+// Pure functions of their inputs; thread-safe.
+#pragma once
+
+#include <opencv2/core.hpp>
+#include <string>
+
+namespace fls::subsea {
+
+// The translation that best aligns a projected frame with the mosaic, and how trustworthy it is.
+struct RegistrationResult {
+  bool ok = false;                    // A peak was found strictly inside the search window.
+  bool reliable = false;              // ok, and peak, distinctness and texture pass the options'
+                                      // thresholds; when false a caller should keep navigation.
+  double dx_cells = 0, dy_cells = 0;  // Shift to ADD to the frame's position (sub-cell).
+  double peak = 0;          // NCC in [-1, 1], or the phase-correlation response (normalised
+                            // cross-power surface value at the peak, <= 1).
+  double distinctness = 0;  // peak - second, where second is the highest other local maximum of
+                            // the surface (3x3), or its lowest value when there is none; same
+                            // units as `peak`.
+  double texture = 0;       // Std of the mosaic over the overlap at the peak (0..255 scale).
+  std::string why;          // Set when !ok or !reliable: a short reason for logs.
+};
+
+struct RegistrationOptions {
+  int search_radius_cells = 10;  // r: shifts in [-r, r] in x and y are searched.
+  int patch_cells = 0;           // 0: the whole overlap; else a square patch of this side around
+                                 // the centroid of the frame's mask (the paper uses 20).
+  int min_overlap_cells = 400;   // Fewer common cells at a shift: that shift is not considered.
+  // Thresholds for `reliable`.
+  double min_texture = 3.0;              // Std of the mosaic, 0..255 scale.
+  double min_ncc_peak = 0.3;             // RegisterNcc.
+  double min_ncc_distinctness = 0.1;     // RegisterNcc, NCC units.
+  double min_phase_peak = 0.03;          // RegisterPhase.
+  double min_phase_distinctness = 0.02;  // RegisterPhase.
+};
+
+// Masked normalised cross-correlation evaluated at every integer shift of the window (six
+// FFT-based correlations, so the cost hardly depends on r), then a sub-cell peak by a quadratic
+// fit on its 3x3 neighbourhood. ok = false (with `why`) on inconsistent sizes, too small an
+// overlap, a flat surface, or a peak on the window's border.
+RegistrationResult RegisterNcc(const cv::Mat& mosaic_values, const cv::Mat& mosaic_alpha,
+                               const cv::Mat& frame_values, const cv::Mat& frame_mask,
+                               const RegistrationOptions& options);
+
+// Phase correlation (as cv::phaseCorrelate: Hanning window, normalised cross-power spectrum,
+// weighted-centroid sub-cell peak) between the frame's data box and the same box of the mosaic at
+// the navigation position, with the peak searched only within [-r, r]. Masked-out cells are set
+// to the mean of the valid ones. Same failure cases as RegisterNcc.
+RegistrationResult RegisterPhase(const cv::Mat& mosaic_values, const cv::Mat& mosaic_alpha,
+                                 const cv::Mat& frame_values, const cv::Mat& frame_mask,
+                                 const RegistrationOptions& options);
+
+// Standard deviation of `values` (CV_8UC1) over the non-zero cells of `mask` (CV_8UC1, same size;
+// empty for all cells); 0 when no cell counts. Low on a featureless seabed.
+double TextureOf(const cv::Mat& values, const cv::Mat& mask);
+
+}  // namespace fls::subsea

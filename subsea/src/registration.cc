@@ -1,0 +1,370 @@
+#include "fls/subsea/registration.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <numbers>
+#include <opencv2/imgproc.hpp>
+
+namespace fls::subsea {
+namespace {
+
+// Marks a shift of the surface that was not evaluated (too little overlap, flat data).
+constexpr float kInvalid = -1e30f;
+// Below this (in normalised units squared per cell) a side of the overlap is flat.
+constexpr double kMinVariancePerCell = 1e-6;
+// Width of the Gaussian the phase-correlation peak is shaped into.
+constexpr double kPhaseSigmaCells = 1.0;
+
+std::string Format(const char* fmt, double a, double b) {
+  char buf[160];
+  std::snprintf(buf, sizeof(buf), fmt, a, b);
+  return buf;
+}
+
+// Checks the size conventions; empty string when they hold.
+std::string CheckInputs(const cv::Mat& mosaic_values, const cv::Mat& mosaic_alpha,
+                        const cv::Mat& frame_values, const cv::Mat& frame_mask, int r) {
+  if (r < 1) return "search_radius_cells must be >= 1";
+  if (frame_values.empty() || frame_values.type() != CV_8UC1 || mosaic_values.type() != CV_8UC1)
+    return "frame and mosaic values must be non-empty CV_8UC1";
+  if (frame_mask.size() != frame_values.size() || frame_mask.type() != CV_8UC1)
+    return "frame mask must be CV_8UC1 of the frame's size";
+  if (mosaic_alpha.size() != mosaic_values.size() || mosaic_alpha.type() != CV_8UC1)
+    return "mosaic alpha must be CV_8UC1 of the mosaic's size";
+  if (mosaic_values.rows != frame_values.rows + 2 * r ||
+      mosaic_values.cols != frame_values.cols + 2 * r)
+    return "mosaic patch must be the frame's size plus 2 * search_radius_cells";
+  return {};
+}
+
+// `values` as float, (v - mean) / std over `mask`, 0 outside; `mask01` gets the mask as 0/1.
+// Normalising keeps the float correlation sums well conditioned.
+cv::Mat Normalised(const cv::Mat& values, const cv::Mat& mask, cv::Mat* mask01) {
+  cv::Scalar mean, stddev;
+  cv::meanStdDev(values, mean, stddev, mask);
+  const double s = stddev[0] > 1e-9 ? stddev[0] : 1.0;
+  cv::Mat out;
+  values.convertTo(out, CV_32F, 1.0 / s, -mean[0] / s);
+  cv::Mat zero_outside = mask == 0;
+  out.setTo(0.0f, zero_outside);
+  mask.convertTo(*mask01, CV_32F);
+  cv::threshold(*mask01, *mask01, 0.0, 1.0, cv::THRESH_BINARY);
+  return out;
+}
+
+// Circular cross-correlation by DFT on a padded size large enough that the lags we read do not
+// wrap: Correlate(I, T)(s) = sum_p T(p) I(p + s) for s in [0, out).
+class Correlator {
+ public:
+  explicit Correlator(cv::Size image_size)
+      : size_(cv::getOptimalDFTSize(image_size.width), cv::getOptimalDFTSize(image_size.height)) {}
+
+  cv::Mat Spectrum(const cv::Mat& m) const {
+    cv::Mat padded;
+    cv::copyMakeBorder(m, padded, 0, size_.height - m.rows, 0, size_.width - m.cols,
+                       cv::BORDER_CONSTANT, 0);
+    cv::Mat spectrum;
+    cv::dft(padded, spectrum, 0, m.rows);
+    return spectrum;
+  }
+
+  cv::Mat Correlate(const cv::Mat& image_spectrum, const cv::Mat& template_spectrum,
+                    cv::Size out) const {
+    cv::Mat product, result;
+    cv::mulSpectrums(image_spectrum, template_spectrum, product, 0, /*conjB=*/true);
+    cv::idft(product, result, cv::DFT_REAL_OUTPUT | cv::DFT_SCALE, out.height);
+    return result(cv::Rect(0, 0, out.width, out.height));
+  }
+
+ private:
+  cv::Size size_;
+};
+
+// The peak of `surface` (CV_32F, (2r+1)^2, kInvalid where not evaluated) and the common checks.
+// Fills ok/why/peak/distinctness; returns the integer peak location (surface coordinates).
+cv::Point FindPeak(const cv::Mat& surface, RegistrationResult* result) {
+  const cv::Mat valid = surface > kInvalid * 0.5f;
+  double lo = 0, hi = 0;
+  cv::Point lo_at, hi_at;
+  if (cv::countNonZero(valid) == 0) {
+    result->why = "no shift of the window has enough overlap";
+    return {-1, -1};
+  }
+  cv::minMaxLoc(surface, &lo, &hi, &lo_at, &hi_at, valid);
+  result->peak = hi;
+
+  // Distinctness against the best other local maximum.
+  cv::Mat dilated;
+  cv::dilate(surface, dilated, cv::Mat::ones(3, 3, CV_8U), cv::Point(-1, -1), 1,
+             cv::BORDER_CONSTANT, cv::Scalar(kInvalid));
+  cv::Mat local_max = (surface >= dilated) & valid;
+  cv::Rect around(hi_at.x - 1, hi_at.y - 1, 3, 3);
+  around &= cv::Rect(0, 0, surface.cols, surface.rows);
+  local_max(around).setTo(0);
+  double second = lo;
+  if (cv::countNonZero(local_max) > 0)
+    cv::minMaxLoc(surface, nullptr, &second, nullptr, nullptr, local_max);
+  result->distinctness = hi - second;
+
+  const int r = surface.cols / 2;
+  if (hi_at.x == 0 || hi_at.y == 0 || hi_at.x == surface.cols - 1 || hi_at.y == surface.rows - 1) {
+    result->why = Format("peak on the search window's border at (%+.0f, %+.0f) cells", hi_at.x - r,
+                         hi_at.y - r);
+    return hi_at;
+  }
+  if (cv::countNonZero(valid(cv::Rect(hi_at.x - 1, hi_at.y - 1, 3, 3))) != 9) {
+    result->why = "overlap too small around the peak for a sub-cell fit";
+    return hi_at;
+  }
+  result->ok = true;
+  return hi_at;
+}
+
+// Sub-cell offset of the maximum of a quadratic fitted (least squares) to the 3x3 neighbourhood
+// of `at`; falls back to separate 1-D parabolas when the fit has no maximum within a cell.
+cv::Point2d QuadraticPeak(const cv::Mat& s, cv::Point at) {
+  double f[3][3];
+  for (int j = -1; j <= 1; ++j)
+    for (int i = -1; i <= 1; ++i) f[j + 1][i + 1] = s.at<float>(at.y + j, at.x + i);
+  // f = a + b x + c y + d x^2 + e x y + g y^2 on {-1,0,1}^2: closed-form least squares.
+  double sx = 0, sy = 0, sxy = 0, sxx = 0, syy = 0, sum = 0;
+  for (int j = -1; j <= 1; ++j)
+    for (int i = -1; i <= 1; ++i) {
+      const double v = f[j + 1][i + 1];
+      sum += v;
+      sx += i * v;
+      sy += j * v;
+      sxy += i * j * v;
+      sxx += i * i * v;
+      syy += j * j * v;
+    }
+  const double b = sx / 6.0, c = sy / 6.0, e = sxy / 4.0;
+  const double d = sxx / 2.0 - sum / 3.0, g = syy / 2.0 - sum / 3.0;
+  const double det = 4.0 * d * g - e * e;
+  if (d < 0 && det > 0) {
+    const double x = (-2.0 * g * b + e * c) / det;
+    const double y = (-2.0 * d * c + e * b) / det;
+    if (std::abs(x) <= 1.0 && std::abs(y) <= 1.0) return {x, y};
+  }
+  auto parabola = [](double m, double z, double p) {
+    const double den = m - 2.0 * z + p;
+    return den < 0 ? std::clamp(0.5 * (m - p) / den, -0.5, 0.5) : 0.0;
+  };
+  return {parabola(f[1][0], f[1][1], f[1][2]), parabola(f[0][1], f[1][1], f[2][1])};
+}
+
+// Sub-cell offset of a Gaussian-shaped peak: a parabola through the logarithms of the three values
+// along each axis (exact for a sampled Gaussian); falls back to the quadratic fit when a value is
+// not positive.
+cv::Point2d GaussianPeak(const cv::Mat& s, cv::Point at) {
+  const float z = s.at<float>(at.y, at.x);
+  const float l = s.at<float>(at.y, at.x - 1), r = s.at<float>(at.y, at.x + 1);
+  const float u = s.at<float>(at.y - 1, at.x), d = s.at<float>(at.y + 1, at.x);
+  if (std::min({z, l, r, u, d}) <= 0.0f) return QuadraticPeak(s, at);
+  auto log_parabola = [](double m, double c, double p) {
+    m = std::log(m), c = std::log(c), p = std::log(p);
+    const double den = m - 2.0 * c + p;
+    return den < 0 ? std::clamp(0.5 * (m - p) / den, -0.5, 0.5) : 0.0;
+  };
+  return {log_parabola(l, z, r), log_parabola(u, z, d)};
+}
+
+// Weights exp(-2 pi^2 sigma^2 |f|^2) over a DFT of `size` (f in cycles per cell, wrapped), so the
+// inverse transform of a pure phase ramp is a Gaussian of `sigma_cells` centred on the shift.
+cv::Mat GaussianSpectralWeight(cv::Size size, double sigma_cells) {
+  auto axis = [&](int n) {
+    cv::Mat w(n, 1, CV_32F);
+    for (int k = 0; k < n; ++k) {
+      const double f = (k <= n / 2 ? k : k - n) / static_cast<double>(n);
+      w.at<float>(k) = static_cast<float>(
+          std::exp(-2.0 * std::numbers::pi * std::numbers::pi * sigma_cells * sigma_cells * f * f));
+    }
+    return w;
+  };
+  const cv::Mat wy = axis(size.height), wx = axis(size.width);
+  return wy * wx.t();
+}
+
+// The frame's box to use: the data bounding box, or the options' patch around the mask centroid.
+cv::Rect FrameBox(const cv::Mat& frame_mask, int patch_cells) {
+  const cv::Rect bbox = cv::boundingRect(frame_mask);
+  if (patch_cells <= 0 || bbox.empty()) return bbox;
+  const cv::Moments m = cv::moments(frame_mask, /*binaryImage=*/true);
+  const int cx = static_cast<int>(std::lround(m.m10 / m.m00));
+  const int cy = static_cast<int>(std::lround(m.m01 / m.m00));
+  cv::Rect patch(cx - patch_cells / 2, cy - patch_cells / 2, patch_cells, patch_cells);
+  return patch & cv::Rect(0, 0, frame_mask.cols, frame_mask.rows);
+}
+
+void SetTexture(const cv::Mat& mosaic_values, const cv::Mat& mosaic_alpha, const cv::Mat& fmask,
+                cv::Rect fbox, cv::Point mosaic_at, RegistrationResult* result) {
+  const cv::Rect mbox(mosaic_at.x, mosaic_at.y, fbox.width, fbox.height);
+  cv::Mat both = (mosaic_alpha(mbox) != 0) & (fmask(fbox) != 0);
+  result->texture = TextureOf(mosaic_values(mbox), both);
+}
+
+void SetReliable(double min_peak, double min_distinctness, double min_texture,
+                 RegistrationResult* result) {
+  if (!result->ok) return;
+  if (result->texture < min_texture) {
+    result->why = Format("featureless: texture %.2f below %.2f", result->texture, min_texture);
+  } else if (result->peak < min_peak) {
+    result->why = Format("weak peak %.3f below %.3f", result->peak, min_peak);
+  } else if (result->distinctness < min_distinctness) {
+    result->why = Format("ambiguous peak: distinctness %.3f below %.3f", result->distinctness,
+                         min_distinctness);
+  } else {
+    result->reliable = true;
+  }
+}
+
+}  // namespace
+
+double TextureOf(const cv::Mat& values, const cv::Mat& mask) {
+  if (values.empty()) return 0.0;
+  if (!mask.empty() && cv::countNonZero(mask) == 0) return 0.0;
+  cv::Scalar mean, stddev;
+  cv::meanStdDev(values, mean, stddev, mask);
+  return stddev[0];
+}
+
+RegistrationResult RegisterNcc(const cv::Mat& mosaic_values, const cv::Mat& mosaic_alpha,
+                               const cv::Mat& frame_values, const cv::Mat& frame_mask,
+                               const RegistrationOptions& options) {
+  RegistrationResult result;
+  const int r = options.search_radius_cells;
+  result.why = CheckInputs(mosaic_values, mosaic_alpha, frame_values, frame_mask, r);
+  if (!result.why.empty()) return result;
+  const cv::Rect fbox = FrameBox(frame_mask, options.patch_cells);
+  if (fbox.area() < options.min_overlap_cells ||
+      cv::countNonZero(frame_mask(fbox)) < options.min_overlap_cells) {
+    result.why = "frame has fewer valid cells than min_overlap_cells";
+    return result;
+  }
+  // The mosaic cells any shift of the frame's box can reach.
+  const cv::Rect mbox(fbox.x, fbox.y, fbox.width + 2 * r, fbox.height + 2 * r);
+
+  cv::Mat fm, mm;
+  const cv::Mat f = Normalised(frame_values(fbox), frame_mask(fbox), &fm);
+  const cv::Mat m = Normalised(mosaic_values(mbox), mosaic_alpha(mbox), &mm);
+  const Correlator corr(mbox.size());
+  const cv::Mat spec_mm = corr.Spectrum(mm), spec_m = corr.Spectrum(m),
+                spec_m2 = corr.Spectrum(m.mul(m));
+  const cv::Mat spec_fm = corr.Spectrum(fm), spec_f = corr.Spectrum(f),
+                spec_f2 = corr.Spectrum(f.mul(f));
+  const cv::Size out(2 * r + 1, 2 * r + 1);
+  const cv::Mat n = corr.Correlate(spec_mm, spec_fm, out);
+  const cv::Mat sf = corr.Correlate(spec_mm, spec_f, out);
+  const cv::Mat sf2 = corr.Correlate(spec_mm, spec_f2, out);
+  const cv::Mat sm = corr.Correlate(spec_m, spec_fm, out);
+  const cv::Mat sm2 = corr.Correlate(spec_m2, spec_fm, out);
+  const cv::Mat sfm = corr.Correlate(spec_m, spec_f, out);
+
+  cv::Mat surface(out, CV_32F);
+  for (int y = 0; y < out.height; ++y) {
+    for (int x = 0; x < out.width; ++x) {
+      const double cnt = std::round(n.at<float>(y, x));
+      float& s = surface.at<float>(y, x);
+      s = kInvalid;
+      if (cnt < options.min_overlap_cells) continue;
+      const double a = sf.at<float>(y, x), b = sm.at<float>(y, x);
+      const double var_f = cnt * sf2.at<float>(y, x) - a * a;
+      const double var_m = cnt * sm2.at<float>(y, x) - b * b;
+      if (var_f <= kMinVariancePerCell * cnt * cnt || var_m <= kMinVariancePerCell * cnt * cnt)
+        continue;
+      s = static_cast<float>((cnt * sfm.at<float>(y, x) - a * b) / std::sqrt(var_f * var_m));
+    }
+  }
+  const cv::Point at = FindPeak(surface, &result);
+  if (at.x < 0) return result;
+  SetTexture(mosaic_values(mbox), mosaic_alpha(mbox), frame_mask, fbox, at, &result);
+  if (!result.ok) return result;
+  const cv::Point2d sub = QuadraticPeak(surface, at);
+  result.dx_cells = at.x - r + sub.x;
+  result.dy_cells = at.y - r + sub.y;
+  SetReliable(options.min_ncc_peak, options.min_ncc_distinctness, options.min_texture, &result);
+  return result;
+}
+
+RegistrationResult RegisterPhase(const cv::Mat& mosaic_values, const cv::Mat& mosaic_alpha,
+                                 const cv::Mat& frame_values, const cv::Mat& frame_mask,
+                                 const RegistrationOptions& options) {
+  RegistrationResult result;
+  const int r = options.search_radius_cells;
+  result.why = CheckInputs(mosaic_values, mosaic_alpha, frame_values, frame_mask, r);
+  if (!result.why.empty()) return result;
+  const cv::Rect fbox = FrameBox(frame_mask, options.patch_cells);
+  const cv::Rect cbox(fbox.x + r, fbox.y + r, fbox.width, fbox.height);  // Same box, mosaic.
+  if (fbox.width < 2 || fbox.height < 2) {
+    result.why = "frame has fewer valid cells than min_overlap_cells";
+    return result;
+  }
+  const cv::Mat common = (frame_mask(fbox) != 0) & (mosaic_alpha(cbox) != 0);
+  if (cv::countNonZero(common) < options.min_overlap_cells) {
+    result.why = "overlap of frame and mosaic smaller than min_overlap_cells";
+    return result;
+  }
+  // Mean-filled (so zero after normalising) outside each side's data, then windowed.
+  cv::Mat fm, mm;
+  cv::Mat f = Normalised(frame_values(fbox), frame_mask(fbox), &fm);
+  cv::Mat m = Normalised(mosaic_values(cbox), mosaic_alpha(cbox), &mm);
+  cv::Mat window;
+  cv::createHanningWindow(window, fbox.size(), CV_32F);
+  f = f.mul(window);
+  m = m.mul(window);
+
+  const cv::Size dft_size(cv::getOptimalDFTSize(fbox.width + r),
+                          cv::getOptimalDFTSize(fbox.height + r));
+  auto spectrum = [&](const cv::Mat& a) {
+    cv::Mat padded, s;
+    cv::copyMakeBorder(a, padded, 0, dft_size.height - a.rows, 0, dft_size.width - a.cols,
+                       cv::BORDER_CONSTANT, 0);
+    cv::dft(padded, s, cv::DFT_COMPLEX_OUTPUT, a.rows);
+    return s;
+  };
+  const cv::Mat sm = spectrum(m), sf = spectrum(f);
+  cv::Mat cross;
+  cv::mulSpectrums(sm, sf, cross, 0, /*conjB=*/true);  // Lag s: sum_p f(p) m(p + s).
+  cv::Mat planes[2];
+  cv::split(cross, planes);
+  cv::Mat mag;
+  cv::magnitude(planes[0], planes[1], mag);
+  mag += 1e-12f * static_cast<float>(cv::norm(mag, cv::NORM_INF)) + 1e-30f;
+  // Whitened, then low-passed by a Gaussian so the peak is a smooth Gaussian whose sub-cell centre
+  // a log-parabola finds without the bias of a centroid on a sinc; scaled so that a perfect match
+  // peaks at 1.
+  const cv::Mat weight = GaussianSpectralWeight(dft_size, kPhaseSigmaCells);
+  const double peak_scale = cv::mean(weight)[0];
+  cv::divide(planes[0], mag, planes[0], 1.0 / peak_scale);
+  cv::divide(planes[1], mag, planes[1], 1.0 / peak_scale);
+  planes[0] = planes[0].mul(weight);
+  planes[1] = planes[1].mul(weight);
+  cv::merge(planes, 2, cross);
+  cv::Mat corr;
+  cv::idft(cross, corr, cv::DFT_REAL_OUTPUT | cv::DFT_SCALE);
+
+  // Lags [-r, r] from the circular surface.
+  const cv::Size out(2 * r + 1, 2 * r + 1);
+  cv::Mat surface(out, CV_32F);
+  for (int y = 0; y < out.height; ++y) {
+    const int cy = (y - r + dft_size.height) % dft_size.height;
+    for (int x = 0; x < out.width; ++x) {
+      const int cx = (x - r + dft_size.width) % dft_size.width;
+      surface.at<float>(y, x) = corr.at<float>(cy, cx);
+    }
+  }
+  const cv::Point at = FindPeak(surface, &result);
+  if (at.x < 0) return result;
+  // Texture over the mosaic at the peak (the grown mosaic box, where the peak is in reach).
+  const cv::Rect mbox(fbox.x, fbox.y, fbox.width + 2 * r, fbox.height + 2 * r);
+  SetTexture(mosaic_values(mbox), mosaic_alpha(mbox), frame_mask, fbox, at, &result);
+  if (!result.ok) return result;
+  const cv::Point2d sub = GaussianPeak(surface, at);
+  result.dx_cells = at.x - r + sub.x;
+  result.dy_cells = at.y - r + sub.y;
+  SetReliable(options.min_phase_peak, options.min_phase_distinctness, options.min_texture, &result);
+  return result;
+}
+
+}  // namespace fls::subsea

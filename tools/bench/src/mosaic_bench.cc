@@ -1,0 +1,291 @@
+// fls-bench mosaic: FanProjector + TileMosaic::AddRaster per frame on one thread, against
+// OpenCV's own path on the same frames and the same cells: cv::remap of the polar frame to a
+// Cartesian image in the sonar's frame, cv::warpAffine of it into a mosaic-sized canvas and a
+// whole-canvas blend (cv::accumulate of the values and the coverage under the warped mask).
+#include <sys/resource.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <nlohmann/json.hpp>
+#include <numbers>
+#include <opencv2/core.hpp>
+#include <opencv2/imgproc.hpp>
+#include <vector>
+
+#include "fls/common/sonar_frame.h"
+#include "fls/common/status.h"
+#include "fls/common/tile_mosaic.h"
+#include "fls/subsea/projector.h"
+
+namespace fls::bench {
+
+// To move into fls/bench/suites.h.
+struct MosaicBenchOptions {
+  int frames = 3000;           // Frames through FanProjector + TileMosaic (sustained run).
+  int baseline_frames = 200;   // The same first frames through the OpenCV path.
+  int repetitions = 5;         // Blocks of each run; the block median is reported beside.
+  int beams = 512;
+  int samples = 1024;
+  double fov_deg = 130.0;
+  double range_m = 50.0;
+  double cell_m = 0.1;
+  int pool = 50;               // Distinct frames generated once and cycled.
+  double near_m = 0.0;         // Region of interest; 0, 0 is --full-fov.
+  double edge_deg = 0.0;
+};
+
+// Mosaicking rate of the fast path against OpenCV's whole-image path (one thread each).
+// Keys: frames, frames_per_s, baseline {name, frames_per_s}, ratio_to_baseline, peak_rss_mb,
+// ms_per_frame_first_1k and ms_per_frame_last_1k (when frames >= 2000), correlation (false:
+// registration is not in this build's path yet).
+Result<nlohmann::json> RunMosaicBench(const MosaicBenchOptions& options);
+
+namespace {
+
+constexpr double kDegToRad = std::numbers::pi / 180.0;
+using Clock = std::chrono::steady_clock;
+
+double Median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  return v[v.size() / 2];
+}
+
+double PeakRssMb() {
+  rusage u{};
+  getrusage(RUSAGE_SELF, &u);
+  return static_cast<double>(u.ru_maxrss) / 1024.0;  // ru_maxrss is in KiB on Linux.
+}
+
+// A pool of frames: uneven (asin-like) bearings, seabed-like texture (blurred noise, a few
+// bright blobs, speckle) and a range-dependent gain, so interpolation does real work.
+std::vector<SonarFrame> MakeFrames(const MosaicBenchOptions& o) {
+  std::vector<SonarFrame> pool;
+  cv::RNG rng(1234);
+  std::vector<double> bearings(o.beams);
+  for (int b = 0; b < o.beams; ++b) {
+    const double u = -1.0 + 2.0 * b / (o.beams - 1);
+    bearings[b] = o.fov_deg / 2 * std::sin(u * std::numbers::pi / 2);
+  }
+  for (int i = 0; i < o.pool; ++i) {
+    cv::Mat texture(o.samples, o.beams, CV_32FC1), speckle(o.samples, o.beams, CV_32FC1);
+    rng.fill(texture, cv::RNG::UNIFORM, 0.0, 1.0);
+    cv::GaussianBlur(texture, texture, cv::Size(0, 0), 6.0);
+    cv::normalize(texture, texture, 20.0, 140.0, cv::NORM_MINMAX);
+    rng.fill(speckle, cv::RNG::NORMAL, 0.0, 25.0);
+    texture += speckle;
+    for (int k = 0; k < 6; ++k) {
+      cv::circle(texture, cv::Point(rng.uniform(0, o.beams), rng.uniform(0, o.samples)),
+                 rng.uniform(3, 12), cv::Scalar(240), cv::FILLED);
+    }
+    SonarFrame f;
+    f.ping_id = static_cast<uint64_t>(i);
+    texture.convertTo(f.image, CV_8UC1);
+    f.bearings_deg = bearings;
+    f.range_start_m = 0.0;
+    f.range_resolution_m = o.range_m / o.samples;
+    pool.push_back(std::move(f));
+  }
+  return pool;
+}
+
+// A lawnmower track: north-south legs of 150 m, 30 m apart, joined by half circles; 0.2 m per
+// ping (2 m/s at 10 Hz).
+std::vector<subsea::SonarPose2d> MakeTrack(int frames) {
+  constexpr double kLegM = 150.0, kSpacingM = 30.0, kStepM = 0.2;
+  constexpr double kE0 = 500000.0, kN0 = 4770000.0;
+  const double turn_m = std::numbers::pi * kSpacingM / 2;
+  std::vector<subsea::SonarPose2d> track;
+  for (int i = 0; i < frames; ++i) {
+    double s = i * kStepM;
+    int leg = 0;
+    while (s >= kLegM + turn_m) s -= kLegM + turn_m, ++leg;
+    const bool north = leg % 2 == 0;
+    const double e_leg = kE0 + leg * kSpacingM;
+    subsea::SonarPose2d p;
+    if (s < kLegM) {
+      p.easting_m = e_leg;
+      p.northing_m = north ? kN0 + s : kN0 + kLegM - s;
+      p.heading_deg = north ? 0.0 : 180.0;
+    } else {  // Half circle to the east, to the next leg.
+      const double a = (s - kLegM) / (kSpacingM / 2);  // 0..pi.
+      const double ce = e_leg + kSpacingM / 2;
+      const double cn = north ? kN0 + kLegM : kN0;
+      p.easting_m = ce - kSpacingM / 2 * std::cos(a);
+      p.northing_m = north ? cn + kSpacingM / 2 * std::sin(a) : cn - kSpacingM / 2 * std::sin(a);
+      p.heading_deg = north ? a / kDegToRad : 180.0 - a / kDegToRad;
+    }
+    track.push_back(p);
+  }
+  return track;
+}
+
+// The OpenCV path: remap maps from the sonar's Cartesian image (rows forward from far to near,
+// cols starboard) to the polar image, built once; per frame remap, warpAffine, accumulate.
+class OpenCvMosaic {
+ public:
+  OpenCvMosaic(const SonarFrame& f, double cell_m, CellBox canvas) : cell_m_(cell_m), box_(canvas) {
+    const double r_max = f.range_max_m();
+    double half = 0;
+    for (double b : f.bearings_deg) half = std::max(half, std::abs(std::sin(b * kDegToRad)));
+    half_cols_ = static_cast<int>(std::ceil(r_max * half / cell_m));
+    rows_ = static_cast<int>(std::ceil(r_max / cell_m));
+    map_x_.create(rows_, 2 * half_cols_, CV_32FC1);
+    map_y_.create(rows_, 2 * half_cols_, CV_32FC1);
+    const std::vector<double>& t = f.bearings_deg;
+    for (int y = 0; y < rows_; ++y) {
+      for (int x = 0; x < 2 * half_cols_; ++x) {
+        const double fwd = (rows_ - y - 0.5) * cell_m, stb = (x - half_cols_ + 0.5) * cell_m;
+        const double r = std::hypot(fwd, stb), b = std::atan2(stb, fwd) / kDegToRad;
+        float bx = -1, by = -1;
+        if (r <= r_max && b >= t.front() && b <= t.back()) {
+          const size_t hi = std::min<size_t>(
+              std::upper_bound(t.begin(), t.end(), b) - t.begin(), t.size() - 1);
+          bx = static_cast<float>(hi - 1 + (b - t[hi - 1]) / (t[hi] - t[hi - 1]));
+          by = static_cast<float>((r - f.range_start_m) / f.range_resolution_m - 0.5);
+        }
+        map_x_.at<float>(y, x) = bx;
+        map_y_.at<float>(y, x) = by;
+      }
+    }
+    cv::Mat ones(f.samples(), f.beams(), CV_8UC1, cv::Scalar(255));
+    cv::remap(ones, cart_mask_, map_x_, map_y_, cv::INTER_NEAREST, cv::BORDER_CONSTANT, 0);
+    sum_ = cv::Mat::zeros(static_cast<int>(box_.height()), static_cast<int>(box_.width()),
+                          CV_32FC1);
+    weight_ = cv::Mat::zeros(sum_.size(), CV_32FC1);
+  }
+
+  void Add(const SonarFrame& f, const subsea::SonarPose2d& pose) {
+    cv::remap(f.image, cart_, map_x_, map_y_, cv::INTER_LINEAR, cv::BORDER_CONSTANT, 0);
+    // Cartesian pixel (x, y) -> canvas pixel: the apex is at (half_cols_, rows_) in cart_.
+    const double h = pose.heading_deg * kDegToRad;
+    const double ax = pose.easting_m / cell_m_ - static_cast<double>(box_.col0);
+    const double ay = -pose.northing_m / cell_m_ - static_cast<double>(box_.row0);
+    // Starboard (+x in cart_) is (cos h, sin h) in canvas (x east, y south); forward (-y) is
+    // (sin h, -cos h).
+    const double c = std::cos(h), s = std::sin(h);
+    cv::Matx23d m(c, -s, 0, s, c, 0);
+    m(0, 2) = ax - (c * half_cols_ - s * rows_);
+    m(1, 2) = ay - (s * half_cols_ + c * rows_);
+    cv::warpAffine(cart_, warped_, m, sum_.size(), cv::INTER_LINEAR, cv::BORDER_CONSTANT, 0);
+    cv::warpAffine(cart_mask_, warped_mask_, m, sum_.size(), cv::INTER_NEAREST,
+                   cv::BORDER_CONSTANT, 0);
+    cv::accumulate(warped_, sum_, warped_mask_);
+    cv::add(weight_, cv::Scalar(1.0), weight_, warped_mask_);
+  }
+
+  double CoveredCells() const { return cv::countNonZero(weight_); }
+
+ private:
+  double cell_m_;
+  CellBox box_;
+  int half_cols_ = 0, rows_ = 0;
+  cv::Mat map_x_, map_y_, cart_mask_, cart_, warped_, warped_mask_, sum_, weight_;
+};
+
+}  // namespace
+
+Result<nlohmann::json> RunMosaicBench(const MosaicBenchOptions& o) {
+  if (o.frames < 1 || o.baseline_frames < 1 || o.repetitions < 1 || o.pool < 1 || o.beams < 2 ||
+      o.samples < 2 || o.cell_m <= 0 || o.range_m <= 0 || o.fov_deg <= 0 || o.fov_deg >= 178) {
+    return Status::InvalidArgument(
+        "mosaic bench: frames, baseline frames, repetitions and pool must be >= 1, beams and "
+        "samples >= 2, cell and range > 0, fov in (0, 178) deg");
+  }
+  cv::setNumThreads(1);
+  const std::vector<SonarFrame> pool = MakeFrames(o);
+  const std::vector<subsea::SonarPose2d> track = MakeTrack(o.frames);
+  const subsea::FanCut cut{o.near_m, o.edge_deg};
+
+  // Ours: one sustained run, each frame timed.
+  TileMosaic mosaic(o.cell_m);
+  subsea::FanProjector projector(o.cell_m, cut);
+  std::vector<double> ms(o.frames);
+  const auto t_all = Clock::now();
+  for (int i = 0; i < o.frames; ++i) {
+    const auto t0 = Clock::now();
+    const subsea::GridRaster g = projector.Project(pool[i % pool.size()], track[i]);
+    mosaic.AddRaster(g.col0, g.row0, g.values, g.mask);
+    ms[i] = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+  }
+  const double total_s = std::chrono::duration<double>(Clock::now() - t_all).count();
+  const double fps = o.frames / total_s;
+  std::vector<double> block_fps;
+  const int block = std::max(1, o.frames / o.repetitions);
+  for (int b = 0; b + block <= o.frames; b += block) {
+    double sum = 0;
+    for (int i = b; i < b + block; ++i) sum += ms[i];
+    block_fps.push_back(1000.0 * block / sum);
+  }
+  auto mean_ms = [&](int from, int to) {
+    double sum = 0;
+    for (int i = from; i < to; ++i) sum += ms[i];
+    return sum / (to - from);
+  };
+
+  // Baseline: the same first frames and poses, on a canvas the size of the area ours covered
+  // over those frames (same cells, same area).
+  const int nb = std::min(o.baseline_frames, o.frames);
+  CellBox area;
+  for (int i = 0; i < nb; ++i) {
+    const subsea::GridRaster g = projector.Project(pool[i % pool.size()], track[i]);
+    area = area.Union({g.col0, g.row0, g.col0 + g.values.cols, g.row0 + g.values.rows});
+  }
+  OpenCvMosaic baseline(pool[0], o.cell_m, area);
+  std::vector<double> base_ms(nb);
+  const auto b_all = Clock::now();
+  for (int i = 0; i < nb; ++i) {
+    const auto t0 = Clock::now();
+    baseline.Add(pool[i % pool.size()], track[i]);
+    base_ms[i] = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+  }
+  const double base_fps = nb / std::chrono::duration<double>(Clock::now() - b_all).count();
+  std::vector<double> base_block_fps;
+  const int bblock = std::max(1, nb / o.repetitions);
+  for (int b = 0; b + bblock <= nb; b += bblock) {
+    double sum = 0;
+    for (int i = b; i < b + bblock; ++i) sum += base_ms[i];
+    base_block_fps.push_back(1000.0 * bblock / sum);
+  }
+
+  const double rss = PeakRssMb();
+  std::printf("mosaic: %d beams x %d samples, %.0f deg, %.0f m, %.2f m cells, one thread\n",
+              o.beams, o.samples, o.fov_deg, o.range_m, o.cell_m);
+  std::printf("  %-52s %9.1f frames/s (%d frames; block median %.1f)\n",
+              "FanProjector + TileMosaic::AddRaster", fps, o.frames, Median(block_fps));
+  std::printf("  %-52s %9.1f frames/s (%d frames on %lld x %lld cells; block median %.1f)\n",
+              "baseline: remap + warpAffine + whole-canvas blend", base_fps, nb,
+              static_cast<long long>(area.width()), static_cast<long long>(area.height()),
+              Median(base_block_fps));
+  std::printf("  ratio: %.1f x   peak RSS %.0f MB   tiles %zu   correlation: off (not built)\n",
+              fps / base_fps, rss, mosaic.tile_count());
+  nlohmann::json out{
+      {"frames", o.frames},
+      {"frames_per_s", fps},
+      {"block_median_frames_per_s", Median(block_fps)},
+      {"median_ms_per_frame", Median(ms)},
+      {"baseline",
+       {{"name", "cv::remap + cv::warpAffine into a mosaic-sized canvas + cv::accumulate"},
+        {"frames", nb},
+        {"canvas_cells", area.width() * area.height()},
+        {"frames_per_s", base_fps},
+        {"block_median_frames_per_s", Median(base_block_fps)}}},
+      {"ratio_to_baseline", fps / base_fps},
+      {"peak_rss_mb", rss},
+      {"correlation", false},
+      {"beams", o.beams},
+      {"samples", o.samples},
+      {"fov_deg", o.fov_deg},
+      {"range_m", o.range_m},
+      {"cell_m", o.cell_m},
+      {"cut", {{"near_m", o.near_m}, {"edge_deg", o.edge_deg}}},
+      {"threads", 1}};
+  if (o.frames >= 2000) {
+    out["ms_per_frame_first_1k"] = mean_ms(0, 1000);
+    out["ms_per_frame_last_1k"] = mean_ms(o.frames - 1000, o.frames);
+  }
+  return out;
+}
+
+}  // namespace fls::bench
