@@ -102,7 +102,10 @@ Vehicle::Vehicle(const config::SubseaConfig& config, geo::LocalFrame frame,
   range_m_ = pending_->settings.range_m > 0 ? pending_->settings.range_m : pending_->range_max_m();
   tilt_deg_ = pending_->settings.tilt_deg;
   has_nav_ = pending_->nav.has_value();
-  last_pose_ = LocalPose(*pending_);
+  if (const auto& nf = config.nav_filter(); nf.enabled()) {
+    nav_filter_.emplace(NavFilterConfig{nf.max_speed_mps(), nf.max_accel_mps2(), nf.tolerance_m(),
+                                        nf.reacquire_s(), nf.heading_time_constant_s()});
+  }
   spdlog::info("source: {}", source_->Describe());
 }
 
@@ -113,13 +116,18 @@ double Vehicle::ping_interval_s() const {
 
 Eigen::Vector2d Vehicle::position() const { return last_pose_.head<2>(); }
 
-Eigen::Vector3d Vehicle::LocalPose(const SonarFrame& f) const {
+Eigen::Vector3d Vehicle::LocalPose(const SonarFrame& f) {
   if (!f.nav) return {0, 0, 0};  // A static sonar at the origin, heading north.
-  const NavSample& n = *f.nav;
+  NavSample n = *f.nav;
   if (n.lat_deg != 0.0 || n.lon_deg != 0.0) {
     if (auto xy = frame_.ToLocal({n.lat_deg, n.lon_deg}); xy.ok()) {
-      return {xy->x(), xy->y(), n.heading_deg};
+      n.x_m = xy->x();
+      n.y_m = xy->y();
     }
+  }
+  if (nav_filter_) {
+    n = nav_filter_->Filter(n, f.timestamp_s);
+    if (nav_filter_->last_repaired()) ++counters_.nav_repaired;
   }
   return {n.x_m, n.y_m, n.heading_deg};
 }

@@ -12,8 +12,8 @@ namespace {
 constexpr int kFrameRows = 150;
 constexpr int kFrameCols = 250;
 constexpr int kRadius = 10;
-constexpr double kNccToleranceCells = 0.1;    // The issue: a tenth of a cell.
-constexpr double kPhaseToleranceCells = 0.2;  // Phase correlation's centroid is coarser.
+constexpr double kNccToleranceCells = 0.1;    // The issue: a tenth (measured worst 0.05).
+constexpr double kPhaseToleranceCells = 0.2;  // Measured worst 0.16 cell on these scenes.
 constexpr double kSpeckleStd = 0.15;          // Multiplicative noise, relative.
 
 // A textured seabed: smooth noise (random values upsampled) plus a few bright and dark blobs,
@@ -175,7 +175,7 @@ TEST(RegisterPhase, FlagsFeaturelessSeabedAsUnreliable) {
   EXPECT_LT(r.peak, Options().min_phase_peak);
 }
 
-TEST(RegisterNcc, PeakBeyondTheWindowIsRejectedOnTheBorder) {
+TEST(Registration, ShiftBeyondTheWindowIsRejected) {
   const cv::Mat big =
       TexturedSeabed(kFrameRows + 2 * kRadius + 20, kFrameCols + 2 * kRadius + 20, 9);
   // Seabed shifted 14 cells east: beyond r = 10.
@@ -191,7 +191,8 @@ TEST(RegisterNcc, PeakBeyondTheWindowIsRejectedOnTheBorder) {
   EXPECT_NE(ncc.why.find("border"), std::string::npos) << ncc.why;
   const RegistrationResult phase = RegisterPhase(cut.mosaic_values, cut.mosaic_alpha,
                                                  cut.frame_values, cut.frame_mask, Options());
-  EXPECT_FALSE(phase.ok);
+  // The phase surface is spiky: the in-window maximum is a noise spike, not a border slope.
+  EXPECT_FALSE(phase.reliable);
   EXPECT_FALSE(phase.why.empty());
 }
 

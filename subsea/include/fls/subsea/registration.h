@@ -46,8 +46,8 @@ struct RegistrationOptions {
   double min_texture = 3.0;              // Std of the mosaic, 0..255 scale.
   double min_ncc_peak = 0.3;             // RegisterNcc.
   double min_ncc_distinctness = 0.1;     // RegisterNcc, NCC units.
-  double min_phase_peak = 0.03;          // RegisterPhase.
-  double min_phase_distinctness = 0.02;  // RegisterPhase.
+  double min_phase_peak = 0.1;           // RegisterPhase.
+  double min_phase_distinctness = 0.05;  // RegisterPhase.
 };
 
 // Masked normalised cross-correlation evaluated at every integer shift of the window (six
@@ -58,10 +58,14 @@ RegistrationResult RegisterNcc(const cv::Mat& mosaic_values, const cv::Mat& mosa
                                const cv::Mat& frame_values, const cv::Mat& frame_mask,
                                const RegistrationOptions& options);
 
-// Phase correlation (as cv::phaseCorrelate: Hanning window, normalised cross-power spectrum,
-// weighted-centroid sub-cell peak) between the frame's data box and the same box of the mosaic at
-// the navigation position, with the peak searched only within [-r, r]. Masked-out cells are set
-// to the mean of the valid ones. Same failure cases as RegisterNcc.
+// Phase correlation between the frame's data box and the same box of the mosaic at the navigation
+// position: masked-out cells set to the mean of the valid ones, a Hanning window (as
+// cv::phaseCorrelate), the whitened cross-power spectrum low-passed by a Gaussian (sigma 1 cell)
+// so the peak is a smooth Gaussian, the peak searched only within [-r, r] and located to sub-cell
+// by log-parabolas. Hand-rolled rather than cv::phaseCorrelate, which searches the whole plane
+// and gives no secondary peak. A perfect match peaks at 1. Same failure cases as RegisterNcc,
+// except that a true shift beyond the window usually shows as a weak noise peak (!reliable)
+// rather than a border peak, the phase surface being spiky.
 RegistrationResult RegisterPhase(const cv::Mat& mosaic_values, const cv::Mat& mosaic_alpha,
                                  const cv::Mat& frame_values, const cv::Mat& frame_mask,
                                  const RegistrationOptions& options);

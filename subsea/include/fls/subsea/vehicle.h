@@ -18,6 +18,7 @@
 #include "fls/proto/config.pb.h"
 #include "fls/proto/wire.pb.h"
 #include "fls/sim/simulator.h"
+#include "fls/subsea/nav_filter.h"
 #include "fls/subsea/projector.h"
 
 namespace fls::subsea {
@@ -37,6 +38,7 @@ struct VehicleCounters {
   uint64_t commands_executed = 0;
   uint64_t messages_bad = 0;      // Envelopes that failed to parse or check.
   uint64_t messages_ignored = 0;  // Well-formed but not for this vehicle.
+  uint64_t nav_repaired = 0;      // Pings whose position the navigation filter replaced.
 };
 
 class Vehicle {
@@ -77,8 +79,9 @@ class Vehicle {
   Vehicle(const config::SubseaConfig& config, geo::LocalFrame frame,
           std::unique_ptr<FrameSource> source, sim::Simulator* sim, std::optional<SonarFrame> first,
           double cell_m);
-  // The local pose (x, y, heading) a frame was taken from; the origin heading north without nav.
-  Eigen::Vector3d LocalPose(const SonarFrame& frame) const;
+  // The local pose (x, y, heading) a frame was taken from, through the navigation filter; the
+  // origin heading north without nav.
+  Eigen::Vector3d LocalPose(const SonarFrame& frame);
   void PublishPartial(double now_s, Outbox* out);
   void HandleCommand(const wire::Command& command, double now_s, Outbox* out);
   wire::CommandAck Decide(const wire::Command& command, double now_s, Outbox* out);
@@ -95,6 +98,7 @@ class Vehicle {
   std::optional<SonarFrame> pending_;  // Read ahead at start to size the mosaic.
   bool source_done_ = false;
   bool has_nav_ = true;
+  std::optional<NavFilter> nav_filter_;
   Eigen::Vector3d last_pose_{0, 0, 0};  // x, y, heading of the last ping.
   double range_m_ = 0.0;
   double tilt_deg_ = 0.0;

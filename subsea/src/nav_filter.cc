@@ -1,0 +1,109 @@
+#include "fls/subsea/nav_filter.h"
+
+#include <algorithm>
+#include <cmath>
+
+namespace fls::subsea {
+namespace {
+
+double WrapDeg(double d) {
+  d = std::fmod(d + 180.0, 360.0);
+  if (d < 0) d += 360.0;
+  return d - 180.0;
+}
+
+}  // namespace
+
+NavSample NavFilter::Filter(const NavSample& measured, double t_s) {
+  NavSample out = measured;
+  const double z[2] = {measured.x_m, measured.y_m};
+  // Measurement noise: what the navigation says of itself, or the configured tolerance.
+  const double sigma =
+      measured.position_stddev_m > 0 ? measured.position_stddev_m : config_.tolerance_m / 3.0;
+  const double r = sigma * sigma;
+  if (!started_) {
+    started_ = true;
+    t_s_ = t_s;
+    heading_deg_ = measured.heading_deg;
+    Reset(z, r);
+    last_repaired_ = false;
+    return out;
+  }
+  const double dt = std::max(0.0, t_s - t_s_);
+  t_s_ = t_s;
+  // Predict each axis with a constant-velocity model; the acceleration bound is the process
+  // noise.
+  const double q = config_.max_accel_mps2 * config_.max_accel_mps2;
+  double d2 = 0.0, innovation2 = 0.0;
+  for (Axis& a : axes_) {
+    a.p += a.v * dt;
+    a.v = std::clamp(a.v, -config_.max_speed_mps, config_.max_speed_mps);
+    const double p00 =
+        a.P[0][0] + dt * (a.P[0][1] + a.P[1][0]) + dt * dt * a.P[1][1] + q * dt * dt * dt * dt / 4;
+    const double p01 = a.P[0][1] + dt * a.P[1][1] + q * dt * dt * dt / 2;
+    const double p11 = a.P[1][1] + q * dt * dt;
+    a.P[0][0] = p00;
+    a.P[0][1] = a.P[1][0] = p01;
+    a.P[1][1] = p11;
+  }
+  for (int i = 0; i < 2; ++i) {
+    const double y = z[i] - axes_[i].p;
+    d2 += y * y / (axes_[i].P[0][0] + r);
+    innovation2 += y * y;
+  }
+  // A jump: far outside what the model and the noise allow (4 sigma), and more than the
+  // tolerance in metres.
+  const bool jump = d2 > 16.0 && innovation2 > config_.tolerance_m * config_.tolerance_m;
+  const bool lasted = rejecting_since_s_ >= 0 && t_s - rejecting_since_s_ >= config_.reacquire_s;
+  if (jump && !lasted) {
+    if (rejecting_since_s_ < 0) rejecting_since_s_ = t_s;
+    last_repaired_ = true;
+    ++repaired_;
+  } else if (jump) {
+    ++reacquired_;  // It has lasted too long to be a jump: follow the measurements again.
+    Reset(z, r);
+    rejecting_since_s_ = -1.0;
+    last_repaired_ = false;
+  } else {
+    for (int i = 0; i < 2; ++i) {
+      Axis& a = axes_[i];
+      const double s = a.P[0][0] + r;
+      const double k0 = a.P[0][0] / s, k1 = a.P[1][0] / s;
+      const double y = z[i] - a.p;
+      a.p += k0 * y;
+      a.v += k1 * y;
+      const double p00 = (1 - k0) * a.P[0][0];
+      const double p01 = (1 - k0) * a.P[0][1];
+      const double p11 = a.P[1][1] - k1 * a.P[0][1];
+      a.P[0][0] = p00;
+      a.P[0][1] = a.P[1][0] = p01;
+      a.P[1][1] = p11;
+    }
+    rejecting_since_s_ = -1.0;
+    last_repaired_ = false;
+  }
+  out.x_m = axes_[0].p;
+  out.y_m = axes_[1].p;
+  out.position_stddev_m = std::sqrt(std::max(axes_[0].P[0][0], axes_[1].P[0][0]));
+  // Lat/lon belong to the raw position; the caller derives them from x/y.
+  out.lat_deg = 0.0;
+  out.lon_deg = 0.0;
+  const double tau = config_.heading_time_constant_s;
+  const double k = tau > 0 && dt > 0 ? dt / (tau + dt) : 1.0;
+  heading_deg_ =
+      std::fmod(heading_deg_ + k * WrapDeg(measured.heading_deg - heading_deg_) + 360.0, 360.0);
+  out.heading_deg = heading_deg_;
+  return out;
+}
+
+void NavFilter::Reset(const double z[2], double r) {
+  for (int i = 0; i < 2; ++i) {
+    axes_[i].p = z[i];
+    axes_[i].v = 0.0;
+    axes_[i].P[0][0] = r;
+    axes_[i].P[0][1] = axes_[i].P[1][0] = 0.0;
+    axes_[i].P[1][1] = config_.max_speed_mps * config_.max_speed_mps;
+  }
+}
+
+}  // namespace fls::subsea
