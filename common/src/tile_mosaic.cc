@@ -21,7 +21,21 @@ CellBox CellBox::Intersect(const CellBox& o) const {
   return b;
 }
 
-TileMosaic::TileMosaic(double cell_m, int tile_cells) : cell_m_(cell_m), tile_cells_(tile_cells) {
+bool ParseBlend(const std::string& name, Blend* blend) {
+  if (name == "mean") {
+    *blend = Blend::kMean;
+  } else if (name == "average") {
+    *blend = Blend::kAverage;
+  } else if (name == "new_only") {
+    *blend = Blend::kNewOnly;
+  } else {
+    return false;
+  }
+  return true;
+}
+
+TileMosaic::TileMosaic(double cell_m, int tile_cells, Blend blend)
+    : cell_m_(cell_m), tile_cells_(tile_cells), blend_(blend) {
   assert(cell_m > 0.0 && tile_cells > 0);
 }
 
@@ -87,8 +101,23 @@ void TileMosaic::AddRaster(int64_t col0, int64_t row0, const cv::Mat& values, co
         float* w = tile.weight.ptr<float>(dst.y + y) + dst.x;
         for (int x = 0; x < src.width; ++x) {
           if (m && m[x] == 0) continue;
-          s[x] += weight * v[x];
-          w[x] += weight;
+          switch (blend_) {
+            case Blend::kMean:
+              s[x] += weight * v[x];
+              w[x] += weight;
+              break;
+            case Blend::kAverage:
+              // Mean of the mosaic's value and the new one, kept normalised (weight 1).
+              s[x] = w[x] > 0 ? 0.5f * (s[x] / w[x] + v[x]) : v[x];
+              w[x] = 1.0f;
+              break;
+            case Blend::kNewOnly:
+              if (w[x] <= 0) {
+                s[x] = v[x];
+                w[x] = 1.0f;
+              }
+              break;
+          }
         }
       }
       any = true;

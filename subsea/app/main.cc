@@ -49,6 +49,7 @@ int main(int argc, char** argv) {
       ("offline", "mosaic the whole input now, without a link, into --out")
       ("out", po::value<std::string>(), "offline: the output directory")
       ("full-fov", "mosaic the whole field of view: no near-range or edge cut (static setups)")
+      ("blend", po::value<std::string>(), "mean (running mean, default) | average (of mosaic and new frame) | new_only")
       ("warp", po::value<double>(), "run mission time this many times faster than the wall clock")
       ("stats-json", po::value<std::string>(), "write counters here at exit")
       ("truth-json", po::value<std::string>(), "write the simulator's ground truth here at exit")
@@ -85,6 +86,7 @@ int main(int argc, char** argv) {
   if (vm.count("jpeg-quality"))
     config.mutable_partials()->set_jpeg_quality(vm["jpeg-quality"].as<unsigned>());
   if (vm.count("cell-m")) config.mutable_mosaic()->set_cell_m(vm["cell-m"].as<double>());
+  if (vm.count("blend")) config.mutable_mosaic()->set_blend(vm["blend"].as<std::string>());
   if (vm.count("full-fov")) {
     config.mutable_mosaic()->set_near_cut_m(0.0);
     config.mutable_mosaic()->set_edge_cut_deg(0.0);

@@ -3,13 +3,21 @@
 #include <algorithm>
 #include <cassert>
 #include <cmath>
+#include <cstring>
 #include <numbers>
 #include <utility>
+
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
 
 namespace fls::subsea {
 namespace {
 
 constexpr double kDegToRad = std::numbers::pi / 180.0;
+// FanProjector samples at most this far (in samples, beams) short of the last row and beam, so
+// that its bilinear patch needs no bounds check; the change in value is below 0.3 grey level.
+constexpr float kEdgeMargin = 1e-3f;
 
 // Fractional beam index of `bearing_deg` in an ascending table; -1 outside it.
 double BeamIndex(const std::vector<double>& table, double bearing_deg) {
@@ -86,40 +94,149 @@ struct RowMapping {
   float f0, s0, dfx, dsx;  // Cell x of the row is at (f0 + x dfx, s0 + x dsx) in the sonar frame.
   float r2_min, r2_max;    // Kept squared ranges.
   float t_lo, t_hi, t_scale;
-  const float* beam_of_tan;
-  int lut_last;                 // Index of the last LUT entry but one.
+  const float* beam_of_tan;     // Pairs: beam at entry i, slope to entry i + 1.
+  int lut_last;                 // Index of the last entry with a slope.
   float row_scale, row_offset;  // Fractional sample = r * row_scale + row_offset.
-  float max_row, max_beam;
-  int r0_max, c0_max;  // Largest top-left indices of a bilinear 2x2 patch.
+  float max_row;                // Just below the last sample, so a 2x2 patch always fits.
+  int step;                     // Of the polar image, in elements.
 };
 
-template <typename T>
-void MapRow(const RowMapping& m, const cv::Mat& image, int x0, int x1, uint8_t* v, uint8_t* mask) {
-  constexpr float kScale = sizeof(T) == 1 ? 1.0f : 1.0f / 256.0f;
-  const size_t step = image.step1();
-  const T* base = image.ptr<T>(0);
-  for (int x = x0; x < x1; ++x) {
+// Pass 1 over cells [x0, x1) of a row: the offset of the sample row in the image (`offsets`,
+// row index times step), its fraction (`fracs`) and the LUT coordinate `us`, -1 where the cell
+// is outside the kept fan. Branch-free; four cells at a time with SSE2.
+void LocateRow(const RowMapping& m, int x0, int x1, int32_t* offsets, float* fracs, float* us) {
+  const float u_max = static_cast<float>(m.lut_last);  // Exact: keeps i <= lut_last.
+  int x = x0;
+#if defined(__SSE2__)
+  const __m128 f0 = _mm_set1_ps(m.f0), s0 = _mm_set1_ps(m.s0);
+  const __m128 dfx = _mm_set1_ps(m.dfx), dsx = _mm_set1_ps(m.dsx);
+  const __m128 r2_min = _mm_set1_ps(m.r2_min), r2_max = _mm_set1_ps(m.r2_max);
+  const __m128 t_lo = _mm_set1_ps(m.t_lo), t_hi = _mm_set1_ps(m.t_hi);
+  const __m128 t_scale = _mm_set1_ps(m.t_scale), vu_max = _mm_set1_ps(u_max);
+  const __m128 row_scale = _mm_set1_ps(m.row_scale), row_offset = _mm_set1_ps(m.row_offset);
+  const __m128 max_row = _mm_set1_ps(m.max_row), zero = _mm_setzero_ps();
+  const __m128 minus_one = _mm_set1_ps(-1.0f), four = _mm_set1_ps(4.0f);
+  const __m128 step = _mm_set1_ps(static_cast<float>(m.step));
+  __m128 xv = _mm_setr_ps(static_cast<float>(x), static_cast<float>(x + 1),
+                          static_cast<float>(x + 2), static_cast<float>(x + 3));
+  for (; x + 4 <= x1; x += 4, xv = _mm_add_ps(xv, four)) {
+    const __m128 f = _mm_add_ps(f0, _mm_mul_ps(xv, dfx));
+    const __m128 s = _mm_add_ps(s0, _mm_mul_ps(xv, dsx));
+    const __m128 r2 = _mm_add_ps(_mm_mul_ps(f, f), _mm_mul_ps(s, s));
+    const __m128 t = _mm_div_ps(s, f);
+    __m128 in = _mm_and_ps(_mm_cmpge_ps(r2, r2_min), _mm_cmple_ps(r2, r2_max));
+    in = _mm_and_ps(in, _mm_cmpgt_ps(f, zero));
+    in = _mm_and_ps(in, _mm_and_ps(_mm_cmpge_ps(t, t_lo), _mm_cmple_ps(t, t_hi)));
+    const __m128 row = _mm_min_ps(
+        _mm_max_ps(_mm_add_ps(_mm_mul_ps(_mm_sqrt_ps(r2), row_scale), row_offset), zero), max_row);
+    const __m128 u = _mm_min_ps(_mm_max_ps(_mm_mul_ps(_mm_sub_ps(t, t_lo), t_scale), zero), vu_max);
+    const __m128 r0 = _mm_cvtepi32_ps(_mm_cvttps_epi32(row));       // row >= 0: truncation floors.
+    const __m128i offset = _mm_cvttps_epi32(_mm_mul_ps(r0, step));  // Exact below 2^24.
+    _mm_storeu_si128(reinterpret_cast<__m128i*>(offsets + x),
+                     _mm_and_si128(offset, _mm_castps_si128(in)));  // 0 (a safe row) if out.
+    _mm_storeu_ps(fracs + x, _mm_sub_ps(row, r0));
+    _mm_storeu_ps(us + x, _mm_or_ps(_mm_and_ps(in, u), _mm_andnot_ps(in, minus_one)));
+  }
+#endif
+  for (; x < x1; ++x) {
     const float xf = static_cast<float>(x);
     const float f = m.f0 + xf * m.dfx;
     const float s = m.s0 + xf * m.dsx;
     const float r2 = f * f + s * s;
-    if (!(r2 >= m.r2_min && r2 <= m.r2_max) || !(f > 0.0f)) continue;
     const float t = s / f;
-    if (!(t >= m.t_lo && t <= m.t_hi)) continue;
-    const float u = (t - m.t_lo) * m.t_scale;
-    const int i = std::min(static_cast<int>(u), m.lut_last);
-    const float lb = m.beam_of_tan[i];
-    const float beam =
-        std::min(lb + (u - static_cast<float>(i)) * (m.beam_of_tan[i + 1] - lb), m.max_beam);
+    const bool in = r2 >= m.r2_min && r2 <= m.r2_max && f > 0.0f && t >= m.t_lo && t <= m.t_hi;
     const float row = std::clamp(std::sqrt(r2) * m.row_scale + m.row_offset, 0.0f, m.max_row);
-    const int r0 = std::min(static_cast<int>(row), m.r0_max);
-    const int c0 = std::min(static_cast<int>(beam), m.c0_max);
-    const float fr = row - static_cast<float>(r0), fc = beam - static_cast<float>(c0);
-    const T* p = base + static_cast<size_t>(r0) * step + c0;
+    const int r0 = static_cast<int>(row);
+    offsets[x] = in ? r0 * m.step : 0;
+    fracs[x] = row - static_cast<float>(r0);
+    us[x] = in ? std::clamp((t - m.t_lo) * m.t_scale, 0.0f, u_max) : -1.0f;
+  }
+}
+
+// Pass 2: beam from the LUT, bilinear sample of the polar image, for the cells pass 1 kept.
+template <typename T>
+void SampleRow(const RowMapping& m, const cv::Mat& image, int x0, int x1, const int32_t* offsets,
+               const float* fracs, const float* us, uint8_t* v, uint8_t* mask) {
+  constexpr float kScale = sizeof(T) == 1 ? 1.0f : 1.0f / 256.0f;
+  const size_t step = image.step1();
+  const T* base = image.ptr<T>(0);
+  int x = x0;
+#if defined(__SSE2__)
+  if constexpr (sizeof(T) == 1) {
+    // Four cells at a time; cells outside (u < 0) are sampled at a safe place, then written 0.
+    const __m128 zero = _mm_setzero_ps(), half = _mm_set1_ps(0.5f);
+    const __m128i low_byte = _mm_set1_epi32(0xff);
+    const float* lut = m.beam_of_tan;
+    alignas(16) int32_t idx[4];
+    for (; x + 4 <= x1; x += 4) {
+      __m128 u = _mm_loadu_ps(us + x);
+      const __m128 in = _mm_cmpge_ps(u, zero);
+      u = _mm_max_ps(u, zero);
+      const __m128i iu = _mm_cvttps_epi32(u);
+      _mm_store_si128(reinterpret_cast<__m128i*>(idx), iu);
+      // One 8-byte load per cell: the entry and its slope to the next.
+      const __m128i e01 =
+          _mm_unpacklo_epi64(_mm_loadl_epi64(reinterpret_cast<const __m128i*>(lut + 2 * idx[0])),
+                             _mm_loadl_epi64(reinterpret_cast<const __m128i*>(lut + 2 * idx[1])));
+      const __m128i e23 =
+          _mm_unpacklo_epi64(_mm_loadl_epi64(reinterpret_cast<const __m128i*>(lut + 2 * idx[2])),
+                             _mm_loadl_epi64(reinterpret_cast<const __m128i*>(lut + 2 * idx[3])));
+      const __m128 lb =
+          _mm_shuffle_ps(_mm_castsi128_ps(e01), _mm_castsi128_ps(e23), _MM_SHUFFLE(2, 0, 2, 0));
+      const __m128 slope =
+          _mm_shuffle_ps(_mm_castsi128_ps(e01), _mm_castsi128_ps(e23), _MM_SHUFFLE(3, 1, 3, 1));
+      const __m128 beam = _mm_add_ps(lb, _mm_mul_ps(_mm_sub_ps(u, _mm_cvtepi32_ps(iu)), slope));
+      const __m128i c0 = _mm_cvttps_epi32(beam);
+      const __m128 fc = _mm_sub_ps(beam, _mm_cvtepi32_ps(c0));
+      _mm_store_si128(
+          reinterpret_cast<__m128i*>(idx),
+          _mm_add_epi32(_mm_loadu_si128(reinterpret_cast<const __m128i*>(offsets + x)), c0));
+      // Each 16-bit load holds a pixel and its right neighbour (little-endian).
+      uint16_t top[4], bottom[4];
+      for (int k = 0; k < 4; ++k) {
+        std::memcpy(&top[k], base + idx[k], 2);
+        std::memcpy(&bottom[k], base + idx[k] + step, 2);
+      }
+      const __m128i tv = _mm_setr_epi32(top[0], top[1], top[2], top[3]);
+      const __m128i bv = _mm_setr_epi32(bottom[0], bottom[1], bottom[2], bottom[3]);
+      const __m128 a = _mm_cvtepi32_ps(_mm_and_si128(tv, low_byte));
+      const __m128 b = _mm_cvtepi32_ps(_mm_srli_epi32(tv, 8));
+      const __m128 c = _mm_cvtepi32_ps(_mm_and_si128(bv, low_byte));
+      const __m128 d = _mm_cvtepi32_ps(_mm_srli_epi32(bv, 8));
+      const __m128 upper = _mm_add_ps(a, _mm_mul_ps(fc, _mm_sub_ps(b, a)));
+      const __m128 lower = _mm_add_ps(c, _mm_mul_ps(fc, _mm_sub_ps(d, c)));
+      const __m128 fr = _mm_loadu_ps(fracs + x);
+      const __m128 value =
+          _mm_add_ps(_mm_add_ps(upper, _mm_mul_ps(fr, _mm_sub_ps(lower, upper))), half);
+      const __m128i in_i = _mm_castps_si128(in);
+      const __m128i vi = _mm_and_si128(_mm_cvttps_epi32(value), in_i);
+      const __m128i v16 = _mm_packs_epi32(vi, vi);
+      const int32_t v8 = _mm_cvtsi128_si32(_mm_packus_epi16(v16, v16));
+      const __m128i m16 = _mm_packs_epi32(in_i, in_i);
+      const int32_t m8 = _mm_cvtsi128_si32(_mm_packs_epi16(m16, m16));
+      std::memcpy(v + x, &v8, 4);
+      std::memcpy(mask + x, &m8, 4);
+    }
+  }
+#endif
+  for (; x < x1; ++x) {
+    const float u = us[x];
+    if (u < 0.0f) continue;
+    const int i = static_cast<int>(u);
+    // The LUT and max_row stop short of the last beam and sample: c0, r0 leave room for +1.
+    const float beam =
+        m.beam_of_tan[2 * i] + (u - static_cast<float>(i)) * m.beam_of_tan[2 * i + 1];
+    const int c0 = static_cast<int>(beam);
+    const float fr = fracs[x], fc = beam - static_cast<float>(c0);
+    const T* p = base + offsets[x] + c0;
     const float a = p[0], b = p[1], c = p[step], d = p[step + 1];
     const float top = a + fc * (b - a), bottom = c + fc * (d - c);
     const float value = (top + fr * (bottom - top)) * kScale;
-    v[x] = static_cast<uint8_t>(std::min(static_cast<int>(value + 0.5f), 255));
+    if constexpr (sizeof(T) == 1) {
+      v[x] = static_cast<uint8_t>(value + 0.5f);  // A mean of bytes: at most 255.
+    } else {
+      v[x] = static_cast<uint8_t>(std::min(static_cast<int>(value + 0.5f), 255));
+    }
     mask[x] = 255;
   }
 }
@@ -214,15 +331,29 @@ bool FanProjector::Prepare(const SonarFrame& frame) {
   if (!valid_ || fallback_) return valid_;
   t_lo_ = std::tan(b_min_deg_ * kDegToRad);
   t_hi_ = std::tan(b_max_deg_ * kDegToRad);
-  // 16 entries per beam: linear interpolation between entries is then far below a beam's width.
-  const int entries = std::max(1024, 16 * frame.beams());
+  // At least 16 entries across the narrowest beam interval (in tan), so linear interpolation
+  // between entries follows the table's uneven spacing; capped at 256 KiB to stay in cache (a
+  // table with intervals narrower than range/4096 in tan loses accuracy there, not elsewhere).
+  double min_dt = t_hi_ - t_lo_;
+  for (size_t k = 0; k + 1 < table.size(); ++k) {
+    const double lo = std::max(table[k], b_min_deg_), hi = std::min(table[k + 1], b_max_deg_);
+    if (hi > lo) min_dt = std::min(min_dt, std::tan(hi * kDegToRad) - std::tan(lo * kDegToRad));
+  }
+  const int entries =
+      static_cast<int>(std::clamp(std::ceil(16.0 * (t_hi_ - t_lo_) / min_dt), 1024.0, 65536.0));
   t_scale_ = entries / (t_hi_ - t_lo_);
-  beam_of_tan_.resize(entries + 2);
+  std::vector<float> beams(entries + 2);
   for (int i = 0; i < entries + 2; ++i) {
     const double t = std::min(t_lo_ + i / t_scale_, t_hi_);
     const double beam =
         BeamIndex(table, std::clamp(std::atan(t) / kDegToRad, table.front(), table.back()));
-    beam_of_tan_[i] = static_cast<float>(std::max(beam, 0.0));
+    beams[i] = std::clamp(static_cast<float>(beam), 0.0f,
+                          static_cast<float>(frame.beams() - 1) - kEdgeMargin);
+  }
+  beam_of_tan_.resize(2 * (entries + 1));
+  for (int i = 0; i <= entries; ++i) {
+    beam_of_tan_[2 * i] = beams[i];
+    beam_of_tan_[2 * i + 1] = beams[i + 1] - beams[i];
   }
   outline_ = FanOutline(r_min_m_, r_max_m_, b_min_deg_, b_max_deg_);
   return true;
@@ -246,17 +377,20 @@ GridRaster FanProjector::Project(const SonarFrame& frame, const SonarPose2d& pos
   m.t_hi = static_cast<float>(t_hi_);
   m.t_scale = static_cast<float>(t_scale_);
   m.beam_of_tan = beam_of_tan_.data();
-  m.lut_last = static_cast<int>(beam_of_tan_.size()) - 2;
+  m.lut_last = static_cast<int>(beam_of_tan_.size() / 2) - 1;
   m.row_scale = static_cast<float>(1.0 / frame.range_resolution_m);
   m.row_offset = static_cast<float>(-frame.range_start_m / frame.range_resolution_m - 0.5);
-  m.max_row = static_cast<float>(frame.samples() - 1);
-  m.max_beam = static_cast<float>(frame.beams() - 1);
-  m.r0_max = frame.samples() - 2;
-  m.c0_max = frame.beams() - 2;
+  m.max_row = static_cast<float>(frame.samples() - 1) - kEdgeMargin;
+  m.step = static_cast<int>(frame.image.step1());
   const bool sixteen = frame.image.depth() == CV_16U;
   const double e0 = (static_cast<double>(out.col0) + 0.5) * cell_m_ - pose.easting_m;
   const double d2 = cell_m_ * cell_m_;
   const double big_r2 = r_max_m_ * r_max_m_;
+  if (us_.size() < static_cast<size_t>(out.values.cols)) {
+    offsets_.resize(out.values.cols);
+    fracs_.resize(out.values.cols);
+    us_.resize(out.values.cols);
+  }
   for (int y = 0; y < out.values.rows; ++y) {
     const double n = -(static_cast<double>(out.row0 + y) + 0.5) * cell_m_ - pose.northing_m;
     const double f0 = e0 * fe + n * fn, s0 = e0 * se + n * sn;
@@ -277,10 +411,13 @@ GridRaster FanProjector::Project(const SonarFrame& frame, const SonarPose2d& pos
     m.s0 = static_cast<float>(s0);
     uint8_t* v = out.values.ptr<uint8_t>(y);
     uint8_t* mask = out.mask.ptr<uint8_t>(y);
+    LocateRow(m, x0, x1, offsets_.data(), fracs_.data(), us_.data());
     if (sixteen) {
-      MapRow<uint16_t>(m, frame.image, x0, x1, v, mask);
+      SampleRow<uint16_t>(m, frame.image, x0, x1, offsets_.data(), fracs_.data(), us_.data(), v,
+                          mask);
     } else {
-      MapRow<uint8_t>(m, frame.image, x0, x1, v, mask);
+      SampleRow<uint8_t>(m, frame.image, x0, x1, offsets_.data(), fracs_.data(), us_.data(), v,
+                         mask);
     }
   }
   return out;

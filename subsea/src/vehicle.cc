@@ -19,6 +19,12 @@ std::string Num(double v) {
   return buf;
 }
 
+Blend BlendOf(const config::SubseaConfig& c) {
+  Blend b = Blend::kMean;
+  ParseBlend(c.mosaic().blend(), &b);  // Checked by ValidateConfig.
+  return b;
+}
+
 wire::CommandAck Ack(uint64_t id, bool accepted, std::string reason, bool executed = false) {
   wire::CommandAck ack;
   ack.set_command_id(id);
@@ -51,6 +57,9 @@ Status ValidateConfig(const config::SubseaConfig& c) {
     return bad("mosaic.cell_m must be in [0, 100)");
   if (c.mosaic().tile_cells() < 16 || c.mosaic().tile_cells() > 4096)
     return bad("mosaic.tile_cells must be 16..4096");
+  if (Blend b; !ParseBlend(c.mosaic().blend(), &b)) {
+    return bad("mosaic.blend '" + c.mosaic().blend() + "' is not mean, average or new_only");
+  }
   if (c.partials().every_frames() < 1) return bad("partials.every_frames must be >= 1");
   if (c.partials().jpeg_quality() < 1 || c.partials().jpeg_quality() > 100) {
     return bad("partials.jpeg_quality must be 1..100");
@@ -97,8 +106,9 @@ Vehicle::Vehicle(const config::SubseaConfig& config, geo::LocalFrame frame,
       sim_(sim),
       pending_(std::move(first)),
       cut_{config.mosaic().near_cut_m(), config.mosaic().edge_cut_deg()},
-      mosaic_(cell_m, static_cast<int>(config.mosaic().tile_cells())),
-      partial_(cell_m, static_cast<int>(config.mosaic().tile_cells())) {
+      projector_(cell_m, cut_),
+      mosaic_(cell_m, static_cast<int>(config.mosaic().tile_cells()), BlendOf(config)),
+      partial_(cell_m, static_cast<int>(config.mosaic().tile_cells()), BlendOf(config)) {
   range_m_ = pending_->settings.range_m > 0 ? pending_->settings.range_m : pending_->range_max_m();
   tilt_deg_ = pending_->settings.tilt_deg;
   has_nav_ = pending_->nav.has_value();
@@ -158,7 +168,7 @@ bool Vehicle::Ping(double now_s, Outbox* out) {
   const geo::UtmCoord utm = frame_.LocalToUtm(last_pose_.head<2>());
   const SonarPose2d pose =
       SonarPoseFromVehicle(utm.easting_m, utm.northing_m, last_pose_.z(), frame->mount);
-  const GridRaster raster = ProjectFrame(*frame, pose, mosaic_.cell_m(), cut_);
+  const GridRaster raster = projector_.Project(*frame, pose);
   mosaic_.AddRaster(raster.col0, raster.row0, raster.values, raster.mask);
   partial_.AddRaster(raster.col0, raster.row0, raster.values, raster.mask);
   if (partial_frames_ == 0) {

@@ -58,6 +58,25 @@ TEST(TileMosaic, MapsEastingAndNorthingToCellsNorthUp) {
   EXPECT_DOUBLE_EQ(m.EastingOf(20), 10.0);
 }
 
+TEST(TileMosaic, BlendsByTheChosenRule) {
+  const cv::Mat one(1, 1, CV_8UC1, cv::Scalar(100)), two(1, 1, CV_8UC1, cv::Scalar(200)),
+      three(1, 1, CV_8UC1, cv::Scalar(40));
+  const std::pair<Blend, int> expected[] = {{Blend::kMean, 113},      // (100 + 200 + 40) / 3
+                                            {Blend::kAverage, 95},    // ((100 + 200) / 2 + 40) / 2
+                                            {Blend::kNewOnly, 100}};  // The first stays.
+  for (const auto& [blend, value] : expected) {
+    TileMosaic m(1.0, 8, blend);
+    for (const cv::Mat* v : {&one, &two, &three}) m.AddRaster(3, 3, *v, cv::Mat());
+    cv::Mat out, alpha;
+    m.Render({3, 3, 4, 4}, &out, &alpha);
+    EXPECT_EQ(out.at<uint8_t>(0, 0), value) << static_cast<int>(blend);
+  }
+  Blend b;
+  EXPECT_TRUE(ParseBlend("new_only", &b));
+  EXPECT_EQ(b, Blend::kNewOnly);
+  EXPECT_FALSE(ParseBlend("median", &b));
+}
+
 TEST(TileMosaic, ClearForgetsEverything) {
   TileMosaic m(1.0, 8);
   m.AddRaster(0, 0, cv::Mat(3, 3, CV_8UC1, cv::Scalar(1)), cv::Mat());

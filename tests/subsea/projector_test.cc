@@ -190,6 +190,19 @@ TEST(FanProjector, RebuildsItsTablesWhenTheRangeChanges) {
   EXPECT_EQ(projector.rebuilds(), 3);
 }
 
+TEST(FanProjector, FallsBackToTheReferenceForFansReachingNinetyDegrees) {
+  SonarFrame f = UnevenFrame(64, 100, 10.0);
+  for (double& b : f.bearings_deg) b *= 1.6;  // +-96 deg.
+  cv::randu(f.image, 0, 256);
+  const SonarPose2d pose{12.0, -7.0, 75.0};
+  const GridRaster fast = FanProjector(0.1, {}).Project(f, pose);
+  const GridRaster ref = ProjectFrame(f, pose, 0.1, {});
+  const Agreement a = Compare(fast, ref);
+  EXPECT_TRUE(a.same_box);
+  EXPECT_EQ(a.max_abs_diff, 0);
+  EXPECT_EQ(a.mask_disagree, 0.0);
+}
+
 TEST(FanProjector, RefusesWhatTheReferenceRefuses) {
   SonarFrame f = UnevenFrame(32, 50, 5.0);
   EXPECT_TRUE(FanProjector(0.1, {6.0, 0}).Project(f, {0, 0, 0}).values.empty());

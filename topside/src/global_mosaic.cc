@@ -11,8 +11,8 @@ constexpr uint64_t kMaxPartialCells = 16'000'000;
 
 }  // namespace
 
-GlobalMosaic::GlobalMosaic(double cell_m, int tile_cells)
-    : requested_cell_m_(cell_m), tile_cells_(tile_cells) {}
+GlobalMosaic::GlobalMosaic(double cell_m, int tile_cells, Blend blend)
+    : requested_cell_m_(cell_m), tile_cells_(tile_cells), blend_(blend) {}
 
 Result<GlobalMosaic::AddResult> GlobalMosaic::Add(const wire::PartialMosaic& partial) {
   if (seen_.count({partial.vehicle_id(), partial.id()})) return AddResult::kDuplicate;
@@ -27,7 +27,7 @@ Result<GlobalMosaic::AddResult> GlobalMosaic::Add(const wire::PartialMosaic& par
         (zone_->utm_north ? "N" : "S") + "; missions across zones are not supported");
   }
   if (!mosaic_) {
-    mosaic_.emplace(requested_cell_m_ > 0 ? requested_cell_m_ : r.cell_m, tile_cells_);
+    mosaic_.emplace(requested_cell_m_ > 0 ? requested_cell_m_ : r.cell_m, tile_cells_, blend_);
     zone_ = r.zone;
   }
   const double g = mosaic_->cell_m();

@@ -11,6 +11,16 @@
 
 namespace fls::topside {
 
+namespace {
+
+Blend BlendOf(const std::string& name) {
+  Blend b = Blend::kMean;
+  ParseBlend(name, &b);  // Checked by ValidateConfig.
+  return b;
+}
+
+}  // namespace
+
 Status ValidateConfig(const config::TopsideConfig& c) {
   auto bad = [](const std::string& m) { return Status::InvalidArgument(m); };
   if (c.out_dir().empty()) return bad("out_dir is required (--out DIR)");
@@ -21,6 +31,9 @@ Status ValidateConfig(const config::TopsideConfig& c) {
   if (!(c.max_runtime_s() >= 0)) return bad("max_runtime_s must be >= 0");
   if (!(c.warp() > 0)) return bad("warp must be > 0");
   if (!(c.export_interval_s() > 0)) return bad("export_interval_s must be > 0");
+  if (Blend b; !ParseBlend(c.blend(), &b)) {
+    return bad("blend '" + c.blend() + "' is not mean, average or new_only");
+  }
   return Status::Ok();
 }
 
@@ -55,7 +68,9 @@ Result<std::unique_ptr<Station>> Station::Create(const config::TopsideConfig& co
 }
 
 Station::Station(const config::TopsideConfig& config)
-    : config_(config), mosaic_(config.cell_m()), commands_(config.command_retry_s()) {}
+    : config_(config),
+      mosaic_(config.cell_m(), 256, BlendOf(config.blend())),
+      commands_(config.command_retry_s()) {}
 
 void Station::HandleMessage(std::span<const uint8_t> bytes, double now_s, Outbox* out) {
   counters_.bytes_received += bytes.size();

@@ -10,6 +10,8 @@ int main(int argc, char** argv) {
   const fls::CliSpec spec{
       "fls-bench", "SUITE [--json] [options]",
       "Benchmarks. Suites in this build:\n"
+      "  mosaic  projection + tile mosaic of 512 x 1024 pings (130 deg, 50 m, 0.1 m cells, one\n"
+      "          thread) against OpenCV's whole-image path (warpAffine + accumulate), same frames\n"
       "  sim   the simulator's rendering rate for 512 beams x 1024 samples on one core,\n"
       "        against the floor of writing the same bytes (median of --repetitions runs).\n"
       "With --json the last line of stdout is one JSON object."};
@@ -18,7 +20,7 @@ int main(int argc, char** argv) {
   options.add_options()
       ("suite", po::value<std::string>(), "the suite to run")
       ("json", "print the figures as one JSON object on the last line")
-      ("frames", po::value<int>()->default_value(200), "frames per run")
+      ("frames", po::value<int>(), "frames per run (sim: 200, mosaic: 3000)")
       ("repetitions", po::value<int>()->default_value(5), "runs; the median is reported")
       ("beams", po::value<int>()->default_value(512), "beams (sim)")
       ("samples", po::value<int>()->default_value(1024), "range samples (sim)");
@@ -44,16 +46,24 @@ int main(int argc, char** argv) {
   } catch (const po::error& e) {
     return fls::Fail(spec.program, e.what(), fls::kExitUsage);
   }
-  if (!vm.count("suite")) return fls::Fail(spec.program, "name a SUITE (sim)", fls::kExitUsage);
+  if (!vm.count("suite"))
+    return fls::Fail(spec.program, "name a SUITE (mosaic, sim)", fls::kExitUsage);
   const std::string suite = vm["suite"].as<std::string>();
-  if (vm["frames"].as<int>() < 1 || vm["repetitions"].as<int>() < 1) {
+  if ((vm.count("frames") && vm["frames"].as<int>() < 1) || vm["repetitions"].as<int>() < 1) {
     return fls::Fail(spec.program, "--frames and --repetitions must be >= 1", fls::kExitUsage);
   }
   fls::Result<nlohmann::json> result =
-      fls::Status::InvalidArgument("unknown suite '" + suite + "' (this build has: sim)");
-  if (suite == "sim") {
+      fls::Status::InvalidArgument("unknown suite '" + suite + "' (this build has: mosaic, sim)");
+  if (suite == "mosaic") {
+    fls::bench::MosaicBenchOptions o;
+    if (vm.count("frames")) o.frames = vm["frames"].as<int>();
+    o.repetitions = vm["repetitions"].as<int>();
+    o.beams = vm["beams"].as<int>();
+    o.samples = vm["samples"].as<int>();
+    result = fls::bench::RunMosaicBench(o);
+  } else if (suite == "sim") {
     fls::bench::SimBenchOptions o;
-    o.frames = vm["frames"].as<int>();
+    if (vm.count("frames")) o.frames = vm["frames"].as<int>();
     o.repetitions = vm["repetitions"].as<int>();
     o.beams = vm["beams"].as<int>();
     o.samples = vm["samples"].as<int>();

@@ -14,33 +14,13 @@
 #include <opencv2/imgproc.hpp>
 #include <vector>
 
+#include "fls/bench/suites.h"
 #include "fls/common/sonar_frame.h"
 #include "fls/common/status.h"
 #include "fls/common/tile_mosaic.h"
 #include "fls/subsea/projector.h"
 
 namespace fls::bench {
-
-// To move into fls/bench/suites.h.
-struct MosaicBenchOptions {
-  int frames = 3000;           // Frames through FanProjector + TileMosaic (sustained run).
-  int baseline_frames = 200;   // The same first frames through the OpenCV path.
-  int repetitions = 5;         // Blocks of each run; the block median is reported beside.
-  int beams = 512;
-  int samples = 1024;
-  double fov_deg = 130.0;
-  double range_m = 50.0;
-  double cell_m = 0.1;
-  int pool = 50;               // Distinct frames generated once and cycled.
-  double near_m = 0.0;         // Region of interest; 0, 0 is --full-fov.
-  double edge_deg = 0.0;
-};
-
-// Mosaicking rate of the fast path against OpenCV's whole-image path (one thread each).
-// Keys: frames, frames_per_s, baseline {name, frames_per_s}, ratio_to_baseline, peak_rss_mb,
-// ms_per_frame_first_1k and ms_per_frame_last_1k (when frames >= 2000), correlation (false:
-// registration is not in this build's path yet).
-Result<nlohmann::json> RunMosaicBench(const MosaicBenchOptions& options);
 
 namespace {
 
@@ -58,15 +38,16 @@ double PeakRssMb() {
   return static_cast<double>(u.ru_maxrss) / 1024.0;  // ru_maxrss is in KiB on Linux.
 }
 
-// A pool of frames: uneven (asin-like) bearings, seabed-like texture (blurred noise, a few
+// A pool of frames: uneven bearings, seabed-like texture (blurred noise, a few
 // bright blobs, speckle) and a range-dependent gain, so interpolation does real work.
 std::vector<SonarFrame> MakeFrames(const MosaicBenchOptions& o) {
   std::vector<SonarFrame> pool;
   cv::RNG rng(1234);
   std::vector<double> bearings(o.beams);
   for (int b = 0; b < o.beams; ++b) {
+    // A phased array's beams: even in sin(bearing), so wider apart towards the edges.
     const double u = -1.0 + 2.0 * b / (o.beams - 1);
-    bearings[b] = o.fov_deg / 2 * std::sin(u * std::numbers::pi / 2);
+    bearings[b] = std::asin(u * std::sin(o.fov_deg / 2 * kDegToRad)) / kDegToRad;
   }
   for (int i = 0; i < o.pool; ++i) {
     cv::Mat texture(o.samples, o.beams, CV_32FC1), speckle(o.samples, o.beams, CV_32FC1);
@@ -108,7 +89,7 @@ std::vector<subsea::SonarPose2d> MakeTrack(int frames) {
       p.easting_m = e_leg;
       p.northing_m = north ? kN0 + s : kN0 + kLegM - s;
       p.heading_deg = north ? 0.0 : 180.0;
-    } else {  // Half circle to the east, to the next leg.
+    } else {                                           // Half circle to the east, to the next leg.
       const double a = (s - kLegM) / (kSpacingM / 2);  // 0..pi.
       const double ce = e_leg + kSpacingM / 2;
       const double cn = north ? kN0 + kLegM : kN0;
@@ -140,8 +121,8 @@ class OpenCvMosaic {
         const double r = std::hypot(fwd, stb), b = std::atan2(stb, fwd) / kDegToRad;
         float bx = -1, by = -1;
         if (r <= r_max && b >= t.front() && b <= t.back()) {
-          const size_t hi = std::min<size_t>(
-              std::upper_bound(t.begin(), t.end(), b) - t.begin(), t.size() - 1);
+          const size_t hi =
+              std::min<size_t>(std::upper_bound(t.begin(), t.end(), b) - t.begin(), t.size() - 1);
           bx = static_cast<float>(hi - 1 + (b - t[hi - 1]) / (t[hi] - t[hi - 1]));
           by = static_cast<float>((r - f.range_start_m) / f.range_resolution_m - 0.5);
         }
@@ -151,8 +132,8 @@ class OpenCvMosaic {
     }
     cv::Mat ones(f.samples(), f.beams(), CV_8UC1, cv::Scalar(255));
     cv::remap(ones, cart_mask_, map_x_, map_y_, cv::INTER_NEAREST, cv::BORDER_CONSTANT, 0);
-    sum_ = cv::Mat::zeros(static_cast<int>(box_.height()), static_cast<int>(box_.width()),
-                          CV_32FC1);
+    sum_ =
+        cv::Mat::zeros(static_cast<int>(box_.height()), static_cast<int>(box_.width()), CV_32FC1);
     weight_ = cv::Mat::zeros(sum_.size(), CV_32FC1);
   }
 
@@ -166,11 +147,11 @@ class OpenCvMosaic {
     // (sin h, -cos h).
     const double c = std::cos(h), s = std::sin(h);
     cv::Matx23d m(c, -s, 0, s, c, 0);
-    m(0, 2) = ax - (c * half_cols_ - s * rows_);
-    m(1, 2) = ay - (s * half_cols_ + c * rows_);
+    m(0, 2) = ax - 0.5 + s * (rows_ - 0.5) + c * (0.5 - half_cols_);
+    m(1, 2) = ay - 0.5 - c * (rows_ - 0.5) + s * (0.5 - half_cols_);
     cv::warpAffine(cart_, warped_, m, sum_.size(), cv::INTER_LINEAR, cv::BORDER_CONSTANT, 0);
-    cv::warpAffine(cart_mask_, warped_mask_, m, sum_.size(), cv::INTER_NEAREST,
-                   cv::BORDER_CONSTANT, 0);
+    cv::warpAffine(cart_mask_, warped_mask_, m, sum_.size(), cv::INTER_NEAREST, cv::BORDER_CONSTANT,
+                   0);
     cv::accumulate(warped_, sum_, warped_mask_);
     cv::add(weight_, cv::Scalar(1.0), weight_, warped_mask_);
   }
@@ -224,42 +205,72 @@ Result<nlohmann::json> RunMosaicBench(const MosaicBenchOptions& o) {
     return sum / (to - from);
   };
 
-  // Baseline: the same first frames and poses, on a canvas the size of the area ours covered
-  // over those frames (same cells, same area).
+  // The fast path against the reference ProjectFrame on one frame, so a fast wrong answer shows.
+  double max_diff = 0.0, mask_disagree = 0.0;
+  {
+    const subsea::GridRaster fast = projector.Project(pool[0], track[o.frames / 2]);
+    const subsea::GridRaster ref =
+        subsea::ProjectFrame(pool[0], track[o.frames / 2], o.cell_m, cut);
+    cv::Mat both, diff, xor_mask;
+    cv::bitwise_and(fast.mask, ref.mask, both);
+    cv::absdiff(fast.values, ref.values, diff);
+    cv::minMaxLoc(diff, nullptr, &max_diff, nullptr, nullptr, both);
+    cv::bitwise_xor(fast.mask, ref.mask, xor_mask);
+    mask_disagree =
+        static_cast<double>(cv::countNonZero(xor_mask)) / std::max(1, cv::countNonZero(ref.mask));
+  }
+  const double rss = PeakRssMb();  // Ours (and the frame pool), before the baseline's canvases.
+
+  // Baseline: the same first frames and poses, same cells. "mosaic" is a canvas of the area our
+  // mosaic covers at the end of the run (the baseline); "cropped" is the fairest case
+  // for OpenCV, a canvas cropped to what those first frames cover.
   const int nb = std::min(o.baseline_frames, o.frames);
-  CellBox area;
+  CellBox cropped;
   for (int i = 0; i < nb; ++i) {
     const subsea::GridRaster g = projector.Project(pool[i % pool.size()], track[i]);
-    area = area.Union({g.col0, g.row0, g.col0 + g.values.cols, g.row0 + g.values.rows});
+    cropped = cropped.Union({g.col0, g.row0, g.col0 + g.values.cols, g.row0 + g.values.rows});
   }
-  OpenCvMosaic baseline(pool[0], o.cell_m, area);
-  std::vector<double> base_ms(nb);
-  const auto b_all = Clock::now();
-  for (int i = 0; i < nb; ++i) {
-    const auto t0 = Clock::now();
-    baseline.Add(pool[i % pool.size()], track[i]);
-    base_ms[i] = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
-  }
-  const double base_fps = nb / std::chrono::duration<double>(Clock::now() - b_all).count();
-  std::vector<double> base_block_fps;
-  const int bblock = std::max(1, nb / o.repetitions);
-  for (int b = 0; b + bblock <= nb; b += bblock) {
-    double sum = 0;
-    for (int i = b; i < b + bblock; ++i) sum += base_ms[i];
-    base_block_fps.push_back(1000.0 * bblock / sum);
-  }
+  struct BaselineRun {
+    double fps = 0.0, block_median_fps = 0.0;
+  };
+  auto run_baseline = [&](const CellBox& canvas) {
+    OpenCvMosaic baseline(pool[0], o.cell_m, canvas);
+    std::vector<double> base_ms(nb);
+    const auto b_all = Clock::now();
+    for (int i = 0; i < nb; ++i) {
+      const auto t0 = Clock::now();
+      baseline.Add(pool[i % pool.size()], track[i]);
+      base_ms[i] = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+    }
+    BaselineRun r;
+    r.fps = nb / std::chrono::duration<double>(Clock::now() - b_all).count();
+    std::vector<double> blocks;
+    const int bblock = std::max(1, nb / o.repetitions);
+    for (int b = 0; b + bblock <= nb; b += bblock) {
+      double sum = 0;
+      for (int i = b; i < b + bblock; ++i) sum += base_ms[i];
+      blocks.push_back(1000.0 * bblock / sum);
+    }
+    r.block_median_fps = Median(blocks);
+    return r;
+  };
+  const CellBox area = mosaic.Bounds();
+  const BaselineRun full = run_baseline(area);
+  const BaselineRun crop = run_baseline(cropped);
 
-  const double rss = PeakRssMb();
   std::printf("mosaic: %d beams x %d samples, %.0f deg, %.0f m, %.2f m cells, one thread\n",
               o.beams, o.samples, o.fov_deg, o.range_m, o.cell_m);
-  std::printf("  %-52s %9.1f frames/s (%d frames; block median %.1f)\n",
+  std::printf("  %-56s %8.1f frames/s (%d frames; block median %.1f)\n",
               "FanProjector + TileMosaic::AddRaster", fps, o.frames, Median(block_fps));
-  std::printf("  %-52s %9.1f frames/s (%d frames on %lld x %lld cells; block median %.1f)\n",
-              "baseline: remap + warpAffine + whole-canvas blend", base_fps, nb,
-              static_cast<long long>(area.width()), static_cast<long long>(area.height()),
-              Median(base_block_fps));
-  std::printf("  ratio: %.1f x   peak RSS %.0f MB   tiles %zu   correlation: off (not built)\n",
-              fps / base_fps, rss, mosaic.tile_count());
+  std::printf("  %-56s %8.1f frames/s (%d frames, %lld x %lld cells)\n",
+              "baseline: remap + warpAffine + blend, mosaic canvas", full.fps, nb,
+              static_cast<long long>(area.width()), static_cast<long long>(area.height()));
+  std::printf("  %-56s %8.1f frames/s (%d frames, %lld x %lld cells)\n",
+              "baseline: the same, canvas cropped to those frames", crop.fps, nb,
+              static_cast<long long>(cropped.width()), static_cast<long long>(cropped.height()));
+  std::printf(
+      "  ratio: %.1f x (cropped: %.1f x)   peak RSS %.0f MB   tiles %zu   correlation: off\n",
+      fps / full.fps, fps / crop.fps, rss, mosaic.tile_count());
   nlohmann::json out{
       {"frames", o.frames},
       {"frames_per_s", fps},
@@ -269,11 +280,20 @@ Result<nlohmann::json> RunMosaicBench(const MosaicBenchOptions& o) {
        {{"name", "cv::remap + cv::warpAffine into a mosaic-sized canvas + cv::accumulate"},
         {"frames", nb},
         {"canvas_cells", area.width() * area.height()},
-        {"frames_per_s", base_fps},
-        {"block_median_frames_per_s", Median(base_block_fps)}}},
-      {"ratio_to_baseline", fps / base_fps},
+        {"frames_per_s", full.fps},
+        {"block_median_frames_per_s", full.block_median_fps}}},
+      {"ratio_to_baseline", fps / full.fps},
+      {"baseline_cropped",
+       {{"name", "the same, canvas cropped to the area of the baseline's frames"},
+        {"frames", nb},
+        {"canvas_cells", cropped.width() * cropped.height()},
+        {"frames_per_s", crop.fps},
+        {"block_median_frames_per_s", crop.block_median_fps}}},
+      {"ratio_to_baseline_cropped", fps / crop.fps},
       {"peak_rss_mb", rss},
       {"correlation", false},
+      {"check_vs_reference",
+       {{"max_abs_diff", max_diff}, {"mask_disagreement_fraction", mask_disagree}}},
       {"beams", o.beams},
       {"samples", o.samples},
       {"fov_deg", o.fov_deg},

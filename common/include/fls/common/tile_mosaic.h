@@ -5,13 +5,19 @@
 // cell_m, so rows grow southward and a rendered box comes out north-up. Two mosaics with the same
 // cell size therefore share cell boundaries exactly, wherever they were made.
 //
-// Only tiles that received data are allocated. Blending is a per-cell count-weighted running
-// mean: each cell keeps the sum of weighted values and the sum of weights.
+// Only tiles that received data are allocated. Each cell keeps a weighted sum and a weight;
+// the blend decides how a new value enters:
+//  - kMean (default): the count-weighted running mean of everything that fell there, which
+//    removes the most noise;
+//  - kAverage: the paper's rule, the average of the mosaic's value and the new one (recent
+//    frames weigh more);
+//  - kNewOnly: the first value stays (new cells only, as for optical mosaics).
 #pragma once
 
 #include <cstdint>
 #include <memory>
 #include <opencv2/core.hpp>
+#include <string>
 #include <unordered_map>
 
 namespace fls {
@@ -30,16 +36,21 @@ struct CellBox {
   CellBox Intersect(const CellBox& o) const;
 };
 
+enum class Blend { kMean, kAverage, kNewOnly };
+// "mean", "average", "new_only"; false if unknown.
+bool ParseBlend(const std::string& name, Blend* blend);
+
 class TileMosaic {
  public:
   // `cell_m` > 0; `tile_cells` > 0 is the side of a tile in cells.
-  explicit TileMosaic(double cell_m, int tile_cells = 256);
+  explicit TileMosaic(double cell_m, int tile_cells = 256, Blend blend = Blend::kMean);
   TileMosaic(const TileMosaic&) = delete;
   TileMosaic& operator=(const TileMosaic&) = delete;
   TileMosaic(TileMosaic&&) = default;
   TileMosaic& operator=(TileMosaic&&) = default;
 
   double cell_m() const { return cell_m_; }
+  Blend blend() const { return blend_; }
 
   // Grid coordinates of the cell holding a point (UTM easting/northing of the mosaic's zone).
   int64_t ColOf(double easting_m) const;
@@ -50,7 +61,7 @@ class TileMosaic {
 
   // Blends a raster whose top-left cell is (col0, row0). `values` is CV_8UC1 or CV_32FC1;
   // `mask` is CV_8UC1 of the same size (non-zero where the raster holds data), or empty for all.
-  // Each covered cell gets `weight` more of the raster's value.
+  // Each covered cell takes the raster's value by the mosaic's blend (kMean: with `weight`).
   void AddRaster(int64_t col0, int64_t row0, const cv::Mat& values, const cv::Mat& mask,
                  float weight = 1.0f);
 
@@ -76,6 +87,7 @@ class TileMosaic {
 
   double cell_m_;
   int tile_cells_;
+  Blend blend_;
   std::unordered_map<uint64_t, std::unique_ptr<Tile>> tiles_;
   CellBox bounds_;
 };

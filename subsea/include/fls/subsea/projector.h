@@ -48,15 +48,16 @@ struct GridRaster {
 GridRaster ProjectFrame(const SonarFrame& frame, const SonarPose2d& pose, double cell_m,
                         const FanCut& cut);
 
-// The fast projection: the same raster as ProjectFrame (same box, values within one grey level
-// where both cover, masks equal but for cells whose centre lies within float rounding of the
-// fan's border) with no trigonometry and no search per cell. Per sonar configuration it caches
-// a table from tan(bearing) to fractional beam (built from the frame's own bearing table) and
-// the fan's bounds; it rebuilds them whenever beams, the bearing table, samples, range start or
-// resolution, tilt, the cell size or the cut change. Per frame, each grid row is clipped
-// analytically to the fan's sector and each cell inside is mapped with a few multiply-adds,
-// one square root and one division, then sampled bilinearly from the polar image.
-// Not thread-safe (the cache mutates); use one per thread.
+// The fast projection: the same raster as ProjectFrame (same box; values within two grey levels
+// where both cover, even on pure speckle, except within a beam table interval narrower than
+// 1/4096 of the fan's tan range; masks equal but for cells whose centre lies within float
+// rounding of the fan's border) with no trigonometry and no search per cell. Per sonar
+// configuration it caches a table from tan(bearing) to fractional beam (built from the frame's own
+// bearing table) and the fan's bounds; it rebuilds them whenever beams, the bearing table, samples,
+// range start or resolution or tilt change (the cell size and the cut are fixed per FanProjector).
+// Per frame, each grid row is clipped analytically to the fan's sector and each cell inside is
+// mapped with a few multiply-adds, one square root and one division, then sampled bilinearly from
+// the polar image. Not thread-safe (the cache mutates); use one per thread.
 class FanProjector {
  public:
   // `cell_m` > 0 is the mosaic's cell size.
@@ -78,7 +79,6 @@ class FanProjector {
     double range_start_m = 0.0;
     double range_resolution_m = 0.0;
     double tilt_deg = 0.0;
-    bool operator==(const Key&) const = default;
   };
   // Rebuilds the cache for `frame` unless its key matches; false if the frame is refused.
   bool Prepare(const SonarFrame& frame);
@@ -89,12 +89,15 @@ class FanProjector {
   bool valid_ = false;     // The cache holds a usable configuration.
   bool fallback_ = false;  // The fan is too wide for the tan table: use ProjectFrame.
   Key key_;
-  double r_min_m_ = 0.0, r_max_m_ = 0.0;            // Kept ranges after the cut.
-  double b_min_deg_ = 0.0, b_max_deg_ = 0.0;        // Kept bearings after the cut.
-  double t_lo_ = 0.0, t_hi_ = 0.0;                  // tan of the kept bearings.
-  double t_scale_ = 0.0;                            // LUT entries per unit of tan.
-  std::vector<float> beam_of_tan_;                  // Fractional beam at t_lo_ + i / t_scale_.
+  double r_min_m_ = 0.0, r_max_m_ = 0.0;      // Kept ranges after the cut.
+  double b_min_deg_ = 0.0, b_max_deg_ = 0.0;  // Kept bearings after the cut.
+  double t_lo_ = 0.0, t_hi_ = 0.0;            // tan of the kept bearings.
+  double t_scale_ = 0.0;                      // LUT entries per unit of tan.
+  std::vector<float> beam_of_tan_;            // Pairs: beam at t_lo_ + i / t_scale_, slope to next.
   std::vector<std::pair<double, double>> outline_;  // Fan's outline (forward, starboard), m.
+  // Per-row scratch: sample row offset in the image, its fraction, LUT coordinate.
+  std::vector<int32_t> offsets_;
+  std::vector<float> fracs_, us_;
 };
 
 }  // namespace fls::subsea

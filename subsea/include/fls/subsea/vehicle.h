@@ -103,6 +103,7 @@ class Vehicle {
   double range_m_ = 0.0;
   double tilt_deg_ = 0.0;
   FanCut cut_;
+  FanProjector projector_;
   TileMosaic mosaic_;   // Everything so far (detail requests are cut from it).
   TileMosaic partial_;  // Frames since the last partial mosaic.
   uint64_t partial_first_frame_ = 0;

@@ -18,7 +18,7 @@ namespace fls::topside {
 class GlobalMosaic {
  public:
   // `cell_m` 0: take the first partial mosaic's cell.
-  explicit GlobalMosaic(double cell_m, int tile_cells = 256);
+  explicit GlobalMosaic(double cell_m, int tile_cells = 256, Blend blend = Blend::kMean);
 
   enum class AddResult { kAdded, kDuplicate };
   // Decodes and blends `partial`. A partial already added (same vehicle and id) is a
@@ -33,6 +33,7 @@ class GlobalMosaic {
  private:
   double requested_cell_m_;
   int tile_cells_;
+  Blend blend_;
   std::optional<TileMosaic> mosaic_;
   std::optional<GridZone> zone_;
   std::set<std::pair<uint32_t, uint64_t>> seen_;  // (vehicle, partial id).

@@ -20,4 +20,24 @@ struct SimBenchOptions {
 // number of bytes with a fast random generator.
 Result<nlohmann::json> RunSimBench(const SimBenchOptions& options);
 
+struct MosaicBenchOptions {
+  int frames = 3000;          // Frames through FanProjector + TileMosaic (sustained run).
+  int baseline_frames = 200;  // The same first frames through the OpenCV path.
+  int repetitions = 5;        // Blocks of each run; the block median is reported beside.
+  int beams = 512;
+  int samples = 1024;
+  double fov_deg = 130.0;
+  double range_m = 50.0;
+  double cell_m = 0.1;
+  int pool = 50;        // Distinct frames generated once and cycled.
+  double near_m = 0.0;  // Region of interest; 0, 0 is --full-fov.
+  double edge_deg = 0.0;
+};
+
+// Mosaicking rate of the fast path against OpenCV's whole-image path (one thread each).
+// Keys: frames, frames_per_s, baseline {name, frames_per_s}, ratio_to_baseline, peak_rss_mb,
+// ms_per_frame_first_1k and ms_per_frame_last_1k (when frames >= 2000), correlation (false:
+// registration is not in this build's path yet).
+Result<nlohmann::json> RunMosaicBench(const MosaicBenchOptions& options);
+
 }  // namespace fls::bench
