@@ -49,6 +49,7 @@ int main(int argc, char** argv) {
       ("offline", "mosaic the whole input now, without a link, into --out")
       ("out", po::value<std::string>(), "offline: the output directory")
       ("full-fov", "mosaic the whole field of view: no near-range or edge cut (static setups)")
+      ("registration", po::value<std::string>(), "nav_only (default) | ncc | phase | auto: refine the navigation against the mosaic")
       ("blend", po::value<std::string>(), "mean (running mean, default) | average (of mosaic and new frame) | new_only")
       ("warp", po::value<double>(), "run mission time this many times faster than the wall clock")
       ("stats-json", po::value<std::string>(), "write counters here at exit")
@@ -87,6 +88,9 @@ int main(int argc, char** argv) {
     config.mutable_partials()->set_jpeg_quality(vm["jpeg-quality"].as<unsigned>());
   if (vm.count("cell-m")) config.mutable_mosaic()->set_cell_m(vm["cell-m"].as<double>());
   if (vm.count("blend")) config.mutable_mosaic()->set_blend(vm["blend"].as<std::string>());
+  if (vm.count("registration")) {
+    config.mutable_mosaic()->set_registration(vm["registration"].as<std::string>());
+  }
   if (vm.count("full-fov")) {
     config.mutable_mosaic()->set_near_cut_m(0.0);
     config.mutable_mosaic()->set_edge_cut_deg(0.0);

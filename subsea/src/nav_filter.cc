@@ -51,9 +51,14 @@ NavSample NavFilter::Filter(const NavSample& measured, double t_s) {
     d2 += y * y / (axes_[i].P[0][0] + r);
     innovation2 += y * y;
   }
-  // A jump: far outside what the model and the noise allow (4 sigma), and more than the
-  // tolerance in metres.
-  const bool jump = d2 > 16.0 && innovation2 > config_.tolerance_m * config_.tolerance_m;
+  // A jump: outside 4 sigma of the prediction and farther from it than the vehicle could have
+  // strayed since its last good sample (noise, plus the acceleration bound over that time).
+  // The physical bound does not widen with the filter's own uncertainty while it dead-reckons,
+  // so a jump that lasts a few seconds cannot creep in.
+  const double since_good_s = rejecting_since_s_ >= 0 ? t_s - rejecting_since_s_ + dt : dt;
+  const double bound_m = config_.tolerance_m + 3.0 * std::sqrt(r) +
+                         0.5 * config_.max_accel_mps2 * since_good_s * since_good_s;
+  const bool jump = d2 > 16.0 && innovation2 > bound_m * bound_m;
   const bool lasted = rejecting_since_s_ >= 0 && t_s - rejecting_since_s_ >= config_.reacquire_s;
   if (jump && !lasted) {
     if (rejecting_since_s_ < 0) rejecting_since_s_ = t_s;
@@ -62,6 +67,15 @@ NavSample NavFilter::Filter(const NavSample& measured, double t_s) {
   } else if (jump) {
     ++reacquired_;  // It has lasted too long to be a jump: follow the measurements again.
     Reset(z, r);
+    rejecting_since_s_ = -1.0;
+    last_repaired_ = false;
+  } else if (rejecting_since_s_ >= 0) {
+    // Back from a jump: take the position, keep the velocity, reset the position variance.
+    for (int i = 0; i < 2; ++i) {
+      axes_[i].p = z[i];
+      axes_[i].P[0][0] = r;
+      axes_[i].P[0][1] = axes_[i].P[1][0] = 0.0;
+    }
     rejecting_since_s_ = -1.0;
     last_repaired_ = false;
   } else {

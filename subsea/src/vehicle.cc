@@ -57,6 +57,13 @@ Status ValidateConfig(const config::SubseaConfig& c) {
     return bad("mosaic.cell_m must be in [0, 100)");
   if (c.mosaic().tile_cells() < 16 || c.mosaic().tile_cells() > 4096)
     return bad("mosaic.tile_cells must be 16..4096");
+  if (const std::string& r = c.mosaic().registration();
+      r != "nav_only" && r != "ncc" && r != "phase" && r != "auto") {
+    return bad("mosaic.registration '" + r + "' is not nav_only, ncc, phase or auto");
+  }
+  if (c.mosaic().search_radius_cells() < 1 || c.mosaic().search_radius_cells() > 200) {
+    return bad("mosaic.search_radius_cells must be 1..200");
+  }
   if (Blend b; !ParseBlend(c.mosaic().blend(), &b)) {
     return bad("mosaic.blend '" + c.mosaic().blend() + "' is not mean, average or new_only");
   }
@@ -112,6 +119,11 @@ Vehicle::Vehicle(const config::SubseaConfig& config, geo::LocalFrame frame,
   range_m_ = pending_->settings.range_m > 0 ? pending_->settings.range_m : pending_->range_max_m();
   tilt_deg_ = pending_->settings.tilt_deg;
   has_nav_ = pending_->nav.has_value();
+  const std::string& r = config.mosaic().registration();
+  method_ = r == "ncc"     ? Method::kNcc
+            : r == "phase" ? Method::kPhase
+            : r == "auto"  ? Method::kAuto
+                           : Method::kNavOnly;
   if (const auto& nf = config.nav_filter(); nf.enabled()) {
     nav_filter_.emplace(NavFilterConfig{nf.max_speed_mps(), nf.max_accel_mps2(), nf.tolerance_m(),
                                         nf.reacquire_s(), nf.heading_time_constant_s()});
@@ -168,7 +180,18 @@ bool Vehicle::Ping(double now_s, Outbox* out) {
   const geo::UtmCoord utm = frame_.LocalToUtm(last_pose_.head<2>());
   const SonarPose2d pose =
       SonarPoseFromVehicle(utm.easting_m, utm.northing_m, last_pose_.z(), frame->mount);
-  const GridRaster raster = projector_.Project(*frame, pose);
+  SonarPose2d guess = pose;
+  guess.easting_m += offset_m_.x();
+  guess.northing_m += offset_m_.y();
+  GridRaster raster = projector_.Project(*frame, guess);
+  if (method_ != Method::kNavOnly && !raster.values.empty() && !mosaic_.Bounds().empty()) {
+    if (Eigen::Vector2d shift_m; Register(raster, &shift_m)) {
+      offset_m_ += shift_m;
+      guess.easting_m += shift_m.x();
+      guess.northing_m += shift_m.y();
+      raster = projector_.Project(*frame, guess);
+    }
+  }
   mosaic_.AddRaster(raster.col0, raster.row0, raster.values, raster.mask);
   partial_.AddRaster(raster.col0, raster.row0, raster.values, raster.mask);
   if (partial_frames_ == 0) {
@@ -197,6 +220,41 @@ bool Vehicle::Ping(double now_s, Outbox* out) {
   } else if (partial_frames_ >= config_.partials().every_frames()) {
     PublishPartial(now_s, out);
   }
+  return true;
+}
+
+bool Vehicle::Register(const GridRaster& raster, Eigen::Vector2d* shift_m) {
+  const auto& mc = config_.mosaic();
+  const int r = static_cast<int>(mc.search_radius_cells());
+  const CellBox box{raster.col0 - r, raster.row0 - r, raster.col0 + raster.values.cols + r,
+                    raster.row0 + raster.values.rows + r};
+  cv::Mat values, alpha;
+  mosaic_.Render(box, &values, &alpha);
+  RegistrationOptions options;
+  options.search_radius_cells = r;
+  options.patch_cells = static_cast<int>(mc.patch_cells());
+  const RegistrationResult rr =
+      method_ == Method::kPhase ? RegisterPhase(values, alpha, raster.values, raster.mask, options)
+                                : RegisterNcc(values, alpha, raster.values, raster.mask, options);
+  bool use = rr.ok;
+  if (method_ == Method::kAuto) {
+    // Switch mode only after `hysteresis` pings that all say the other mode is right.
+    const bool says_correlate = rr.ok && rr.reliable;
+    auto_streak_ = says_correlate != auto_correlating_ ? auto_streak_ + 1 : 0;
+    if (auto_streak_ >= static_cast<int>(mc.auto_hysteresis_frames())) {
+      auto_correlating_ = says_correlate;
+      auto_streak_ = 0;
+    }
+    use = auto_correlating_ && rr.ok && rr.reliable;
+  }
+  last_registration_ = use ? "correlation" : "navigation" + (rr.why.empty() ? "" : ": " + rr.why);
+  if (!use) {
+    ++counters_.registration_skipped;
+    return false;
+  }
+  ++counters_.registered;
+  // The result is in cells, x east and y south.
+  *shift_m = {rr.dx_cells * mosaic_.cell_m(), -rr.dy_cells * mosaic_.cell_m()};
   return true;
 }
 

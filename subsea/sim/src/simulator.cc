@@ -212,6 +212,9 @@ Result<std::unique_ptr<Simulator>> Simulator::Create(const config::SimulatorConf
 
   NavErrorConfig nav = NavErrorConfig::For(kind);
   nav.seed = c.seed() * 7 + 3;
+  if (c.has_ins_drift_mps()) nav.ins_drift_mps = c.ins_drift_mps();
+  if (c.has_usbl_interval_s()) nav.usbl_interval_s = c.usbl_interval_s();
+  if (c.has_random_jumps_per_hour()) nav.random_jumps_per_hour = c.random_jumps_per_hour();
   if (!c.nav_errors()) {
     // Measured = true: no noise, bias, jumps or drift.
     nav.position_noise_m = nav.heading_noise_deg = nav.heading_bias_deg = 0.0;

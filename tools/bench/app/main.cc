@@ -12,6 +12,8 @@ int main(int argc, char** argv) {
       "Benchmarks. Suites in this build:\n"
       "  mosaic  projection + tile mosaic of 512 x 1024 pings (130 deg, 50 m, 0.1 m cells, one\n"
       "          thread) against OpenCV's whole-image path (warpAffine + accumulate), same frames\n"
+      "  registration  simulated transects (feature_rich, featureless, dgps_jumps) mosaicked\n"
+      "          with nav_only, ncc, phase and auto: position errors against the truth\n"
       "  sim   the simulator's rendering rate for 512 beams x 1024 samples on one core,\n"
       "        against the floor of writing the same bytes (median of --repetitions runs).\n"
       "With --json the last line of stdout is one JSON object."};
@@ -23,7 +25,9 @@ int main(int argc, char** argv) {
       ("frames", po::value<int>(), "frames per run (sim: 200, mosaic: 3000)")
       ("repetitions", po::value<int>()->default_value(5), "runs; the median is reported")
       ("beams", po::value<int>()->default_value(512), "beams (sim)")
-      ("samples", po::value<int>()->default_value(1024), "range samples (sim)");
+      ("samples", po::value<int>()->default_value(1024), "range samples (sim)")
+      ("no-nav-filter", "registration: mosaic without the navigation filter")
+      ("seed", po::value<uint64_t>()->default_value(1), "registration: the missions' seed");
   // clang-format on
   po::positional_options_description positional;
   positional.add("suite", 1);
@@ -47,13 +51,13 @@ int main(int argc, char** argv) {
     return fls::Fail(spec.program, e.what(), fls::kExitUsage);
   }
   if (!vm.count("suite"))
-    return fls::Fail(spec.program, "name a SUITE (mosaic, sim)", fls::kExitUsage);
+    return fls::Fail(spec.program, "name a SUITE (mosaic, registration, sim)", fls::kExitUsage);
   const std::string suite = vm["suite"].as<std::string>();
   if ((vm.count("frames") && vm["frames"].as<int>() < 1) || vm["repetitions"].as<int>() < 1) {
     return fls::Fail(spec.program, "--frames and --repetitions must be >= 1", fls::kExitUsage);
   }
-  fls::Result<nlohmann::json> result =
-      fls::Status::InvalidArgument("unknown suite '" + suite + "' (this build has: mosaic, sim)");
+  fls::Result<nlohmann::json> result = fls::Status::InvalidArgument(
+      "unknown suite '" + suite + "' (this build has: mosaic, registration, sim)");
   if (suite == "mosaic") {
     fls::bench::MosaicBenchOptions o;
     if (vm.count("frames")) o.frames = vm["frames"].as<int>();
@@ -61,6 +65,11 @@ int main(int argc, char** argv) {
     o.beams = vm["beams"].as<int>();
     o.samples = vm["samples"].as<int>();
     result = fls::bench::RunMosaicBench(o);
+  } else if (suite == "registration") {
+    fls::bench::RegistrationBenchOptions o;
+    o.nav_filter = vm.count("no-nav-filter") == 0;
+    o.seed = vm["seed"].as<uint64_t>();
+    result = fls::bench::RunRegistrationBench(o);
   } else if (suite == "sim") {
     fls::bench::SimBenchOptions o;
     if (vm.count("frames")) o.frames = vm["frames"].as<int>();

@@ -15,7 +15,7 @@ namespace fls::subsea {
 
 struct NavFilterConfig {
   double max_speed_mps = 3.0;   // Faster apparent motion is a jump.
-  double max_accel_mps2 = 0.5;  // Bounds how far the vehicle may leave its predicted track.
+  double max_accel_mps2 = 0.2;  // Bounds how far the vehicle may leave its predicted track.
   double tolerance_m = 1.0;     // Position noise allowed on top of the motion bound.
   double reacquire_s = 15.0;    // A jump that lasts this long is taken as the truth.
   double heading_time_constant_s = 0.2;  // Exponential smoothing of heading; 0: none.

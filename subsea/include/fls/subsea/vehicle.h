@@ -20,6 +20,7 @@
 #include "fls/sim/simulator.h"
 #include "fls/subsea/nav_filter.h"
 #include "fls/subsea/projector.h"
+#include "fls/subsea/registration.h"
 
 namespace fls::subsea {
 
@@ -36,9 +37,11 @@ struct VehicleCounters {
   uint64_t commands_accepted = 0;
   uint64_t commands_rejected = 0;
   uint64_t commands_executed = 0;
-  uint64_t messages_bad = 0;      // Envelopes that failed to parse or check.
-  uint64_t messages_ignored = 0;  // Well-formed but not for this vehicle.
-  uint64_t nav_repaired = 0;      // Pings whose position the navigation filter replaced.
+  uint64_t messages_bad = 0;          // Envelopes that failed to parse or check.
+  uint64_t messages_ignored = 0;      // Well-formed but not for this vehicle.
+  uint64_t nav_repaired = 0;          // Pings whose position the navigation filter replaced.
+  uint64_t registered = 0;            // Pings placed by correlation against the mosaic.
+  uint64_t registration_skipped = 0;  // Pings placed by navigation (featureless, weak peak).
 };
 
 class Vehicle {
@@ -70,6 +73,10 @@ class Vehicle {
   double tilt_deg() const { return tilt_deg_; }
   // The navigation estimate of the last ping, in the local frame.
   Eigen::Vector2d position() const;
+  // The position the last ping was mosaicked at: navigation plus the registration's correction.
+  Eigen::Vector2d corrected_position() const { return last_pose_.head<2>() + offset_m_; }
+  // Why the last ping was (not) registered, for logs and benches.
+  const std::string& last_registration() const { return last_registration_; }
   // Whether the source's frames carry navigation (judged on the first frame).
   bool has_nav() const { return has_nav_; }
   double source_progress() const { return source_->Progress(); }
@@ -83,6 +90,9 @@ class Vehicle {
   // origin heading north without nav.
   Eigen::Vector3d LocalPose(const SonarFrame& frame);
   void PublishPartial(double now_s, Outbox* out);
+  // Correlates `raster` against the mosaic around it; true (with the correction in metres,
+  // east and north) when the method says to use it.
+  bool Register(const GridRaster& raster, Eigen::Vector2d* shift_m);
   void HandleCommand(const wire::Command& command, double now_s, Outbox* out);
   wire::CommandAck Decide(const wire::Command& command, double now_s, Outbox* out);
   void SendAck(const wire::CommandAck& ack, double now_s, Outbox* out);
@@ -99,6 +109,12 @@ class Vehicle {
   bool source_done_ = false;
   bool has_nav_ = true;
   std::optional<NavFilter> nav_filter_;
+  enum class Method { kNavOnly, kNcc, kPhase, kAuto };
+  Method method_ = Method::kNavOnly;
+  Eigen::Vector2d offset_m_{0, 0};  // Registration's accumulated correction (east, north).
+  bool auto_correlating_ = false;   // kAuto's current mode.
+  int auto_streak_ = 0;             // Pings the other way in a row (hysteresis).
+  std::string last_registration_;
   Eigen::Vector3d last_pose_{0, 0, 0};  // x, y, heading of the last ping.
   double range_m_ = 0.0;
   double tilt_deg_ = 0.0;

@@ -40,4 +40,17 @@ struct MosaicBenchOptions {
 // registration is not in this build's path yet).
 Result<nlohmann::json> RunMosaicBench(const MosaicBenchOptions& options);
 
+struct RegistrationBenchOptions {
+  double length_m = 200.0;  // Transect length.
+  double ping_rate_hz = 2.0;
+  double cell_m = 0.2;
+  uint64_t seed = 1;
+  bool nav_filter = true;  // The vehicle's navigation filter in front of the mosaic.
+};
+
+// The paper's registration experiment on simulated missions (feature_rich, featureless,
+// dgps_jumps) for nav_only, ncc, phase and auto: final, RMS and max position error of where
+// each ping was mosaicked, against the true pose.
+Result<nlohmann::json> RunRegistrationBench(const RegistrationBenchOptions& options);
+
 }  // namespace fls::bench
