@@ -18,21 +18,6 @@ bool Contains(const std::string& text, const std::string& part) {
   return text.find(part) != std::string::npos;
 }
 
-std::optional<std::string> RealDataPath(const std::string& name) {
-  const std::string path = test::SourceDir() + "/../shared/data/oculus/" + name;
-  if (!std::filesystem::exists(path)) return std::nullopt;
-  return path;
-}
-
-#define FLS_REAL_DATA_OR_SKIP(var, name)                                                           \
-  const std::optional<std::string> var##_opt = RealDataPath(name);                                 \
-  if (!var##_opt) {                                                                                \
-    GTEST_SKIP() << "real Oculus capture " << name                                                 \
-                 << " not found under $FLS_SOURCE_DIR/../shared/data/oculus/ (set FLS_SOURCE_DIR " \
-                    "to the repo root)";                                                           \
-  }                                                                                                \
-  const std::string var = *var##_opt
-
 void WriteBytes(const std::string& path, const std::string& bytes) {
   std::ofstream(path, std::ios::binary | std::ios::trunc) << bytes;
 }

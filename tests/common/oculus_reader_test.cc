@@ -180,23 +180,6 @@ Bytes Concat(const std::vector<Bytes>& parts) {
 // ---------------------------------------------------------------------------------------------
 // Files.
 
-std::optional<std::string> RealDataPath(const std::string& name) {
-  const std::string root = test::SourceDir();
-  if (root.empty()) return std::nullopt;
-  const std::string path = root + "/../shared/data/oculus/" + name;
-  if (!std::filesystem::exists(path)) return std::nullopt;
-  return path;
-}
-
-#define FLS_REAL_DATA_OR_SKIP(var, name)                                                           \
-  const std::optional<std::string> var##_opt = RealDataPath(name);                                 \
-  if (!var##_opt) {                                                                                \
-    GTEST_SKIP() << "real Oculus capture " << name                                                 \
-                 << " not found under $FLS_SOURCE_DIR/../shared/data/oculus/ (set FLS_SOURCE_DIR " \
-                    "to the repo root)";                                                           \
-  }                                                                                                \
-  const std::string var = *var##_opt
-
 Bytes ReadBytes(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
   return Bytes(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());

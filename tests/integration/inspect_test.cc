@@ -48,21 +48,6 @@ bool Contains(const std::string& text, const std::string& part) {
 
 std::string Exe() { return test::BinDir() + "/fls-inspect"; }
 
-std::optional<std::string> RealDataPath(const std::string& name) {
-  const std::string path = test::SourceDir() + "/../shared/data/oculus/" + name;
-  if (!std::filesystem::exists(path)) return std::nullopt;
-  return path;
-}
-
-#define FLS_REAL_DATA_OR_SKIP(var, name)                                                           \
-  const std::optional<std::string> var##_opt = RealDataPath(name);                                 \
-  if (!var##_opt) {                                                                                \
-    GTEST_SKIP() << "real Oculus capture " << name                                                 \
-                 << " not found under $FLS_SOURCE_DIR/../shared/data/oculus/ (set FLS_SOURCE_DIR " \
-                    "to the repo root)";                                                           \
-  }                                                                                                \
-  const std::string var = *var##_opt
-
 std::string ReadBytes(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
   return std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());

@@ -32,6 +32,12 @@ std::string TempDir(const std::string& tag) {
   return dir.string();
 }
 
+std::optional<std::string> OculusCapturePath(const std::string& name) {
+  const std::string path = SourceDir() + "/../shared/data/oculus/" + name;
+  if (!std::filesystem::exists(path)) return std::nullopt;
+  return path;
+}
+
 int RunCommand(const std::string& command, std::string* output) {
   output->clear();
   FILE* pipe = ::popen((command + " 2>&1").c_str(), "r");

@@ -3,6 +3,7 @@
 
 #include <gtest/gtest.h>
 
+#include <optional>
 #include <string>
 
 #include "fls/common/status.h"
@@ -16,10 +17,22 @@ std::string SourceDir();
 // A fresh, empty directory under the system temp dir, unique to this test.
 std::string TempDir(const std::string& tag);
 
+// The path of a real Oculus capture in shared/data/oculus/ beside the repository, or nullopt.
+std::optional<std::string> OculusCapturePath(const std::string& name);
+
 // Runs a shell command; returns its exit status (0..255) and captures stdout+stderr.
 int RunCommand(const std::string& command, std::string* output);
 
 }  // namespace fls::test
+
+// Declares `var`, the path of the real capture `name`, or skips the test saying where it looked.
+#define FLS_REAL_DATA_OR_SKIP(var, name)                                             \
+  const std::optional<std::string> var##_opt = ::fls::test::OculusCapturePath(name); \
+  if (!var##_opt) {                                                                  \
+    GTEST_SKIP() << "real Oculus capture " << name << " not found under "            \
+                 << ::fls::test::SourceDir() << "/../shared/data/oculus/";           \
+  }                                                                                  \
+  const std::string var = *var##_opt
 
 // EXPECT_OK(status_or_result): shows the message on failure.
 #define EXPECT_OK(expr)                                       \
