@@ -18,9 +18,10 @@ bool ChannelDirection::Offer(Seconds now, std::vector<uint8_t> bytes) {
   const size_t wire_bytes = bytes.size() + overhead_bytes_;
   ++stats_.frames_offered;
   stats_.bytes_offered += wire_bytes;
-  // Frames not yet on air at `now` are the transmitter's queue.
-  const size_t waiting = static_cast<size_t>(std::count_if(
-      frames_.begin(), frames_.end(), [now](const InFlight& f) { return f.tx_start > now; }));
+  // Frames not yet on air at `now` are the transmitter's queue: the newest ones, since frames
+  // go on air in order, so count from the back.
+  size_t waiting = 0;
+  for (auto it = frames_.rbegin(); it != frames_.rend() && it->tx_start > now; ++it) ++waiting;
   if (waiting >= max_queued_frames_) {
     ++stats_.frames_dropped;
     return false;

@@ -5,12 +5,15 @@
 #include <cassert>
 #include <cmath>
 #include <numbers>
-#include <sstream>
 #include <string>
 #include <utility>
 
+#include "enum_names.h"
+
 namespace fls::sim {
 namespace {
+
+using internal::Num;
 
 constexpr double kTwoPi = 2.0 * std::numbers::pi;
 constexpr double kDegToRad = std::numbers::pi / 180.0;
@@ -38,32 +41,13 @@ double Wrap360(double deg) {
   return r;
 }
 
-std::string Num(double v) {
-  std::ostringstream out;
-  out.precision(6);
-  out << v;
-  return out.str();
-}
-
 }  // namespace
 
 Result<VehicleKind> ParseVehicleKind(std::string_view name) {
-  std::string valid;
-  for (const auto& [kind, kind_name] : kKindNames) {
-    if (name == kind_name) return kind;
-    if (!valid.empty()) valid += ", ";
-    valid += kind_name;
-  }
-  return Status::InvalidArgument("unknown vehicle kind '" + std::string(name) +
-                                 "'; valid kinds: " + valid);
+  return internal::ParseName(kKindNames, name, "vehicle kind");
 }
 
-std::string_view VehicleKindName(VehicleKind kind) {
-  for (const auto& [k, name] : kKindNames) {
-    if (k == kind) return name;
-  }
-  return "unknown";
-}
+std::string_view VehicleKindName(VehicleKind value) { return internal::NameOf(kKindNames, value); }
 
 NavErrorConfig NavErrorConfig::For(VehicleKind kind) {
   NavErrorConfig c;  // The member defaults are the ASV's.

@@ -6,12 +6,15 @@
 #include <cmath>
 #include <limits>
 #include <numbers>
-#include <sstream>
 #include <string>
 #include <utility>
 
+#include "enum_names.h"
+
 namespace fls::sim {
 namespace {
+
+using internal::Num;
 
 using internal::Path;
 using internal::PathPoint;
@@ -312,32 +315,13 @@ Path BuildPlan(const TrajectoryConfig& c, const PathPoint& start, double radius_
   return path;
 }
 
-std::string Num(double v) {
-  std::ostringstream out;
-  out.precision(6);
-  out << v;
-  return out.str();
-}
-
 }  // namespace
 
 Result<Pattern> ParsePattern(std::string_view name) {
-  std::string valid;
-  for (const auto& [pattern, pattern_name] : kPatternNames) {
-    if (name == pattern_name) return pattern;
-    if (!valid.empty()) valid += ", ";
-    valid += pattern_name;
-  }
-  return Status::InvalidArgument("unknown trajectory pattern '" + std::string(name) +
-                                 "'; valid patterns: " + valid);
+  return internal::ParseName(kPatternNames, name, "trajectory pattern");
 }
 
-std::string_view PatternName(Pattern pattern) {
-  for (const auto& [p, name] : kPatternNames) {
-    if (p == pattern) return name;
-  }
-  return "unknown";
-}
+std::string_view PatternName(Pattern value) { return internal::NameOf(kPatternNames, value); }
 
 Status TrajectoryConfig::Validate() const {
   const auto bad = [](const std::string& field, double value, const std::string& want) {

@@ -21,9 +21,6 @@ namespace {
 namespace fs = std::filesystem;
 using std::chrono::milliseconds;
 
-// The subsea daemon's default mission origin and first leg (see SubseaConfig).
-constexpr double kOriginLatDeg = 43.0950;
-constexpr double kOriginLonDeg = 5.9300;
 // Partial mosaics at 20 cm cells: light enough for a 5,400 bps link; details on request.
 constexpr double kDemoCellM = 0.2;
 
@@ -44,7 +41,9 @@ std::string Fmt(double v) {
 // The scripted operator: change the range and the tilt, ask for a detailed mosaic of an area
 // ahead of the start, and send the vehicle back for a second look at a point.
 Result<std::string> DemoCommands() {
-  auto frame = geo::LocalFrame::Create({kOriginLatDeg, kOriginLonDeg});
+  // fls-subsea runs with its default mission origin.
+  const config::SubseaConfig defaults;
+  auto frame = geo::LocalFrame::Create({defaults.origin_lat_deg(), defaults.origin_lon_deg()});
   if (!frame.ok()) return frame.status();
   auto a = frame->ToLatLon({12.0, -6.0});
   auto b = frame->ToLatLon({22.0, 6.0});
