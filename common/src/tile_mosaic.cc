@@ -1,11 +1,101 @@
 #include "fls/common/tile_mosaic.h"
 
+#include <unistd.h>
+
 #include <algorithm>
+#include <atomic>
+#include <bit>
 #include <cassert>
+#include <cerrno>
 #include <cmath>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
 #include <opencv2/imgproc.hpp>
+#include <span>
+#include <unordered_set>
+
+#include "fls/common/crc32c.h"
+#include "fls/common/files.h"
+#include "fls/common/log.h"
 
 namespace fls {
+namespace {
+
+// Spill files hold raw float32 bytes and a header copied with memcpy: little-endian hosts only.
+static_assert(std::endian::native == std::endian::little, "tile spill files assume little-endian");
+
+constexpr uint32_t kSpillMagic = 0x54534C46;  // "FLST" as little-endian bytes.
+constexpr uint32_t kSpillVersion = 1;
+constexpr size_t kSpillHeaderBytes = 32;
+constexpr size_t kSpillCrcOffset = 12;
+
+int64_t TileXOf(uint64_t key) { return static_cast<int32_t>(static_cast<uint32_t>(key >> 32)); }
+int64_t TileYOf(uint64_t key) { return static_cast<int32_t>(static_cast<uint32_t>(key)); }
+
+std::string SpillPath(const std::string& dir, uint64_t key) {
+  return dir + "/tile_" + std::to_string(TileXOf(key)) + "_" + std::to_string(TileYOf(key)) +
+         ".bin";
+}
+
+std::span<const uint8_t> BytesOf(const cv::Mat& m) {
+  assert(m.isContinuous() && m.type() == CV_32FC1);
+  return {m.data, m.total() * m.elemSize()};
+}
+
+// CRC-32C of a tile file: the header without its CRC field, then the payload.
+uint32_t SpillCrc(const uint8_t* header, const cv::Mat& sum, const cv::Mat& weight) {
+  uint32_t crc = Crc32c({header, kSpillCrcOffset});
+  crc = Crc32c({header + kSpillCrcOffset + 4, kSpillHeaderBytes - kSpillCrcOffset - 4}, crc);
+  crc = Crc32c(BytesOf(sum), crc);
+  return Crc32c(BytesOf(weight), crc);
+}
+
+template <typename T>
+void Put(uint8_t* header, size_t offset, T v) {
+  std::memcpy(header + offset, &v, sizeof(T));
+}
+template <typename T>
+T Get(const uint8_t* header, size_t offset) {
+  T v;
+  std::memcpy(&v, header + offset, sizeof(T));
+  return v;
+}
+
+}  // namespace
+
+struct TileMosaic::Spill {
+  std::string parent;  // EnableSpill's `dir`.
+  std::string dir;     // This mosaic's own directory under it.
+  size_t budget_bytes = 0;
+  // Keys of the tiles in memory, most recently touched first.
+  std::list<uint64_t> lru;
+  // Keys of the tiles with a file under `dir` written by this mosaic.
+  std::unordered_set<uint64_t> files;
+  Status status;
+  bool writes_failed = false;
+  SpillStats stats;
+
+  Spill() = default;
+  Spill(const Spill&) = delete;
+  Spill& operator=(const Spill&) = delete;
+  ~Spill() {
+    RemoveFiles();
+    std::error_code ec;
+    std::filesystem::remove(dir, ec);  // Only if empty: never anything this mosaic did not write.
+  }
+
+  void RemoveFiles() {
+    for (const uint64_t key : files) {
+      std::error_code ec;
+      std::filesystem::remove(SpillPath(dir, key), ec);
+      if (ec)
+        spdlog::warn("tile mosaic: cannot remove spill file {}: {}", SpillPath(dir, key),
+                     ec.message());
+    }
+    files.clear();
+  }
+};
 
 CellBox CellBox::Union(const CellBox& o) const {
   if (empty()) return o;
@@ -39,6 +129,10 @@ TileMosaic::TileMosaic(double cell_m, int tile_cells, Blend blend)
   assert(cell_m > 0.0 && tile_cells > 0);
 }
 
+TileMosaic::TileMosaic(TileMosaic&&) noexcept = default;
+TileMosaic& TileMosaic::operator=(TileMosaic&&) noexcept = default;
+TileMosaic::~TileMosaic() = default;
+
 int64_t TileMosaic::ColOf(double easting_m) const {
   return static_cast<int64_t>(std::floor(easting_m / cell_m_));
 }
@@ -52,19 +146,235 @@ uint64_t TileMosaic::Key(int64_t tx, int64_t ty) {
          static_cast<uint64_t>(static_cast<uint32_t>(ty));
 }
 
-TileMosaic::Tile& TileMosaic::TileAt(int64_t tx, int64_t ty) {
-  auto& slot = tiles_[Key(tx, ty)];
+size_t TileMosaic::TileBytes() const {
+  return 2 * static_cast<size_t>(tile_cells_) * tile_cells_ * sizeof(float);
+}
+
+TileMosaic::Tile* TileMosaic::TileAt(int64_t tx, int64_t ty) {
+  const uint64_t key = Key(tx, ty);
+  auto& slot = tiles_[key];
   if (!slot) {
     slot = std::make_unique<Tile>();
     slot->sum = cv::Mat::zeros(tile_cells_, tile_cells_, CV_32FC1);
     slot->weight = cv::Mat::zeros(tile_cells_, tile_cells_, CV_32FC1);
+    if (spill_) slot->lru = spill_->lru.insert(spill_->lru.begin(), key);
+    return slot.get();
   }
-  return *slot;
+  return Touch(key, slot.get(), nullptr) ? slot.get() : nullptr;
 }
 
-const TileMosaic::Tile* TileMosaic::FindTile(int64_t tx, int64_t ty) const {
-  const auto it = tiles_.find(Key(tx, ty));
-  return it == tiles_.end() ? nullptr : it->second.get();
+const TileMosaic::Tile* TileMosaic::FindTile(int64_t tx, int64_t ty, Status* status) const {
+  const uint64_t key = Key(tx, ty);
+  const auto it = tiles_.find(key);
+  if (it == tiles_.end()) return nullptr;
+  return Touch(key, it->second.get(), status) ? it->second.get() : nullptr;
+}
+
+bool TileMosaic::Touch(uint64_t key, Tile* tile, Status* status) const {
+  if (!spill_) return true;  // Every tile is in memory.
+  switch (tile->residence) {
+    case Residence::kMemory:
+      spill_->lru.splice(spill_->lru.begin(), spill_->lru, tile->lru);
+      return true;
+    case Residence::kLost:
+      if (status && status->ok()) {
+        *status = Status::NotFound("tile (" + std::to_string(TileXOf(key)) + ", " +
+                                   std::to_string(TileYOf(key)) +
+                                   ") was lost when its spill file could not be read back");
+      }
+      return false;
+    case Residence::kSpilled:
+      break;
+  }
+  --spill_->stats.spilled_tiles;
+  const Status read = ReadTile(key, tile);
+  if (!read.ok()) {
+    tile->residence = Residence::kLost;
+    ++spill_->stats.lost_tiles;
+    NoteFailure(read.WithContext("tile mosaic: tile (" + std::to_string(TileXOf(key)) + ", " +
+                                 std::to_string(TileYOf(key)) +
+                                 ") is lost and will render as uncovered"));
+    if (status && status->ok()) *status = read;
+    return false;
+  }
+  tile->residence = Residence::kMemory;
+  tile->dirty = false;  // Its file still matches it.
+  tile->lru = spill_->lru.insert(spill_->lru.begin(), key);
+  ++spill_->stats.tile_reloads;
+  return true;
+}
+
+void TileMosaic::EnforceBudget() const {
+  if (!spill_ || spill_->writes_failed) return;
+  const size_t tile_bytes = TileBytes();
+  while (!spill_->lru.empty() && spill_->lru.size() * tile_bytes > spill_->budget_bytes) {
+    const uint64_t key = spill_->lru.back();
+    Tile* tile = tiles_.at(key).get();
+    assert(tile->residence == Residence::kMemory);
+    if (tile->dirty) {
+      const Status st = WriteTile(key, *tile);
+      if (!st.ok()) {
+        spill_->writes_failed = true;
+        NoteFailure(st.WithContext(
+            "tile mosaic: spilling stopped, tiles stay in memory beyond the budget; free space "
+            "under " +
+            spill_->parent + " and Clear the mosaic"));
+        return;
+      }
+      ++spill_->stats.tile_writes;
+    }
+    tile->sum.release();
+    tile->weight.release();
+    tile->residence = Residence::kSpilled;
+    tile->dirty = false;
+    spill_->lru.pop_back();
+    ++spill_->stats.spilled_tiles;
+  }
+}
+
+std::string TileMosaic::TilePath(uint64_t key) const {
+  return spill_ ? SpillPath(spill_->dir, key) : std::string();
+}
+
+Status TileMosaic::WriteTile(uint64_t key, const Tile& tile) const {
+  uint8_t header[kSpillHeaderBytes] = {};
+  Put<uint32_t>(header, 0, kSpillMagic);
+  Put<uint32_t>(header, 4, kSpillVersion);
+  Put<uint32_t>(header, 8, static_cast<uint32_t>(tile_cells_));
+  Put<int64_t>(header, 16, TileXOf(key));
+  Put<int64_t>(header, 24, TileYOf(key));
+  Put<uint32_t>(header, kSpillCrcOffset, SpillCrc(header, tile.sum, tile.weight));
+
+  // Through a temporary file and a rename: a failed rewrite leaves the old file whole.
+  const std::string path = TilePath(key);
+  const std::string tmp = path + ".tmp";
+  {
+    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+    if (!out) return Status::IoError(tmp + ": cannot create spill file: " + std::strerror(errno));
+    out.write(reinterpret_cast<const char*>(header), sizeof(header));
+    for (const cv::Mat* m : {&tile.sum, &tile.weight}) {
+      const auto bytes = BytesOf(*m);
+      out.write(reinterpret_cast<const char*>(bytes.data()),
+                static_cast<std::streamsize>(bytes.size()));
+    }
+    out.flush();
+    if (!out) {
+      const std::string why = std::strerror(errno);
+      std::error_code ignored;
+      std::filesystem::remove(tmp, ignored);
+      return Status::IoError(tmp + ": spill write failed: " + why);
+    }
+  }
+  std::error_code ec;
+  std::filesystem::rename(tmp, path, ec);
+  if (ec) {
+    std::filesystem::remove(tmp, ec);
+    return Status::IoError(path + ": cannot rename spill file into place: " + ec.message());
+  }
+  spill_->files.insert(key);
+  return Status::Ok();
+}
+
+Status TileMosaic::ReadTile(uint64_t key, Tile* tile) const {
+  const std::string path = TilePath(key);
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return Status::NotFound(path + ": cannot open spill file: " + std::strerror(errno));
+  uint8_t header[kSpillHeaderBytes];
+  in.read(reinterpret_cast<char*>(header), sizeof(header));
+  if (in.gcount() != static_cast<std::streamsize>(sizeof(header))) {
+    return Status::Corruption(path + ": spill file is " + std::to_string(in.gcount()) +
+                              " bytes, shorter than its " + std::to_string(sizeof(header)) +
+                              "-byte header");
+  }
+  if (Get<uint32_t>(header, 0) != kSpillMagic) {
+    return Status::Corruption(path + ": not a tile spill file (bad magic at byte 0)");
+  }
+  if (Get<uint32_t>(header, 4) != kSpillVersion) {
+    return Status::Corruption(path + ": spill file version " +
+                              std::to_string(Get<uint32_t>(header, 4)) + " at byte 4, expected " +
+                              std::to_string(kSpillVersion));
+  }
+  if (Get<uint32_t>(header, 8) != static_cast<uint32_t>(tile_cells_)) {
+    return Status::Corruption(path + ": spill file holds tiles of " +
+                              std::to_string(Get<uint32_t>(header, 8)) +
+                              " cells (byte 8), this mosaic's are " + std::to_string(tile_cells_));
+  }
+  if (Get<int64_t>(header, 16) != TileXOf(key) || Get<int64_t>(header, 24) != TileYOf(key)) {
+    return Status::Corruption(path + ": spill file holds tile (" +
+                              std::to_string(Get<int64_t>(header, 16)) + ", " +
+                              std::to_string(Get<int64_t>(header, 24)) + ") at byte 16");
+  }
+  cv::Mat sum(tile_cells_, tile_cells_, CV_32FC1);
+  cv::Mat weight(tile_cells_, tile_cells_, CV_32FC1);
+  for (cv::Mat* m : {&sum, &weight}) {
+    const auto bytes = BytesOf(*m);
+    in.read(reinterpret_cast<char*>(m->data), static_cast<std::streamsize>(bytes.size()));
+    if (in.gcount() != static_cast<std::streamsize>(bytes.size())) {
+      return Status::Corruption(path + ": spill file is truncated, expected " +
+                                std::to_string(kSpillHeaderBytes + TileBytes()) + " bytes");
+    }
+  }
+  if (in.peek() != std::char_traits<char>::eof()) {
+    return Status::Corruption(path + ": spill file is longer than the " +
+                              std::to_string(kSpillHeaderBytes + TileBytes()) + " bytes expected");
+  }
+  const uint32_t stored = Get<uint32_t>(header, kSpillCrcOffset);
+  const uint32_t computed = SpillCrc(header, sum, weight);
+  if (stored != computed) {
+    return Status::Corruption(path + ": spill file fails its CRC-32C (stored " +
+                              std::to_string(stored) + " at byte 12, computed " +
+                              std::to_string(computed) + "); the storage under it may be failing");
+  }
+  tile->sum = std::move(sum);
+  tile->weight = std::move(weight);
+  return Status::Ok();
+}
+
+void TileMosaic::NoteFailure(const Status& status) const {
+  spdlog::error("{}", status.message());
+  if (spill_->status.ok()) spill_->status = status;
+}
+
+Status TileMosaic::EnableSpill(const std::string& dir, size_t memory_budget_bytes) {
+  if (spill_) {
+    if (dir != spill_->parent) {
+      return Status::InvalidArgument("tile mosaic already spills under " + spill_->parent +
+                                     ", cannot switch to " + dir);
+    }
+    spill_->budget_bytes = memory_budget_bytes;
+    EnforceBudget();
+    return Status::Ok();
+  }
+  Status st = EnsureDirectory(dir);
+  if (!st.ok()) return st.WithContext("tile spill directory");
+  // A directory of this mosaic's own, so mosaics and processes sharing `dir` never collide.
+  static std::atomic<uint64_t> next_id{0};
+  std::string own;
+  for (;;) {
+    own = dir + "/fls_tiles_" + std::to_string(::getpid()) + "_" + std::to_string(next_id++);
+    std::error_code ec;
+    if (std::filesystem::create_directory(own, ec)) break;
+    if (ec) return Status::IoError(own + ": cannot create tile spill directory: " + ec.message());
+  }
+  auto spill = std::make_unique<Spill>();
+  spill->parent = dir;
+  spill->dir = own;
+  spill->budget_bytes = memory_budget_bytes;
+  for (auto& [key, tile] : tiles_) {
+    tile->lru = spill->lru.insert(spill->lru.end(), key);
+    tile->dirty = true;
+  }
+  spill_ = std::move(spill);
+  EnforceBudget();
+  return Status::Ok();
+}
+
+std::string TileMosaic::spill_dir() const { return spill_ ? spill_->dir : std::string(); }
+
+Status TileMosaic::spill_status() const { return spill_ ? spill_->status : Status::Ok(); }
+
+TileMosaic::SpillStats TileMosaic::spill_stats() const {
+  return spill_ ? spill_->stats : SpillStats{};
 }
 
 void TileMosaic::AddRaster(int64_t col0, int64_t row0, const cv::Mat& values, const cv::Mat& mask,
@@ -91,7 +401,10 @@ void TileMosaic::AddRaster(int64_t col0, int64_t row0, const cv::Mat& values, co
       const cv::Rect src(static_cast<int>(c0 - col0), static_cast<int>(r0 - row0),
                          static_cast<int>(c1 - c0), static_cast<int>(r1 - r0));
       if (!mask.empty() && cv::countNonZero(mask(src)) == 0) continue;
-      Tile& tile = TileAt(tx, ty);
+      Tile* tile_ptr = TileAt(tx, ty);
+      if (!tile_ptr) continue;  // Lost: blending into it would pass a part for the whole.
+      Tile& tile = *tile_ptr;
+      tile.dirty = true;
       const cv::Rect dst(static_cast<int>(c0 - tx * t), static_cast<int>(r0 - ty * t), src.width,
                          src.height);
       for (int y = 0; y < src.height; ++y) {
@@ -121,6 +434,7 @@ void TileMosaic::AddRaster(int64_t col0, int64_t row0, const cv::Mat& values, co
         }
       }
       any = true;
+      EnforceBudget();  // This tile is the most recent: spilled last.
     }
   }
   if (!any) return;
@@ -131,13 +445,18 @@ void TileMosaic::AddRaster(int64_t col0, int64_t row0, const cv::Mat& values, co
 }
 
 void TileMosaic::Render(const CellBox& box, cv::Mat* values, cv::Mat* alpha) const {
+  (void)RenderChecked(box, values, alpha);  // Failures are also kept in spill_status().
+}
+
+Status TileMosaic::RenderChecked(const CellBox& box, cv::Mat* values, cv::Mat* alpha) const {
   assert(!box.empty());
+  Status status;
   *values = cv::Mat::zeros(static_cast<int>(box.height()), static_cast<int>(box.width()), CV_8UC1);
   *alpha = cv::Mat::zeros(values->size(), CV_8UC1);
   const int64_t t = tile_cells_;
   for (int64_t ty = FloorDiv(box.row0, t); ty * t < box.row1; ++ty) {
     for (int64_t tx = FloorDiv(box.col0, t); tx * t < box.col1; ++tx) {
-      const Tile* tile = FindTile(tx, ty);
+      const Tile* tile = FindTile(tx, ty, &status);
       if (!tile) continue;
       const int64_t c0 = std::max(box.col0, tx * t), c1 = std::min(box.col1, (tx + 1) * t);
       const int64_t r0 = std::max(box.row0, ty * t), r1 = std::min(box.row1, (ty + 1) * t);
@@ -154,17 +473,51 @@ void TileMosaic::Render(const CellBox& box, cv::Mat* values, cv::Mat* alpha) con
           a[c - box.col0] = 255;
         }
       }
+      EnforceBudget();  // Done with this tile: it may go back to disk.
     }
   }
+  return status;
+}
+
+Status TileMosaic::RenderSums(const CellBox& box, cv::Mat* sum, cv::Mat* weight) const {
+  assert(!box.empty());
+  Status status;
+  *sum = cv::Mat::zeros(static_cast<int>(box.height()), static_cast<int>(box.width()), CV_32FC1);
+  *weight = cv::Mat::zeros(sum->size(), CV_32FC1);
+  const int64_t t = tile_cells_;
+  for (int64_t ty = FloorDiv(box.row0, t); ty * t < box.row1; ++ty) {
+    for (int64_t tx = FloorDiv(box.col0, t); tx * t < box.col1; ++tx) {
+      const Tile* tile = FindTile(tx, ty, &status);
+      if (!tile) continue;
+      const int64_t c0 = std::max(box.col0, tx * t), c1 = std::min(box.col1, (tx + 1) * t);
+      const int64_t r0 = std::max(box.row0, ty * t), r1 = std::min(box.row1, (ty + 1) * t);
+      const cv::Rect src(static_cast<int>(c0 - tx * t), static_cast<int>(r0 - ty * t),
+                         static_cast<int>(c1 - c0), static_cast<int>(r1 - r0));
+      const cv::Rect dst(static_cast<int>(c0 - box.col0), static_cast<int>(r0 - box.row0),
+                         src.width, src.height);
+      tile->sum(src).copyTo((*sum)(dst));
+      tile->weight(src).copyTo((*weight)(dst));
+      EnforceBudget();
+    }
+  }
+  return status;
 }
 
 size_t TileMosaic::memory_bytes() const {
-  return tiles_.size() * 2 * static_cast<size_t>(tile_cells_) * tile_cells_ * sizeof(float);
+  return (spill_ ? spill_->lru.size() : tiles_.size()) * TileBytes();
 }
 
 void TileMosaic::Clear() {
   tiles_.clear();
   bounds_ = {};
+  if (spill_) {
+    spill_->RemoveFiles();
+    spill_->lru.clear();
+    spill_->status = Status::Ok();
+    spill_->writes_failed = false;
+    spill_->stats.spilled_tiles = 0;
+    spill_->stats.lost_tiles = 0;
+  }
 }
 
 }  // namespace fls

@@ -12,13 +12,28 @@
 //  - kAverage: the paper's rule, the average of the mosaic's value and the new one (recent
 //    frames weigh more);
 //  - kNewOnly: the first value stays (new cells only, as for optical mosaics).
+//
+// Spilling (off by default, see EnableSpill): with a memory budget, the least-recently-touched
+// tiles are written to a scratch directory and freed, and reloaded bit-exact when touched again,
+// so a long survey's mosaic fits in bounded memory. A tile file is
+//   offset 0  u32 magic 0x54534C46 ("FLST" as little-endian bytes)
+//          4  u32 version (1)
+//          8  u32 tile_cells
+//         12  u32 CRC-32C of bytes [0, 12) chained with bytes [16, end)
+//         16  i64 tx, 24 i64 ty (tile coordinates: the tile covers cols [tx, tx+1) * tile_cells,
+//             rows [ty, ty+1) * tile_cells)
+//         32  sum then weight, each tile_cells^2 float32 row-major,
+// all little-endian, named tile_<tx>_<ty>.bin.
 #pragma once
 
 #include <cstdint>
+#include <list>
 #include <memory>
 #include <opencv2/core.hpp>
 #include <string>
 #include <unordered_map>
+
+#include "fls/common/status.h"
 
 namespace fls {
 
@@ -46,8 +61,12 @@ class TileMosaic {
   explicit TileMosaic(double cell_m, int tile_cells = 256, Blend blend = Blend::kMean);
   TileMosaic(const TileMosaic&) = delete;
   TileMosaic& operator=(const TileMosaic&) = delete;
-  TileMosaic(TileMosaic&&) = default;
-  TileMosaic& operator=(TileMosaic&&) = default;
+  // Moving keeps the spill files with the new owner; assigning over a spilling mosaic removes
+  // that mosaic's files first.
+  TileMosaic(TileMosaic&&) noexcept;
+  TileMosaic& operator=(TileMosaic&&) noexcept;
+  // Removes the spill files this mosaic wrote, and its spill directory.
+  ~TileMosaic();
 
   double cell_m() const { return cell_m_; }
   Blend blend() const { return blend_; }
@@ -69,27 +88,100 @@ class TileMosaic {
   CellBox Bounds() const { return bounds_; }
 
   // The blended mean over `box` as CV_8UC1 (rounded, clamped) and coverage as CV_8UC1 alpha
-  // (255 where any data fell, else 0; the value is 0 there too).
+  // (255 where any data fell, else 0; the value is 0 there too). Spilled tiles are reloaded;
+  // a tile that cannot be reloaded renders as uncovered (alpha 0) and sets spill_status().
   void Render(const CellBox& box, cv::Mat* values, cv::Mat* alpha) const;
+  // As Render, but also says whether every tile in `box` could be read: an error names the
+  // first tile that could not (its cells are rendered uncovered).
+  Status RenderChecked(const CellBox& box, cv::Mat* values, cv::Mat* alpha) const;
+  // The raw weighted sums and weights over `box`, both CV_32FC1 (0 where no data fell or a tile
+  // is lost), for checks and exports that need more than 8 bits; errors as RenderChecked.
+  Status RenderSums(const CellBox& box, cv::Mat* sum, cv::Mat* weight) const;
 
+  // Every tile that received data: in memory, spilled, or lost (see spill_status()).
   size_t tile_count() const { return tiles_.size(); }
+  // Bytes of tile data held in memory (spilled tiles are not counted).
   size_t memory_bytes() const;
+  // Drops all data, removes the spill files written so far and resets spill_status(); spilling
+  // stays enabled with the same directory and budget.
   void Clear();
 
- private:
-  struct Tile {
-    cv::Mat sum;     // CV_32FC1, weighted sum of values.
-    cv::Mat weight;  // CV_32FC1, sum of weights.
+  // Turns on spilling: whenever the tiles in memory take more than `memory_budget_bytes`, the
+  // least-recently-touched ones (added to or rendered) are written under `dir` and freed until
+  // the rest fit, checked after each tile an AddRaster or Render touches, so memory_bytes() is
+  // at most the budget between calls and one tile more during them (a budget below one tile
+  // keeps no tile in memory between calls). Files go to a subdirectory of `dir` of this
+  // mosaic's own (spill_dir()), so several mosaics may share `dir`; they are scratch, removed by
+  // Clear and the destructor. Calling again changes the budget (the directory must not change).
+  // An error if `dir` cannot be created or spilling is already on elsewhere.
+  //
+  // Not thread-safe: with spilling on, even the const Render moves tiles between disk and
+  // memory, so no two calls may overlap. Without it the class behaves exactly as before.
+  Status EnableSpill(const std::string& dir, size_t memory_budget_bytes);
+  bool spill_enabled() const { return spill_ != nullptr; }
+  // The directory this mosaic spills to (under EnableSpill's `dir`); empty when spilling is off.
+  std::string spill_dir() const;
+
+  // OK, or the first spill failure since EnableSpill or Clear (each is also logged once):
+  //  - a tile file that was missing, short or failed its checks (magic, version, size,
+  //    coordinates, CRC-32C) on reload: that tile is lost; it stays counted in tile_count(),
+  //    renders as uncovered, and rasters that fall on it are dropped rather than blended into
+  //    a tile that no longer holds its past;
+  //  - a tile that could not be written: it stays in memory and spilling stops (the budget is
+  //    no longer kept) until Clear.
+  Status spill_status() const;
+
+  struct SpillStats {
+    size_t spilled_tiles = 0;   // Tiles on disk only, now.
+    size_t lost_tiles = 0;      // Tiles whose file could not be read back, now.
+    uint64_t tile_writes = 0;   // Tile files written (a tile reloaded and unchanged is not
+                                // written again when it is evicted).
+    uint64_t tile_reloads = 0;  // Tiles read back from disk.
   };
+  SpillStats spill_stats() const;
+  size_t spilled_tile_count() const { return spill_stats().spilled_tiles; }
+
+ private:
+  enum class Residence : uint8_t { kMemory, kSpilled, kLost };
+  struct Tile {
+    cv::Mat sum;     // CV_32FC1, weighted sum of values; empty unless in memory.
+    cv::Mat weight;  // CV_32FC1, sum of weights; empty unless in memory.
+    Residence residence = Residence::kMemory;
+    // In memory and changed since its spill file was written (or it has none).
+    bool dirty = true;
+    // Its place in the recency list while in memory with spilling on.
+    std::list<uint64_t>::iterator lru;
+  };
+  struct Spill;  // Spilling's state, in the .cc.
+
   static uint64_t Key(int64_t tx, int64_t ty);
-  Tile& TileAt(int64_t tx, int64_t ty);
-  const Tile* FindTile(int64_t tx, int64_t ty) const;
+  // The tile to blend into, created or reloaded as needed; nullptr if it is lost.
+  Tile* TileAt(int64_t tx, int64_t ty);
+  // The tile in memory (reloaded if spilled), or nullptr if absent or lost. Logically const:
+  // reloading changes where the data lives, never what it is; the tiles' storage and the
+  // recency list are a cache.
+  // A failure is also stored in `*status` (if non-null and still OK).
+  const Tile* FindTile(int64_t tx, int64_t ty, Status* status = nullptr) const;
+  // Marks `tile` (key `key`) most recently used, reloading it if spilled. False if it is lost.
+  bool Touch(uint64_t key, Tile* tile, Status* status) const;
+  // Spills least-recently-touched tiles until the ones in memory fit the budget.
+  void EnforceBudget() const;
+  Status WriteTile(uint64_t key, const Tile& tile) const;
+  Status ReadTile(uint64_t key, Tile* tile) const;
+  std::string TilePath(uint64_t key) const;
+  void NoteFailure(const Status& status) const;
+  size_t TileBytes() const;
 
   double cell_m_;
   int tile_cells_;
   Blend blend_;
+  // Const methods reach tiles non-const through the unique_ptr only to move their data in and
+  // out of memory (see FindTile); nothing else about a tile changes in a const method.
   std::unordered_map<uint64_t, std::unique_ptr<Tile>> tiles_;
   CellBox bounds_;
+  // Null while spilling is off. Const methods update it through the pointer: it is the
+  // cache's bookkeeping (see FindTile).
+  std::unique_ptr<Spill> spill_;
 };
 
 // Floor division for signed grid indices.
