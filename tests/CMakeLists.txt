@@ -18,6 +18,7 @@ fls_test(common_test
     common/image_codec_test.cc
     common/partial_codec_test.cc
     common/tile_mosaic_test.cc
+    common/tile_spill_test.cc
   DEPS fls_common)
 fls_test(geo_test SOURCES common/geo_test.cc DEPS fls_common)
 fls_test(oculus_reader_test SOURCES common/oculus_reader_test.cc DEPS fls_common)
@@ -25,7 +26,7 @@ fls_test(recording_test SOURCES common/recording_test.cc DEPS fls_common)
 fls_test(link_sim_test SOURCES link_sim/channel_test.cc link_sim/relay_test.cc DEPS fls_link_sim)
 fls_test(subsea_test
   SOURCES subsea/nav_filter_test.cc subsea/projector_test.cc subsea/registration_test.cc
-          subsea/vehicle_test.cc
+          subsea/static_sonar_test.cc subsea/vehicle_test.cc
   DEPS fls_subsea)
 fls_test(topside_test
   SOURCES topside/command_tracker_test.cc topside/global_mosaic_test.cc topside/station_test.cc
