@@ -92,7 +92,8 @@ void ClipHalfPlane(double a, double b, double* lo, double* hi) {
 // Everything the inner loop of FanProjector needs for one frame.
 struct RowMapping {
   float f0, s0, dfx, dsx;  // Cell x of the row is at (f0 + x dfx, s0 + x dsx) in the sonar frame.
-  float r2_min, r2_max;    // Kept squared ranges.
+  float r2_min, r2_max;    // Kept squared horizontal ranges.
+  float h2;                // Squared height of the sonar: slant^2 = horizontal^2 + h2.
   float t_lo, t_hi, t_scale;
   const float* beam_of_tan;     // Pairs: beam at entry i, slope to entry i + 1.
   int lut_last;                 // Index of the last entry with a slope.
@@ -111,6 +112,7 @@ void LocateRow(const RowMapping& m, int x0, int x1, int32_t* offsets, float* fra
   const __m128 f0 = _mm_set1_ps(m.f0), s0 = _mm_set1_ps(m.s0);
   const __m128 dfx = _mm_set1_ps(m.dfx), dsx = _mm_set1_ps(m.dsx);
   const __m128 r2_min = _mm_set1_ps(m.r2_min), r2_max = _mm_set1_ps(m.r2_max);
+  const __m128 h2 = _mm_set1_ps(m.h2);
   const __m128 t_lo = _mm_set1_ps(m.t_lo), t_hi = _mm_set1_ps(m.t_hi);
   const __m128 t_scale = _mm_set1_ps(m.t_scale), vu_max = _mm_set1_ps(u_max);
   const __m128 row_scale = _mm_set1_ps(m.row_scale), row_offset = _mm_set1_ps(m.row_offset);
@@ -128,7 +130,9 @@ void LocateRow(const RowMapping& m, int x0, int x1, int32_t* offsets, float* fra
     in = _mm_and_ps(in, _mm_cmpgt_ps(f, zero));
     in = _mm_and_ps(in, _mm_and_ps(_mm_cmpge_ps(t, t_lo), _mm_cmple_ps(t, t_hi)));
     const __m128 row = _mm_min_ps(
-        _mm_max_ps(_mm_add_ps(_mm_mul_ps(_mm_sqrt_ps(r2), row_scale), row_offset), zero), max_row);
+        _mm_max_ps(_mm_add_ps(_mm_mul_ps(_mm_sqrt_ps(_mm_add_ps(r2, h2)), row_scale), row_offset),
+                   zero),
+        max_row);
     const __m128 u = _mm_min_ps(_mm_max_ps(_mm_mul_ps(_mm_sub_ps(t, t_lo), t_scale), zero), vu_max);
     const __m128 r0 = _mm_cvtepi32_ps(_mm_cvttps_epi32(row));       // row >= 0: truncation floors.
     const __m128i offset = _mm_cvttps_epi32(_mm_mul_ps(r0, step));  // Exact below 2^24.
@@ -145,7 +149,8 @@ void LocateRow(const RowMapping& m, int x0, int x1, int32_t* offsets, float* fra
     const float r2 = f * f + s * s;
     const float t = s / f;
     const bool in = r2 >= m.r2_min && r2 <= m.r2_max && f > 0.0f && t >= m.t_lo && t <= m.t_hi;
-    const float row = std::clamp(std::sqrt(r2) * m.row_scale + m.row_offset, 0.0f, m.max_row);
+    const float row =
+        std::clamp(std::sqrt(r2 + m.h2) * m.row_scale + m.row_offset, 0.0f, m.max_row);
     const int r0 = static_cast<int>(row);
     offsets[x] = in ? r0 * m.step : 0;
     fracs[x] = row - static_cast<float>(r0);
@@ -266,12 +271,17 @@ GridRaster ProjectFrame(const SonarFrame& frame, const SonarPose2d& pose, double
   const double b_min = frame.bearings_deg.front() + cut.edge_deg;
   const double b_max = frame.bearings_deg.back() - cut.edge_deg;
   if (r_min >= r_max || b_min >= b_max) return out;
+  // Horizontal ranges of the kept slant ranges over a flat seabed `height` below the sonar.
+  const double h2 = pose.height_m > 0 ? pose.height_m * pose.height_m : 0.0;
+  if (r_max * r_max <= h2) return out;
+  const double g_min = std::sqrt(std::max(0.0, r_min * r_min - h2));
+  const double g_max = std::sqrt(r_max * r_max - h2);
 
   const double h = pose.heading_deg * kDegToRad;
   const double fe = std::sin(h), fn = std::cos(h);   // Forward unit vector (east, north).
   const double se = std::cos(h), sn = -std::sin(h);  // Starboard unit vector.
 
-  AllocateFanBox(pose, FanOutline(r_min, r_max, b_min, b_max), cell_m, &out);
+  AllocateFanBox(pose, FanOutline(g_min, g_max, b_min, b_max), cell_m, &out);
   const int64_t col0 = out.col0, row0 = out.row0;
 
   const bool sixteen = frame.image.depth() == CV_16U;
@@ -284,7 +294,7 @@ GridRaster ProjectFrame(const SonarFrame& frame, const SonarPose2d& pose, double
       const double e = (static_cast<double>(col0 + x) + 0.5) * cell_m - pose.easting_m;
       const double fwd = e * fe + n * fn;
       const double stb = e * se + n * sn;
-      const double r = std::hypot(fwd, stb);
+      const double r = std::sqrt(fwd * fwd + stb * stb + h2);  // Slant range.
       if (r < r_min || r > r_max) continue;
       const double bearing = std::atan2(stb, fwd) / kDegToRad;
       if (bearing < b_min || bearing > b_max) continue;
@@ -355,7 +365,7 @@ bool FanProjector::Prepare(const SonarFrame& frame) {
     beam_of_tan_[2 * i] = beams[i];
     beam_of_tan_[2 * i + 1] = beams[i + 1] - beams[i];
   }
-  outline_ = FanOutline(r_min_m_, r_max_m_, b_min_deg_, b_max_deg_);
+  outline_height_m_ = -1.0;  // The outline depends on the height too: made in Project.
   return true;
 }
 
@@ -363,6 +373,15 @@ GridRaster FanProjector::Project(const SonarFrame& frame, const SonarPose2d& pos
   GridRaster out;
   if (!Prepare(frame)) return out;
   if (fallback_) return ProjectFrame(frame, pose, cell_m_, cut_);
+  // Horizontal ranges of the kept slant ranges over a flat seabed `height` below the sonar.
+  const double h2 = pose.height_m > 0 ? pose.height_m * pose.height_m : 0.0;
+  if (r_max_m_ * r_max_m_ <= h2) return out;
+  const double g2_min = std::max(0.0, r_min_m_ * r_min_m_ - h2);
+  const double g2_max = r_max_m_ * r_max_m_ - h2;
+  if (pose.height_m != outline_height_m_) {
+    outline_ = FanOutline(std::sqrt(g2_min), std::sqrt(g2_max), b_min_deg_, b_max_deg_);
+    outline_height_m_ = pose.height_m;
+  }
   AllocateFanBox(pose, outline_, cell_m_, &out);
 
   const double h = pose.heading_deg * kDegToRad;
@@ -371,8 +390,9 @@ GridRaster FanProjector::Project(const SonarFrame& frame, const SonarPose2d& pos
   RowMapping m;
   m.dfx = static_cast<float>(cell_m_ * fe);
   m.dsx = static_cast<float>(cell_m_ * se);
-  m.r2_min = static_cast<float>(r_min_m_ * r_min_m_);
-  m.r2_max = static_cast<float>(r_max_m_ * r_max_m_);
+  m.r2_min = static_cast<float>(g2_min);
+  m.r2_max = static_cast<float>(g2_max);
+  m.h2 = static_cast<float>(h2);
   m.t_lo = static_cast<float>(t_lo_);
   m.t_hi = static_cast<float>(t_hi_);
   m.t_scale = static_cast<float>(t_scale_);
@@ -385,7 +405,7 @@ GridRaster FanProjector::Project(const SonarFrame& frame, const SonarPose2d& pos
   const bool sixteen = frame.image.depth() == CV_16U;
   const double e0 = (static_cast<double>(out.col0) + 0.5) * cell_m_ - pose.easting_m;
   const double d2 = cell_m_ * cell_m_;
-  const double big_r2 = r_max_m_ * r_max_m_;
+  const double big_r2 = g2_max;
   if (us_.size() < static_cast<size_t>(out.values.cols)) {
     offsets_.resize(out.values.cols);
     fracs_.resize(out.values.cols);

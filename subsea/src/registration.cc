@@ -53,6 +53,48 @@ cv::Mat Normalised(const cv::Mat& values, const cv::Mat& mask, cv::Mat* mask01) 
   return out;
 }
 
+// `values` (CV_8UC1) minus its local mean: a Gaussian of `sigma_cells` normalised over the
+// non-zero cells of `mask` (so the data's border is not darkened), as CV_32F; 0 outside the mask.
+// Removes what varies slowly (the beam pattern's range profile, gain changes between pings),
+// which would otherwise pull the correlation peak along the gradient.
+cv::Mat BandPassed(const cv::Mat& values, const cv::Mat& mask, double sigma_cells,
+                   double smooth_sigma_cells) {
+  cv::Mat v, w;
+  values.convertTo(v, CV_32F);
+  cv::threshold(mask, w, 0, 1, cv::THRESH_BINARY);
+  w.convertTo(w, CV_32F);
+  v = v.mul(w);
+  cv::Mat blurred_v, blurred_w;
+  if (smooth_sigma_cells > 0) {
+    // Speckle first: a masked blur of the same kind.
+    cv::GaussianBlur(v, blurred_v, cv::Size(), smooth_sigma_cells, smooth_sigma_cells,
+                     cv::BORDER_CONSTANT);
+    cv::GaussianBlur(w, blurred_w, cv::Size(), smooth_sigma_cells, smooth_sigma_cells,
+                     cv::BORDER_CONSTANT);
+    cv::divide(blurred_v, cv::max(blurred_w, 1e-6), v);
+    v = v.mul(w);
+  }
+  cv::GaussianBlur(v, blurred_v, cv::Size(), sigma_cells, sigma_cells, cv::BORDER_CONSTANT);
+  cv::GaussianBlur(w, blurred_w, cv::Size(), sigma_cells, sigma_cells, cv::BORDER_CONSTANT);
+  cv::Mat local_mean;
+  cv::divide(blurred_v, cv::max(blurred_w, 1e-6), local_mean);
+  cv::Mat out = v - local_mean;
+  return out.mul(w);
+}
+
+// As Normalised, for float `values` already zero outside `mask`.
+cv::Mat NormalisedFloat(const cv::Mat& values, const cv::Mat& mask, cv::Mat* mask01) {
+  cv::Scalar mean, stddev;
+  cv::meanStdDev(values, mean, stddev, mask);
+  const double s = stddev[0] > 1e-9 ? stddev[0] : 1.0;
+  cv::Mat out;
+  values.convertTo(out, CV_32F, 1.0 / s, -mean[0] / s);
+  out.setTo(0.0f, mask == 0);
+  mask.convertTo(*mask01, CV_32F);
+  cv::threshold(*mask01, *mask01, 0.0, 1.0, cv::THRESH_BINARY);
+  return out;
+}
+
 // Circular cross-correlation by DFT on a padded size large enough that the lags we read do not
 // wrap: Correlate(I, T)(s) = sum_p T(p) I(p + s) for s in [0, out).
 class Correlator {
@@ -111,6 +153,7 @@ cv::Point FindPeak(const cv::Mat& surface, RegistrationResult* result) {
   if (hi_at.x == 0 || hi_at.y == 0 || hi_at.x == surface.cols - 1 || hi_at.y == surface.rows - 1) {
     result->why = Format("peak on the search window's border at (%+.0f, %+.0f) cells", hi_at.x - r,
                          hi_at.y - r);
+    result->on_border = true;
     return hi_at;
   }
   if (cv::countNonZero(valid(cv::Rect(hi_at.x - 1, hi_at.y - 1, 3, 3))) != 9) {
@@ -197,11 +240,27 @@ cv::Rect FrameBox(const cv::Mat& frame_mask, int patch_cells) {
   return patch & cv::Rect(0, 0, frame_mask.cols, frame_mask.rows);
 }
 
+// The texture of the mosaic over the overlap at the peak: the std of the mosaic band-passed
+// (smoothed by texture_sigma_cells, minus its local mean over highpass_sigma_cells), so that
+// neither speckle nor slow gain changes count as features.
 void SetTexture(const cv::Mat& mosaic_values, const cv::Mat& mosaic_alpha, const cv::Mat& fmask,
-                cv::Rect fbox, cv::Point mosaic_at, RegistrationResult* result) {
+                cv::Rect fbox, cv::Point mosaic_at, const RegistrationOptions& options,
+                RegistrationResult* result) {
   const cv::Rect mbox(mosaic_at.x, mosaic_at.y, fbox.width, fbox.height);
   cv::Mat both = (mosaic_alpha(mbox) != 0) & (fmask(fbox) != 0);
-  result->texture = TextureOf(mosaic_values(mbox), both);
+  if (options.texture_sigma_cells <= 0 || options.highpass_sigma_cells <= 0) {
+    result->texture = TextureOf(mosaic_values(mbox), both);
+    return;
+  }
+  const cv::Mat band = BandPassed(mosaic_values(mbox), mosaic_alpha(mbox),
+                                  options.highpass_sigma_cells, options.texture_sigma_cells);
+  cv::Scalar mean, stddev;
+  if (cv::countNonZero(both) == 0) {
+    result->texture = 0;
+    return;
+  }
+  cv::meanStdDev(band, mean, stddev, both);
+  result->texture = stddev[0];
 }
 
 void SetReliable(double min_peak, double min_distinctness, double min_texture,
@@ -220,6 +279,34 @@ void SetReliable(double min_peak, double min_distinctness, double min_texture,
 }
 
 }  // namespace
+
+RegistrationResult RegisterOnMosaic(const TileMosaic& mosaic, const GridRaster& raster,
+                                    Matcher matcher, const RegistrationOptions& options) {
+  const int r = options.search_radius_cells;
+  if (raster.values.empty() || r < 1) {
+    RegistrationResult result;
+    result.why = raster.values.empty() ? "nothing projected" : "search_radius_cells must be >= 1";
+    return result;
+  }
+  // The patch with a margin for the band-pass filter; the matcher finds the same patch in it
+  // (the centroid of the cropped mask stays within a cell or two of the full mask's).
+  const int margin = options.patch_cells > 0 && options.highpass_sigma_cells > 0
+                         ? static_cast<int>(std::ceil(3.0 * options.highpass_sigma_cells)) + 1
+                         : 0;
+  const cv::Rect patch = FrameBox(raster.mask, options.patch_cells);
+  const cv::Rect crop = cv::Rect(patch.x - margin, patch.y - margin, patch.width + 2 * margin,
+                                 patch.height + 2 * margin) &
+                        cv::Rect(0, 0, raster.values.cols, raster.values.rows);
+  const CellBox box{raster.col0 + crop.x - r, raster.row0 + crop.y - r,
+                    raster.col0 + crop.x + crop.width + r, raster.row0 + crop.y + crop.height + r};
+  cv::Mat values, alpha;
+  mosaic.Render(box, &values, &alpha);
+  RegistrationOptions cropped = options;
+  if (margin == 0) cropped.patch_cells = 0;  // The crop is the patch.
+  const cv::Mat fv = raster.values(crop), fm = raster.mask(crop);
+  return matcher == Matcher::kPhase ? RegisterPhase(values, alpha, fv, fm, cropped)
+                                    : RegisterNcc(values, alpha, fv, fm, cropped);
+}
 
 double TextureOf(const cv::Mat& values, const cv::Mat& mask) {
   if (values.empty()) return 0.0;
@@ -245,9 +332,25 @@ RegistrationResult RegisterNcc(const cv::Mat& mosaic_values, const cv::Mat& mosa
   // The mosaic cells any shift of the frame's box can reach.
   const cv::Rect mbox(fbox.x, fbox.y, fbox.width + 2 * r, fbox.height + 2 * r);
 
-  cv::Mat fm, mm;
-  const cv::Mat f = Normalised(frame_values(fbox), frame_mask(fbox), &fm);
-  const cv::Mat m = Normalised(mosaic_values(mbox), mosaic_alpha(mbox), &mm);
+  cv::Mat fm, mm, f, m;
+  if (options.highpass_sigma_cells > 0) {
+    // Filtered with a margin around each box, so that cutting the patch out of the frame does
+    // not make a border the mosaic (whose box is wider) does not have.
+    const int margin = static_cast<int>(std::ceil(3.0 * options.highpass_sigma_cells));
+    auto band = [&](const cv::Mat& values, const cv::Mat& mask, cv::Rect box) {
+      const cv::Rect grown = cv::Rect(box.x - margin, box.y - margin, box.width + 2 * margin,
+                                      box.height + 2 * margin) &
+                             cv::Rect(0, 0, values.cols, values.rows);
+      const cv::Mat b = BandPassed(values(grown), mask(grown), options.highpass_sigma_cells,
+                                   options.smooth_sigma_cells);
+      return b(cv::Rect(box.x - grown.x, box.y - grown.y, box.width, box.height));
+    };
+    f = NormalisedFloat(band(frame_values, frame_mask, fbox), frame_mask(fbox), &fm);
+    m = NormalisedFloat(band(mosaic_values, mosaic_alpha, mbox), mosaic_alpha(mbox), &mm);
+  } else {
+    f = Normalised(frame_values(fbox), frame_mask(fbox), &fm);
+    m = Normalised(mosaic_values(mbox), mosaic_alpha(mbox), &mm);
+  }
   const Correlator corr(mbox.size());
   const cv::Mat spec_mm = corr.Spectrum(mm), spec_m = corr.Spectrum(m),
                 spec_m2 = corr.Spectrum(m.mul(m));
@@ -278,7 +381,7 @@ RegistrationResult RegisterNcc(const cv::Mat& mosaic_values, const cv::Mat& mosa
   }
   const cv::Point at = FindPeak(surface, &result);
   if (at.x < 0) return result;
-  SetTexture(mosaic_values(mbox), mosaic_alpha(mbox), frame_mask, fbox, at, &result);
+  SetTexture(mosaic_values(mbox), mosaic_alpha(mbox), frame_mask, fbox, at, options, &result);
   if (!result.ok) return result;
   const cv::Point2d sub = QuadraticPeak(surface, at);
   result.dx_cells = at.x - r + sub.x;
@@ -358,7 +461,7 @@ RegistrationResult RegisterPhase(const cv::Mat& mosaic_values, const cv::Mat& mo
   if (at.x < 0) return result;
   // Texture over the mosaic at the peak (the grown mosaic box, where the peak is in reach).
   const cv::Rect mbox(fbox.x, fbox.y, fbox.width + 2 * r, fbox.height + 2 * r);
-  SetTexture(mosaic_values(mbox), mosaic_alpha(mbox), frame_mask, fbox, at, &result);
+  SetTexture(mosaic_values(mbox), mosaic_alpha(mbox), frame_mask, fbox, at, options, &result);
   if (!result.ok) return result;
   const cv::Point2d sub = GaussianPeak(surface, at);
   result.dx_cells = at.x - r + sub.x;

@@ -103,7 +103,7 @@ Status SubseaApp::Run() {
                                               {"commands_executed", c.commands_executed},
                                               {"messages_bad", c.messages_bad},
                                               {"messages_ignored", c.messages_ignored},
-                        {"nav_repaired", c.nav_repaired},
+                                              {"nav_repaired", c.nav_repaired},
                                               {"mission_complete", vehicle.mission_complete()},
                                               {"mission_time_s", clock.Now().count()},
                                               {"mosaic_cell_m", vehicle.mosaic().cell_m()}});

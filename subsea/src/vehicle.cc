@@ -1,6 +1,7 @@
 #include "fls/subsea/vehicle.h"
 
 #include <cmath>
+#include <filesystem>
 #include <string>
 
 #include "fls/common/envelope.h"
@@ -36,6 +37,21 @@ wire::CommandAck Ack(uint64_t id, bool accepted, std::string reason, bool execut
 
 }  // namespace
 
+nlohmann::json RegistrationRecordJson(const RegistrationRecord& r) {
+  return {{"ping_id", r.ping_id},
+          {"method", r.method},
+          {"mode", r.mode},
+          {"attempted", r.attempted},
+          {"shift_east_m", r.shift_east_m},
+          {"shift_north_m", r.shift_north_m},
+          {"peak", r.peak},
+          {"distinctness", r.distinctness},
+          {"texture", r.texture},
+          {"offset_east_m", r.offset_east_m},
+          {"offset_north_m", r.offset_north_m},
+          {"why", r.why}};
+}
+
 Status ValidateConfig(const config::SubseaConfig& c) {
   auto bad = [](const std::string& m) { return Status::InvalidArgument(m); };
   if (c.vehicle_id() < 1 || c.vehicle_id() > 65535) return bad("vehicle_id must be 1..65535");
@@ -63,6 +79,9 @@ Status ValidateConfig(const config::SubseaConfig& c) {
   }
   if (c.mosaic().search_radius_cells() < 1 || c.mosaic().search_radius_cells() > 200) {
     return bad("mosaic.search_radius_cells must be 1..200");
+  }
+  if (const std::string& p = c.mosaic().projection(); p != "ground_range" && p != "orthographic") {
+    return bad("mosaic.projection '" + p + "' is not ground_range or orthographic");
   }
   if (Blend b; !ParseBlend(c.mosaic().blend(), &b)) {
     return bad("mosaic.blend '" + c.mosaic().blend() + "' is not mean, average or new_only");
@@ -120,6 +139,7 @@ Vehicle::Vehicle(const config::SubseaConfig& config, geo::LocalFrame frame,
   tilt_deg_ = pending_->settings.tilt_deg;
   has_nav_ = pending_->nav.has_value();
   const std::string& r = config.mosaic().registration();
+  ground_range_ = config.mosaic().projection() == "ground_range";
   method_ = r == "ncc"     ? Method::kNcc
             : r == "phase" ? Method::kPhase
             : r == "auto"  ? Method::kAuto
@@ -127,6 +147,14 @@ Vehicle::Vehicle(const config::SubseaConfig& config, geo::LocalFrame frame,
   if (const auto& nf = config.nav_filter(); nf.enabled()) {
     nav_filter_.emplace(NavFilterConfig{nf.max_speed_mps(), nf.max_accel_mps2(), nf.tolerance_m(),
                                         nf.reacquire_s(), nf.heading_time_constant_s()});
+  }
+  if (const uint32_t mb = config.mosaic().memory_budget_mb(); mb > 0) {
+    std::string dir = config.mosaic().spill_dir();
+    std::error_code ec;
+    if (dir.empty()) dir = std::filesystem::temp_directory_path(ec).string();
+    if (Status s = mosaic_.EnableSpill(dir, static_cast<size_t>(mb) << 20); !s.ok()) {
+      spdlog::warn("mosaic memory budget off: {}", s.message());
+    }
   }
   spdlog::info("source: {}", source_->Describe());
 }
@@ -178,20 +206,55 @@ bool Vehicle::Ping(double now_s, Outbox* out) {
   range_m_ = frame->settings.range_m > 0 ? frame->settings.range_m : frame->range_max_m();
   tilt_deg_ = frame->settings.tilt_deg;
   const geo::UtmCoord utm = frame_.LocalToUtm(last_pose_.head<2>());
-  const SonarPose2d pose =
+  SonarPose2d pose =
       SonarPoseFromVehicle(utm.easting_m, utm.northing_m, last_pose_.z(), frame->mount);
+  if (ground_range_ && frame->nav && frame->nav->altitude_m > 0) {
+    pose.height_m = std::max(0.0, frame->nav->altitude_m - frame->mount.lever_z_m);
+  }
   SonarPose2d guess = pose;
   guess.easting_m += offset_m_.x();
   guess.northing_m += offset_m_.y();
   GridRaster raster = projector_.Project(*frame, guess);
+  last_record_ = RegistrationRecord{};
+  last_record_.ping_id = frame->ping_id;
+  last_record_.method = config_.mosaic().registration();
+  last_record_.mode = "navigation";
+  if (method_ == Method::kNavOnly) {
+    last_record_.why = "nav_only";
+  } else if (raster.values.empty()) {
+    last_record_.why = "nothing projected";
+  } else if (mosaic_.Bounds().empty()) {
+    last_record_.why = "first ping: no mosaic to match";
+  }
   if (method_ != Method::kNavOnly && !raster.values.empty() && !mosaic_.Bounds().empty()) {
+    const Eigen::Vector2d used = offset_m_;
     if (Eigen::Vector2d shift_m; Register(raster, &shift_m)) {
       offset_m_ += shift_m;
-      guess.easting_m += shift_m.x();
-      guess.northing_m += shift_m.y();
+    } else if (method_ == Method::kAuto && frame->nav && frame->nav->source == NavSource::kDgps) {
+      // An absolute fix each ping: a correction made on earlier pings says nothing of this
+      // one's error (dead reckoning, whose error persists, keeps it).
+      offset_m_.setZero();
+    }
+    const double sigmas = config_.mosaic().auto_max_correction_sigmas();
+    if (method_ == Method::kAuto && sigmas > 0 && frame->nav &&
+        frame->nav->source != NavSource::kDgps && frame->nav->position_stddev_m > 0) {
+      // Dead reckoning's truth lies within a few of its sigmas: so does the correction. (A DGPS
+      // fix's sigma says nothing of its jumps, which correlation is there to catch.)
+      const double bound = sigmas * frame->nav->position_stddev_m;
+      if (offset_m_.norm() > bound) {
+        offset_m_ *= bound / offset_m_.norm();
+        if (last_record_.why.empty()) last_record_.why = "correction bounded by navigation";
+      }
+    }
+    if (offset_m_ != used) {
+      guess = pose;
+      guess.easting_m += offset_m_.x();
+      guess.northing_m += offset_m_.y();
       raster = projector_.Project(*frame, guess);
     }
   }
+  last_record_.offset_east_m = offset_m_.x();
+  last_record_.offset_north_m = offset_m_.y();
   mosaic_.AddRaster(raster.col0, raster.row0, raster.values, raster.mask);
   partial_.AddRaster(raster.col0, raster.row0, raster.values, raster.mask);
   if (partial_frames_ == 0) {
@@ -225,19 +288,38 @@ bool Vehicle::Ping(double now_s, Outbox* out) {
 
 bool Vehicle::Register(const GridRaster& raster, Eigen::Vector2d* shift_m) {
   const auto& mc = config_.mosaic();
-  const int r = static_cast<int>(mc.search_radius_cells());
-  const CellBox box{raster.col0 - r, raster.row0 - r, raster.col0 + raster.values.cols + r,
-                    raster.row0 + raster.values.rows + r};
-  cv::Mat values, alpha;
-  mosaic_.Render(box, &values, &alpha);
+  int r = static_cast<int>(mc.search_radius_cells());
   RegistrationOptions options;
-  options.search_radius_cells = r;
   options.patch_cells = static_cast<int>(mc.patch_cells());
-  const RegistrationResult rr =
-      method_ == Method::kPhase ? RegisterPhase(values, alpha, raster.values, raster.mask, options)
-                                : RegisterNcc(values, alpha, raster.values, raster.mask, options);
+  auto correlate = [&](int radius) {
+    options.search_radius_cells = radius;
+    return RegisterOnMosaic(mosaic_, raster,
+                            method_ == Method::kPhase ? Matcher::kPhase : Matcher::kNcc, options);
+  };
+  RegistrationResult rr = correlate(r);
+  if (method_ == Method::kAuto && rr.on_border) {
+    // The navigation may have jumped further than the window: look three times as far once.
+    r *= 3;
+    rr = correlate(r);
+  }
   bool use = rr.ok;
   if (method_ == Method::kAuto) {
+    // A second opinion from the other matcher: the phase peak, kept when both agree.
+    if (rr.ok && rr.reliable) {
+      const RegistrationResult pr = RegisterOnMosaic(mosaic_, raster, Matcher::kPhase, options);
+      const double gap = std::hypot(pr.dx_cells - rr.dx_cells, pr.dy_cells - rr.dy_cells);
+      if (!pr.ok || !pr.reliable) {
+        rr.reliable = false;
+        rr.why = "phase correlation disagrees: " + pr.why;
+      } else if (gap > mc.auto_agree_cells()) {
+        rr.reliable = false;
+        rr.why =
+            "NCC and phase correlation disagree by " + Num(std::round(gap * 10) / 10) + " cells";
+      } else {
+        rr.dx_cells = pr.dx_cells;
+        rr.dy_cells = pr.dy_cells;
+      }
+    }
     // Switch mode only after `hysteresis` pings that all say the other mode is right.
     const bool says_correlate = rr.ok && rr.reliable;
     auto_streak_ = says_correlate != auto_correlating_ ? auto_streak_ + 1 : 0;
@@ -247,7 +329,24 @@ bool Vehicle::Register(const GridRaster& raster, Eigen::Vector2d* shift_m) {
     }
     use = auto_correlating_ && rr.ok && rr.reliable;
   }
-  last_registration_ = use ? "correlation" : "navigation" + (rr.why.empty() ? "" : ": " + rr.why);
+  RegistrationRecord& rec = last_record_;
+  rec.attempted = true;
+  rec.shift_east_m = rr.dx_cells * mosaic_.cell_m();
+  rec.shift_north_m = -rr.dy_cells * mosaic_.cell_m();
+  rec.peak = rr.peak;
+  rec.distinctness = rr.distinctness;
+  rec.texture = rr.texture;
+  rec.mode = use ? "correlation" : "navigation";
+  if (use) {
+    rec.why.clear();
+  } else if (!rr.ok) {
+    rec.why = rr.why;
+  } else if (!rr.reliable) {
+    rec.why = rr.why + (auto_correlating_ ? "" : " (auto: on navigation)");
+  } else {
+    rec.why = "auto: on navigation until " + std::to_string(mc.auto_hysteresis_frames()) +
+              " reliable pings in a row";
+  }
   if (!use) {
     ++counters_.registration_skipped;
     return false;

@@ -139,6 +139,57 @@ TEST(FanProjector, PutsABrightSampleWhereTheGeometrySays) {
   EXPECT_NEAR(sn / sw, pose.northing_m + r * std::cos(a), kToleranceM);
 }
 
+// With the sonar's height known, a sample at slant range r lands at ground range
+// sqrt(r^2 - h^2) along its bearing (hand-computed below), in both projectors; without it (the
+// paper's orthographic approximation) at r.
+TEST(Projection, HeightMapsSlantRangeToGroundRange) {
+  constexpr double kCellM = 0.05;
+  constexpr double kToleranceM = 0.05;  // One cell.
+  SonarFrame f = UnevenFrame(128, 400, 20.0);
+  const int beam = 21, sample = 120;  // Slant 6.01 m, an uneven part of the table.
+  f.image.at<uint8_t>(sample, beam) = 255;
+  f.image.at<uint8_t>(sample, beam + 1) = 255;
+  f.image.at<uint8_t>(sample + 1, beam) = 255;
+  f.image.at<uint8_t>(sample + 1, beam + 1) = 255;
+  for (double height : {0.0, 4.0}) {
+    const SonarPose2d pose{500123.4, 4770001.7, -47.0, height};
+    FanProjector projector(kCellM, {});
+    for (const GridRaster& g : {ProjectFrame(f, pose, kCellM, {}), projector.Project(f, pose)}) {
+      ASSERT_FALSE(g.values.empty());
+      double sw = 0, se = 0, sn = 0;
+      for (int y = 0; y < g.values.rows; ++y) {
+        for (int x = 0; x < g.values.cols; ++x) {
+          const double w = g.values.at<uint8_t>(y, x);
+          sw += w;
+          se += w * ((g.col0 + x + 0.5) * kCellM);
+          sn += w * (-(g.row0 + y + 0.5) * kCellM);
+        }
+      }
+      ASSERT_GT(sw, 0);
+      const double slant = (sample + 1) * f.range_resolution_m;  // Centre of the 2x2 spot.
+      const double ground = std::sqrt(slant * slant - height * height);
+      const double bearing = 0.5 * (f.bearings_deg[beam] + f.bearings_deg[beam + 1]);
+      const double a = (pose.heading_deg + bearing) * kDegToRad;
+      SCOPED_TRACE(testing::Message() << "height " << height);
+      EXPECT_NEAR(se / sw, pose.easting_m + ground * std::sin(a), kToleranceM);
+      EXPECT_NEAR(sn / sw, pose.northing_m + ground * std::cos(a), kToleranceM);
+    }
+  }
+}
+
+TEST(Projection, RangesWithinTheHeightAreTheWaterColumnAndDropped) {
+  SonarFrame f = UnevenFrame(64, 200, 10.0);
+  f.image.setTo(cv::Scalar(200));
+  FanProjector projector(0.1, {});
+  const GridRaster flat = projector.Project(f, {0, 0, 0, 0.0});
+  const GridRaster high = projector.Project(f, {0, 0, 0, 6.0});
+  // Ground ranges 0..8 m instead of 0..10 m: the covered area scales by (8/10)^2.
+  const double ratio =
+      static_cast<double>(cv::countNonZero(high.mask)) / cv::countNonZero(flat.mask);
+  EXPECT_NEAR(ratio, 0.64, 0.02);
+  EXPECT_TRUE(projector.Project(f, {0, 0, 0, 12.0}).values.empty());  // All water column.
+}
+
 // Random speckle (the worst case for interpolation differences), random poses far from the
 // origin (UTM-sized coordinates), uneven bearings, 8 and 16 bit, with and without cuts.
 TEST(FanProjector, AgreesWithTheReferenceOnRandomPoses) {
@@ -153,7 +204,7 @@ TEST(FanProjector, AgreesWithTheReferenceOnRandomPoses) {
       f.range_start_m = 0.7;
       cv::randu(f.image, 0, depth == CV_8UC1 ? 256 : 65536);
       for (int i = 0; i < 6; ++i) {
-        const SonarPose2d pose{east(rng), north(rng), heading(rng)};
+        const SonarPose2d pose{east(rng), north(rng), heading(rng), i % 2 ? 3.5 : 0.0};
         FanProjector projector(0.1, cut);
         const GridRaster fast = projector.Project(f, pose);
         const GridRaster ref = ProjectFrame(f, pose, 0.1, cut);

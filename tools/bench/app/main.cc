@@ -27,7 +27,14 @@ int main(int argc, char** argv) {
       ("beams", po::value<int>()->default_value(512), "beams (sim)")
       ("samples", po::value<int>()->default_value(1024), "range samples (sim)")
       ("no-nav-filter", "registration: mosaic without the navigation filter")
-      ("seed", po::value<uint64_t>()->default_value(1), "registration: the missions' seed");
+      ("trace-dir", po::value<std::string>(),
+       "registration: write SCENARIO_METHOD.jsonl per run there (one line per ping: how it was "
+       "placed, why, and its true error)")
+      ("seed", po::value<uint64_t>()->default_value(1), "registration: the missions' seed")
+      ("correlate-every", po::value<int>()->default_value(1),
+       "mosaic: register every Nth frame against the mosaic (NCC); 0: off")
+      ("memory-budget-mb", po::value<int>()->default_value(256),
+       "mosaic: tiles kept in memory, the rest spilled to a temp dir; 0: no limit");
   // clang-format on
   po::positional_options_description positional;
   positional.add("suite", 1);
@@ -64,11 +71,18 @@ int main(int argc, char** argv) {
     o.repetitions = vm["repetitions"].as<int>();
     o.beams = vm["beams"].as<int>();
     o.samples = vm["samples"].as<int>();
+    o.correlate_every = vm["correlate-every"].as<int>();
+    o.memory_budget_mb = vm["memory-budget-mb"].as<int>();
+    if (o.correlate_every < 0 || o.memory_budget_mb < 0) {
+      return fls::Fail(spec.program, "--correlate-every and --memory-budget-mb must be >= 0",
+                       fls::kExitUsage);
+    }
     result = fls::bench::RunMosaicBench(o);
   } else if (suite == "registration") {
     fls::bench::RegistrationBenchOptions o;
     o.nav_filter = vm.count("no-nav-filter") == 0;
     o.seed = vm["seed"].as<uint64_t>();
+    if (vm.count("trace-dir")) o.trace_dir = vm["trace-dir"].as<std::string>();
     result = fls::bench::RunRegistrationBench(o);
   } else if (suite == "sim") {
     fls::bench::SimBenchOptions o;

@@ -8,6 +8,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <filesystem>
 #include <nlohmann/json.hpp>
 #include <numbers>
 #include <opencv2/core.hpp>
@@ -19,6 +20,7 @@
 #include "fls/common/status.h"
 #include "fls/common/tile_mosaic.h"
 #include "fls/subsea/projector.h"
+#include "fls/subsea/registration.h"
 
 namespace fls::bench {
 
@@ -74,7 +76,10 @@ std::vector<SonarFrame> MakeFrames(const MosaicBenchOptions& o) {
 // A lawnmower track: north-south legs of 150 m, 30 m apart, joined by half circles; 0.2 m per
 // ping (2 m/s at 10 Hz).
 std::vector<subsea::SonarPose2d> MakeTrack(int frames) {
-  constexpr double kLegM = 150.0, kSpacingM = 30.0, kStepM = 0.2;
+  constexpr double kStepM = 0.2;
+  // Long runs spread over about 1 km^2 (500 m legs 40 m apart); short ones stay compact.
+  const bool large = frames >= 20000;
+  const double kLegM = large ? 500.0 : 150.0, kSpacingM = large ? 40.0 : 30.0;
   constexpr double kE0 = 500000.0, kN0 = 4770000.0;
   const double turn_m = std::numbers::pi * kSpacingM / 2;
   std::vector<subsea::SonarPose2d> track;
@@ -181,15 +186,43 @@ Result<nlohmann::json> RunMosaicBench(const MosaicBenchOptions& o) {
 
   // Ours: one sustained run, each frame timed.
   TileMosaic mosaic(o.cell_m);
+  std::error_code ec;
+  if (o.memory_budget_mb > 0) {
+    if (Status s = mosaic.EnableSpill(std::filesystem::temp_directory_path(ec).string(),
+                                      static_cast<size_t>(o.memory_budget_mb) << 20);
+        !s.ok()) {
+      return s;
+    }
+  }
   subsea::FanProjector projector(o.cell_m, cut);
+  subsea::RegistrationOptions reg;  // The vehicle's defaults (mosaic.search_radius_cells, ...).
+  reg.search_radius_cells = 10;
+  reg.patch_cells = 96;
+  uint64_t correlated = 0, corrected = 0;
   std::vector<double> ms(o.frames);
   const auto t_all = Clock::now();
   for (int i = 0; i < o.frames; ++i) {
     const auto t0 = Clock::now();
-    const subsea::GridRaster g = projector.Project(pool[i % pool.size()], track[i]);
+    const SonarFrame& frame = pool[i % pool.size()];
+    subsea::GridRaster g = projector.Project(frame, track[i]);
+    if (o.correlate_every > 0 && i > 0 && i % o.correlate_every == 0) {
+      const subsea::RegistrationResult rr =
+          subsea::RegisterOnMosaic(mosaic, g, subsea::Matcher::kNcc, reg);
+      ++correlated;
+      if (rr.ok) {
+        // As the vehicle: re-project at the corrected pose (the pool's frames are not a real
+        // survey, so the shift itself means nothing here; its cost does).
+        subsea::SonarPose2d p = track[i];
+        p.easting_m += rr.dx_cells * o.cell_m;
+        p.northing_m -= rr.dy_cells * o.cell_m;
+        g = projector.Project(frame, p);
+        ++corrected;
+      }
+    }
     mosaic.AddRaster(g.col0, g.row0, g.values, g.mask);
     ms[i] = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
   }
+  if (Status s = mosaic.spill_status(); !s.ok()) return s;
   const double total_s = std::chrono::duration<double>(Clock::now() - t_all).count();
   const double fps = o.frames / total_s;
   std::vector<double> block_fps;
@@ -255,7 +288,12 @@ Result<nlohmann::json> RunMosaicBench(const MosaicBenchOptions& o) {
     return r;
   };
   const CellBox area = mosaic.Bounds();
-  const BaselineRun full = run_baseline(area);
+  // A mosaic-sized canvas of a large run would not fit OpenCV's path at all (float sum and
+  // weight over every cell): it is run only up to 50 M cells.
+  constexpr double kMaxCanvasCells = 5e7;
+  const bool run_full =
+      static_cast<double>(area.width()) * static_cast<double>(area.height()) <= kMaxCanvasCells;
+  const BaselineRun full = run_full ? run_baseline(area) : BaselineRun{};
   const BaselineRun crop = run_baseline(cropped);
 
   std::printf("mosaic: %d beams x %d samples, %.0f deg, %.0f m, %.2f m cells, one thread\n",
@@ -269,8 +307,16 @@ Result<nlohmann::json> RunMosaicBench(const MosaicBenchOptions& o) {
               "baseline: the same, canvas cropped to those frames", crop.fps, nb,
               static_cast<long long>(cropped.width()), static_cast<long long>(cropped.height()));
   std::printf(
-      "  ratio: %.1f x (cropped: %.1f x)   peak RSS %.0f MB   tiles %zu   correlation: off\n",
-      fps / full.fps, fps / crop.fps, rss, mosaic.tile_count());
+      "  ratio: %.1f x (cropped: %.1f x)   peak RSS %.0f MB   tiles %zu (%zu spilled)\n"
+      "  correlation: NCC every %d frame(s): %llu correlated, %llu re-projected\n",
+      run_full ? fps / full.fps : 0.0, fps / crop.fps, rss, mosaic.tile_count(),
+      mosaic.spilled_tile_count(), o.correlate_every, static_cast<unsigned long long>(correlated),
+      static_cast<unsigned long long>(corrected));
+  if (o.frames >= 2000) {
+    std::printf("  ms per frame: first 1,000 %.3f, last 1,000 %.3f (ratio %.2f)\n",
+                mean_ms(0, 1000), mean_ms(o.frames - 1000, o.frames),
+                mean_ms(o.frames - 1000, o.frames) / mean_ms(0, 1000));
+  }
   nlohmann::json out{
       {"frames", o.frames},
       {"frames_per_s", fps},
@@ -282,7 +328,7 @@ Result<nlohmann::json> RunMosaicBench(const MosaicBenchOptions& o) {
         {"canvas_cells", area.width() * area.height()},
         {"frames_per_s", full.fps},
         {"block_median_frames_per_s", full.block_median_fps}}},
-      {"ratio_to_baseline", fps / full.fps},
+      {"ratio_to_baseline", run_full ? fps / full.fps : 0.0},
       {"baseline_cropped",
        {{"name", "the same, canvas cropped to the area of the baseline's frames"},
         {"frames", nb},
@@ -291,7 +337,15 @@ Result<nlohmann::json> RunMosaicBench(const MosaicBenchOptions& o) {
         {"block_median_frames_per_s", crop.block_median_fps}}},
       {"ratio_to_baseline_cropped", fps / crop.fps},
       {"peak_rss_mb", rss},
-      {"correlation", false},
+      {"correlation", o.correlate_every > 0},
+      {"correlate_every", o.correlate_every},
+      {"frames_correlated", correlated},
+      {"frames_reprojected", corrected},
+      {"tiles", mosaic.tile_count()},
+      {"tiles_spilled", mosaic.spilled_tile_count()},
+      {"memory_budget_mb", o.memory_budget_mb},
+      {"area_m2", static_cast<double>(area.width()) * static_cast<double>(area.height()) *
+                      o.cell_m * o.cell_m},
       {"check_vs_reference",
        {{"max_abs_diff", max_diff}, {"mask_disagreement_fraction", mask_disagree}}},
       {"beams", o.beams},

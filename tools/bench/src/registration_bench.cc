@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <fstream>
 #include <vector>
 
 #include "fls/bench/suites.h"
@@ -73,6 +74,12 @@ Result<nlohmann::json> RunRegistrationBench(const RegistrationBenchOptions& o) {
       if (!created.ok()) return created.status();
       subsea::Vehicle& v = *created.value();
       subsea::Vehicle::Outbox outbox;
+      std::ofstream trace;
+      if (!o.trace_dir.empty()) {
+        const std::string path = o.trace_dir + "/" + sc.name + "_" + method + ".jsonl";
+        trace.open(path);
+        if (!trace) return Status::IoError("cannot write " + path);
+      }
       double sum2 = 0, max_e = 0, final_e = 0;
       uint64_t n = 0;
       for (double t = 0; v.Ping(t, &outbox); t += v.ping_interval_s()) {
@@ -83,6 +90,13 @@ Result<nlohmann::json> RunRegistrationBench(const RegistrationBenchOptions& o) {
         max_e = std::max(max_e, e);
         final_e = e;
         ++n;
+        if (trace.is_open()) {
+          nlohmann::json line = subsea::RegistrationRecordJson(v.last_registration());
+          line["true_error_m"] = e;
+          line["true_x_m"] = truth.x_m;
+          line["true_y_m"] = truth.y_m;
+          trace << line.dump() << "\n";
+        }
       }
       const double wall_s =
           std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();

@@ -19,6 +19,12 @@ struct SonarPose2d {
   double easting_m = 0.0;
   double northing_m = 0.0;
   double heading_deg = 0.0;  // Of the sonar's axis, clockwise from north.
+  // Height of the sonar above a flat seabed. 0 gives the paper's orthographic approximation (the
+  // slant range r taken as horizontal: forward = r cos(theta)); > 0 maps each slant range to its
+  // ground range sqrt(r^2 - height^2) first (forward = g cos(theta)), which keeps features fixed
+  // on the grid as the vehicle nears them. Ranges nearer than the height (the water column) are
+  // dropped.
+  double height_m = 0.0;
 };
 
 // The sonar pose from the vehicle's pose and the mount (lever arm x forward / y starboard,
@@ -44,7 +50,8 @@ struct GridRaster {
 // Projects `frame` (8- or 16-bit; 16-bit is scaled by 1/256) seen from `pose` onto cells of
 // `cell_m` on the grid convention of TileMosaic. Empty raster if nothing is left after the cut.
 // The simple reference implementation (atan2, hypot and a table search per cell); the
-// production path is FanProjector, which the tests check against this.
+// production path is FanProjector, which the tests check against this. With pose.height_m > 0
+// a cell at horizontal range g samples slant range sqrt(g^2 + height^2).
 GridRaster ProjectFrame(const SonarFrame& frame, const SonarPose2d& pose, double cell_m,
                         const FanCut& cut);
 
@@ -95,6 +102,7 @@ class FanProjector {
   double t_scale_ = 0.0;                      // LUT entries per unit of tan.
   std::vector<float> beam_of_tan_;            // Pairs: beam at t_lo_ + i / t_scale_, slope to next.
   std::vector<std::pair<double, double>> outline_;  // Fan's outline (forward, starboard), m.
+  double outline_height_m_ = -1.0;                  // The height outline_ was made for.
   // Per-row scratch: sample row offset in the image, its fraction, LUT coordinate.
   std::vector<int32_t> offsets_;
   std::vector<float> fracs_, us_;

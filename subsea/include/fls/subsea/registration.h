@@ -20,11 +20,16 @@
 #include <opencv2/core.hpp>
 #include <string>
 
+#include "fls/common/tile_mosaic.h"
+#include "fls/subsea/projector.h"
+
 namespace fls::subsea {
 
 // The translation that best aligns a projected frame with the mosaic, and how trustworthy it is.
 struct RegistrationResult {
   bool ok = false;                    // A peak was found strictly inside the search window.
+  bool on_border = false;             // The best shift lay on the window's border (!ok): the
+                                      // true one may be further; a wider search may find it.
   bool reliable = false;              // ok, and peak, distinctness and texture pass the options'
                                       // thresholds; when false a caller should keep navigation.
   double dx_cells = 0, dy_cells = 0;  // Shift to ADD to the frame's position (sub-cell).
@@ -42,12 +47,22 @@ struct RegistrationOptions {
   int patch_cells = 0;           // 0: the whole overlap; else a square patch of this side around
                                  // the centroid of the frame's mask (the paper uses 20).
   int min_overlap_cells = 400;   // Fewer common cells at a shift: that shift is not considered.
+  // RegisterNcc: both sides minus their local mean (a masked Gaussian of this sigma) before
+  // correlating, so slow intensity changes (the beam's range profile, gain) do not pull the peak;
+  // 0: raw values, as the paper.
+  double highpass_sigma_cells = 4.0;
+  // RegisterNcc, with the high-pass: both sides smoothed first by a masked Gaussian of this sigma,
+  // which damps single-ping speckle (a ping against an averaged mosaic); 0: no smoothing.
+  double smooth_sigma_cells = 1.0;
   // Thresholds for `reliable`.
-  double min_texture = 3.0;              // Std of the mosaic, 0..255 scale.
+  double min_texture = 2.0;  // Std of the band-passed mosaic, 0..255 scale.
+  // `texture` is the std of the mosaic smoothed by this sigma and high-passed as above (0, or no
+  // high-pass: the raw std), so speckle and slow gain changes are not taken for features.
+  double texture_sigma_cells = 2.0;
   double min_ncc_peak = 0.3;             // RegisterNcc.
-  double min_ncc_distinctness = 0.1;     // RegisterNcc, NCC units.
+  double min_ncc_distinctness = 0.03;    // RegisterNcc, NCC units.
   double min_phase_peak = 0.1;           // RegisterPhase.
-  double min_phase_distinctness = 0.05;  // RegisterPhase.
+  double min_phase_distinctness = 0.03;  // RegisterPhase.
 };
 
 // Masked normalised cross-correlation evaluated at every integer shift of the window (six
@@ -69,6 +84,16 @@ RegistrationResult RegisterNcc(const cv::Mat& mosaic_values, const cv::Mat& mosa
 RegistrationResult RegisterPhase(const cv::Mat& mosaic_values, const cv::Mat& mosaic_alpha,
                                  const cv::Mat& frame_values, const cv::Mat& frame_mask,
                                  const RegistrationOptions& options);
+
+enum class Matcher { kNcc, kPhase };
+
+// Registers a projected frame against a tile mosaic: crops the frame to the options' patch (its
+// whole box when patch_cells is 0), renders only the mosaic cells a shift within the search
+// radius can reach, and runs the matcher. Same result conventions as RegisterNcc/RegisterPhase,
+// with the shift relative to the raster's own position. The per-frame cost depends on the patch
+// and the radius, not on the mosaic's size.
+RegistrationResult RegisterOnMosaic(const TileMosaic& mosaic, const GridRaster& raster,
+                                    Matcher matcher, const RegistrationOptions& options);
 
 // Standard deviation of `values` (CV_8UC1) over the non-zero cells of `mask` (CV_8UC1, same size;
 // empty for all cells); 0 when no cell counts. Low on a featureless seabed.

@@ -6,8 +6,10 @@
 #include <cstdint>
 #include <map>
 #include <memory>
+#include <nlohmann/json.hpp>
 #include <optional>
 #include <span>
+#include <string>
 #include <vector>
 
 #include "fls/common/frame_source.h"
@@ -44,6 +46,24 @@ struct VehicleCounters {
   uint64_t registration_skipped = 0;  // Pings placed by navigation (featureless, weak peak).
 };
 
+// How one ping was placed: by navigation or by correlation, and why (the per-frame
+// record; offline runs write one JSON line of it per ping).
+struct RegistrationRecord {
+  uint64_t ping_id = 0;
+  std::string method;         // nav_only | ncc | phase | auto: what the config asked.
+  std::string mode;           // navigation | correlation: what placed this ping.
+  bool attempted = false;     // A correlation was computed (there was mosaic to match).
+  double shift_east_m = 0.0;  // The correlation's shift (whether used or not).
+  double shift_north_m = 0.0;
+  double peak = 0.0, distinctness = 0.0, texture = 0.0;  // As RegistrationResult.
+  double offset_east_m = 0.0;  // Accumulated correction applied to navigation, after this ping.
+  double offset_north_m = 0.0;
+  std::string why;  // Why navigation was kept; empty when correlation placed it.
+};
+
+// One JSON object of a record (keys as the fields' names).
+nlohmann::json RegistrationRecordJson(const RegistrationRecord& record);
+
 class Vehicle {
  public:
   using Outbox = std::vector<std::vector<uint8_t>>;
@@ -75,8 +95,8 @@ class Vehicle {
   Eigen::Vector2d position() const;
   // The position the last ping was mosaicked at: navigation plus the registration's correction.
   Eigen::Vector2d corrected_position() const { return last_pose_.head<2>() + offset_m_; }
-  // Why the last ping was (not) registered, for logs and benches.
-  const std::string& last_registration() const { return last_registration_; }
+  // How the last ping was placed, for logs and benches.
+  const RegistrationRecord& last_registration() const { return last_record_; }
   // Whether the source's frames carry navigation (judged on the first frame).
   bool has_nav() const { return has_nav_; }
   double source_progress() const { return source_->Progress(); }
@@ -111,10 +131,11 @@ class Vehicle {
   std::optional<NavFilter> nav_filter_;
   enum class Method { kNavOnly, kNcc, kPhase, kAuto };
   Method method_ = Method::kNavOnly;
+  bool ground_range_ = true;  // Project slant ranges to ground ranges from the nav's altitude.
   Eigen::Vector2d offset_m_{0, 0};  // Registration's accumulated correction (east, north).
   bool auto_correlating_ = false;   // kAuto's current mode.
   int auto_streak_ = 0;             // Pings the other way in a row (hysteresis).
-  std::string last_registration_;
+  RegistrationRecord last_record_;
   Eigen::Vector3d last_pose_{0, 0, 0};  // x, y, heading of the last ping.
   double range_m_ = 0.0;
   double tilt_deg_ = 0.0;

@@ -32,6 +32,11 @@ struct MosaicBenchOptions {
   int pool = 50;        // Distinct frames generated once and cycled.
   double near_m = 0.0;  // Region of interest; 0, 0 is --full-fov.
   double edge_deg = 0.0;
+  // Correlation: every this many frames the projected frame is registered against the mosaic
+  // (NCC, as the vehicle does) and re-projected at the corrected pose when a peak is found;
+  // 0: off.
+  int correlate_every = 1;
+  int memory_budget_mb = 256;  // The mosaic's tiles in memory; beyond, spilled to a temp dir.
 };
 
 // Mosaicking rate of the fast path against OpenCV's whole-image path (one thread each).
@@ -46,6 +51,9 @@ struct RegistrationBenchOptions {
   double cell_m = 0.2;
   uint64_t seed = 1;
   bool nav_filter = true;  // The vehicle's navigation filter in front of the mosaic.
+  // When set, one JSON line per ping per run (the registration record and the true error) goes to
+  // trace_dir/SCENARIO_METHOD.jsonl.
+  std::string trace_dir;
 };
 
 // The paper's registration experiment on simulated missions (feature_rich, featureless,
