@@ -49,7 +49,7 @@ int main(int argc, char** argv) {
       ("offline", "mosaic the whole input now, without a link, into --out")
       ("out", po::value<std::string>(), "offline: the output directory")
       ("full-fov", "mosaic the whole field of view: no near-range or edge cut (static setups)")
-      ("registration", po::value<std::string>(), "nav_only (default) | ncc | phase | auto: refine the navigation against the mosaic")
+      ("registration", po::value<std::string>(), "nav_only (default) | ncc | phase | auto: refine the navigation against the mosaic (offline: DIR/registration.jsonl says how each ping was placed)")
       ("blend", po::value<std::string>(), "mean (running mean, default) | average (of mosaic and new frame) | new_only")
       ("warp", po::value<double>(), "run mission time this many times faster than the wall clock")
       ("stats-json", po::value<std::string>(), "write counters here at exit")

@@ -3,6 +3,7 @@
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
 
 #include "fls/common/envelope.h"
 #include "fls/common/files.h"
@@ -73,8 +74,16 @@ Result<OfflineResult> RunOffline(const config::SubseaConfig& config, const std::
   double t = 0.0;
   auto last_draw = start;
   bool more = true;
+  const std::string record_path = (out_path / "registration.jsonl").string();
+  std::ofstream records(record_path);
+  if (!records) return Status::IoError("cannot write " + record_path);
+  uint64_t recorded = 0;
   while (more) {
     more = v.Ping(t, &out);  // The call that finds the end publishes the last partial.
+    if (v.counters().frames_processed > recorded) {
+      recorded = v.counters().frames_processed;
+      records << RegistrationRecordJson(v.last_registration()).dump() << '\n';
+    }
     t += v.ping_interval_s();
     if (Status s = write_partials(out); !s.ok()) return s;
     out.clear();

@@ -51,6 +51,42 @@ TEST(Offline, RealOculusCaptureGivesAFanOfTheRightSizeInTheLocalFrame) {
   EXPECT_TRUE(std::filesystem::exists(dir + "/partials/partial_0001.png"));
 }
 
+TEST(Offline, RecordsHowEachPingWasPlacedAndWhy) {
+  const std::string dir = test::TempDir("offline");
+  std::string out;
+  ASSERT_EQ(test::RunCommand(test::BinDir() +
+                                 "/fls-sim --quiet --scenario transect --frames 20 --beams 128 "
+                                 "--samples 256 --out " +
+                                 dir + "/t.flsrec",
+                             &out),
+            0)
+      << out;
+  ASSERT_EQ(test::RunCommand(Subsea("--input " + dir +
+                                    "/t.flsrec --offline --registration auto "
+                                    "--out " +
+                                    dir + "/m"),
+                             &out),
+            0)
+      << out;
+  std::ifstream in(dir + "/m/registration.jsonl");
+  std::string line;
+  int lines = 0, attempted = 0;
+  while (std::getline(in, line)) {
+    const auto r = nlohmann::json::parse(line);
+    EXPECT_EQ(r["ping_id"], lines);
+    EXPECT_EQ(r["method"], "auto");
+    const std::string mode = r["mode"];
+    EXPECT_TRUE(mode == "navigation" || mode == "correlation") << line;
+    if (mode == "navigation") {
+      EXPECT_FALSE(r["why"].get<std::string>().empty()) << line;
+    }
+    attempted += r["attempted"].get<bool>();
+    ++lines;
+  }
+  EXPECT_EQ(lines, 20);
+  EXPECT_EQ(attempted, 19);  // All but the first, which has no mosaic to match.
+}
+
 TEST(Offline, SimulatedRecordingMosaicsInUtmWithItsPartials) {
   const std::string dir = test::TempDir("offline");
   std::string out;
