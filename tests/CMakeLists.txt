@@ -26,7 +26,7 @@ fls_test(recording_test SOURCES common/recording_test.cc DEPS fls_common)
 fls_test(link_sim_test SOURCES link_sim/channel_test.cc link_sim/relay_test.cc DEPS fls_link_sim)
 fls_test(subsea_test
   SOURCES subsea/nav_filter_test.cc subsea/projector_test.cc subsea/registration_test.cc
-          subsea/static_sonar_test.cc subsea/vehicle_test.cc
+          subsea/partial_policy_test.cc subsea/static_sonar_test.cc subsea/vehicle_test.cc
   DEPS fls_subsea)
 fls_test(topside_test
   SOURCES topside/command_tracker_test.cc topside/global_mosaic_test.cc topside/station_test.cc

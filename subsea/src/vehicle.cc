@@ -35,6 +35,26 @@ wire::CommandAck Ack(uint64_t id, bool accepted, std::string reason, bool execut
   return ack;
 }
 
+// The partial policy with its gates in the local frame (ValidateConfig checked them).
+PartialPolicyConfig PolicyOf(const config::PartialConfig& p, const geo::LocalFrame& frame) {
+  PartialPolicyConfig c;
+  c.every_frames = p.every_frames();
+  c.max_heading_span_deg = p.max_heading_span_deg();
+  for (const auto& g : p.gates()) {
+    PartialGateLocal l;
+    const auto a = frame.ToLocal({g.start_lat_deg(), g.start_lon_deg()});
+    const auto b = frame.ToLocal({g.stop_lat_deg(), g.stop_lon_deg()});
+    if (!a.ok() || !b.ok()) continue;
+    l.start_x_m = a->x();
+    l.start_y_m = a->y();
+    l.stop_x_m = b->x();
+    l.stop_y_m = b->y();
+    l.radius_m = g.radius_m();
+    c.gates.push_back(l);
+  }
+  return c;
+}
+
 }  // namespace
 
 nlohmann::json RegistrationRecordJson(const RegistrationRecord& r) {
@@ -86,7 +106,27 @@ Status ValidateConfig(const config::SubseaConfig& c) {
   if (Blend b; !ParseBlend(c.mosaic().blend(), &b)) {
     return bad("mosaic.blend '" + c.mosaic().blend() + "' is not mean, average or new_only");
   }
-  if (c.partials().every_frames() < 1) return bad("partials.every_frames must be >= 1");
+  const auto& pc = c.partials();
+  if (pc.every_frames() == 0 && !(pc.max_heading_span_deg() > 0) && pc.gates_size() == 0) {
+    return bad(
+        "partials: every_frames 0 needs max_heading_span_deg or gates (else no partial "
+        "would ever be published)");
+  }
+  if (!(pc.max_heading_span_deg() >= 0)) return bad("partials.max_heading_span_deg must be >= 0");
+  for (int i = 0; i < pc.gates_size(); ++i) {
+    const auto& g = pc.gates(i);
+    const std::string at = "partials.gates[" + std::to_string(i) + "]";
+    if (!g.has_start_lat_deg() || !g.has_start_lon_deg() || !g.has_stop_lat_deg() ||
+        !g.has_stop_lon_deg()) {
+      return bad(at + " needs start_lat_deg, start_lon_deg, stop_lat_deg and stop_lon_deg");
+    }
+    if (!(g.radius_m() > 0)) return bad(at + ".radius_m must be > 0");
+    for (auto [lat, lon] : {std::pair{g.start_lat_deg(), g.start_lon_deg()},
+                            std::pair{g.stop_lat_deg(), g.stop_lon_deg()}}) {
+      if (!(std::abs(lat) <= 84.0 && std::abs(lon) <= 180.0))
+        return bad(at + ": latitude must be within +-84 deg and longitude +-180 deg");
+    }
+  }
   if (c.partials().jpeg_quality() < 1 || c.partials().jpeg_quality() > 100) {
     return bad("partials.jpeg_quality must be 1..100");
   }
@@ -134,7 +174,8 @@ Vehicle::Vehicle(const config::SubseaConfig& config, geo::LocalFrame frame,
       cut_{config.mosaic().near_cut_m(), config.mosaic().edge_cut_deg()},
       projector_(cell_m, cut_),
       mosaic_(cell_m, static_cast<int>(config.mosaic().tile_cells()), BlendOf(config)),
-      partial_(cell_m, static_cast<int>(config.mosaic().tile_cells()), BlendOf(config)) {
+      partial_(cell_m, static_cast<int>(config.mosaic().tile_cells()), BlendOf(config)),
+      partial_policy_(PolicyOf(config.partials(), frame_)) {
   range_m_ = pending_->settings.range_m > 0 ? pending_->settings.range_m : pending_->range_max_m();
   tilt_deg_ = pending_->settings.tilt_deg;
   has_nav_ = pending_->nav.has_value();
@@ -255,13 +296,20 @@ bool Vehicle::Ping(double now_s, Outbox* out) {
   }
   last_record_.offset_east_m = offset_m_.x();
   last_record_.offset_north_m = offset_m_.y();
+  const PartialPolicy::Action act =
+      partial_policy_.OnFrame(last_pose_.x(), last_pose_.y(), last_pose_.z());
+  if (act.publish_before && partial_frames_ > 0) PublishPartial(now_s, out);
   mosaic_.AddRaster(raster.col0, raster.row0, raster.values, raster.mask);
-  partial_.AddRaster(raster.col0, raster.row0, raster.values, raster.mask);
-  if (partial_frames_ == 0) {
-    partial_first_frame_ = frame->ping_id;
-    partial_start_s_ = now_s;
+  if (act.add) {
+    partial_.AddRaster(raster.col0, raster.row0, raster.values, raster.mask);
+    if (partial_frames_ == 0) {
+      partial_first_frame_ = frame->ping_id;
+      partial_start_s_ = now_s;
+    }
+    ++partial_frames_;
+    partial_last_frame_ = frame->ping_id;
+    partial_end_s_ = now_s;
   }
-  ++partial_frames_;
   last_frame_ = frame->ping_id;
   last_frame_s_ = now_s;
   ++counters_.frames_processed;
@@ -278,9 +326,9 @@ bool Vehicle::Ping(double now_s, Outbox* out) {
   if (sim_ && sim_->done()) {
     // The simulator knows its last ping: finish now rather than on the next tick.
     source_done_ = true;
-    PublishPartial(now_s, out);
+    if (partial_frames_ > 0) PublishPartial(now_s, out);
     spdlog::info("mission complete after {} pings", counters_.frames_processed);
-  } else if (partial_frames_ >= config_.partials().every_frames()) {
+  } else if (act.publish_after) {
     PublishPartial(now_s, out);
   }
   return true;
@@ -369,9 +417,9 @@ void Vehicle::PublishPartial(double now_s, Outbox* out) {
       pm.set_id(next_partial_id_++);
       pm.set_vehicle_id(config_.vehicle_id());
       pm.set_first_frame(partial_first_frame_);
-      pm.set_last_frame(last_frame_);
+      pm.set_last_frame(partial_last_frame_);
       pm.set_start_time_s(partial_start_s_);
-      pm.set_end_time_s(last_frame_s_);
+      pm.set_end_time_s(partial_end_s_);
       pm.set_frame_count(partial_frames_);
       *pm.mutable_vehicle_pose() = CurrentPose(now_s);
       out->push_back(Envelope(wire::KIND_PARTIAL_MOSAIC, now_s, pm));
@@ -384,6 +432,7 @@ void Vehicle::PublishPartial(double now_s, Outbox* out) {
   }
   partial_.Clear();
   partial_frames_ = 0;
+  partial_policy_.Reset();
 }
 
 void Vehicle::HandleMessage(std::span<const uint8_t> bytes, double now_s, Outbox* out) {

@@ -77,6 +77,96 @@ TEST(Vehicle, PublishesAPartialMosaicEveryNFramesAndAtTheEnd) {
   EXPECT_EQ(v->counters().partial_mosaics_sent, 3u);
 }
 
+// Gates at the places the vehicle was at pings 8 and 30 (a first run tells where): the one
+// partial holds just those pings, and a partial's frames never span the gates' outside.
+TEST(Vehicle, GatedPartialMosaicHoldsOnlyTheTransectBetweenItsGates) {
+  config::SubseaConfig c = SmallMission(40);
+  c.mutable_partials()->set_every_frames(0);
+  c.mutable_partials()->set_max_heading_span_deg(0);
+  std::vector<Eigen::Vector2d> track;
+  {
+    config::SubseaConfig first = c;
+    first.mutable_partials()->set_every_frames(1000);
+    auto v = Make(first);
+    Vehicle::Outbox out;
+    for (int i = 0; v->Ping(i * 0.1, &out); ++i) track.push_back(v->position());
+  }
+  ASSERT_EQ(track.size(), 40u);
+  auto frame = geo::LocalFrame::Create({c.origin_lat_deg(), c.origin_lon_deg()});
+  ASSERT_OK(frame);
+  const auto start = frame->ToLatLon(track[8]), stop = frame->ToLatLon(track[30]);
+  ASSERT_OK(start);
+  ASSERT_OK(stop);
+  auto* gate = c.mutable_partials()->add_gates();
+  gate->set_start_lat_deg(start->lat_deg);
+  gate->set_start_lon_deg(start->lon_deg);
+  gate->set_stop_lat_deg(stop->lat_deg);
+  gate->set_stop_lon_deg(stop->lon_deg);
+  // Half the distance from a gate point to the nearest other ping: exactly one ping is inside
+  // each gate, whatever the navigation's noise.
+  double nearest = 1e9;
+  for (size_t j = 0; j < track.size(); ++j) {
+    if (j != 8) nearest = std::min(nearest, (track[j] - track[8]).norm());
+    if (j != 30) nearest = std::min(nearest, (track[j] - track[30]).norm());
+  }
+  ASSERT_GT(nearest, 0.0);
+  gate->set_radius_m(0.5 * nearest);
+  auto v = Make(c);
+  Vehicle::Outbox out;
+  for (int i = 0; v->Ping(i * 0.1, &out); ++i) {
+  }
+  const auto envs = Parse(out);
+  ASSERT_EQ(envs.size(), 1u);
+  wire::PartialMosaic pm;
+  ASSERT_OK(ParsePayload(envs[0], &pm));
+  EXPECT_EQ(pm.first_frame(), 8u);
+  EXPECT_EQ(pm.last_frame(), 30u);
+  EXPECT_EQ(pm.frame_count(), 23u);
+}
+
+// On an orbit each partial spans at most the heading limit (true headings, with a margin for the
+// navigation's heading noise), and together they cover the whole turn.
+TEST(Vehicle, CircularMissionPublishesAPartialPerHeadingSpan) {
+  constexpr double kSpanDeg = 30, kHeadingNoiseDeg = 2;
+  config::SubseaConfig c = SmallMission(150);
+  c.mutable_sim()->set_scenario("circle");
+  c.mutable_partials()->set_every_frames(0);
+  c.mutable_partials()->set_max_heading_span_deg(kSpanDeg);
+  auto v = Make(c);
+  Vehicle::Outbox out;
+  std::vector<double> heading;  // True, unwrapped.
+  for (int i = 0; v->Ping(i * 0.1, &out); ++i) {
+    const double h = v->simulator()->true_pose().heading_deg;
+    heading.push_back(heading.empty() ? h
+                                      : heading.back() + std::remainder(h - heading.back(), 360.0));
+  }
+  const double turn = std::abs(heading.back() - heading.front());
+  ASSERT_GT(turn, 2 * kSpanDeg) << "the orbit must turn enough to need several partials";
+  const auto envs = Parse(out);
+  uint64_t frames = 0;
+  for (const auto& e : envs) {
+    wire::PartialMosaic pm;
+    ASSERT_OK(ParsePayload(e, &pm));
+    const auto [lo, hi] = std::minmax_element(heading.begin() + pm.first_frame(),
+                                              heading.begin() + pm.last_frame() + 1);
+    EXPECT_LE(*hi - *lo, kSpanDeg + kHeadingNoiseDeg) << "partial " << pm.id();
+    frames += pm.frame_count();
+  }
+  EXPECT_EQ(frames, heading.size());  // Every ping in exactly one partial.
+  EXPECT_NEAR(static_cast<double>(envs.size()), std::ceil(turn / kSpanDeg), 1.0);
+}
+
+TEST(SubseaConfig, ZeroFrameLimitNeedsAnotherPartialPolicy) {
+  config::SubseaConfig c = SmallMission();
+  c.mutable_partials()->set_every_frames(0);
+  const Status s = ValidateConfig(c);
+  EXPECT_FALSE(s.ok());
+  EXPECT_NE(s.message().find("every_frames 0"), std::string::npos) << s.message();
+  c.mutable_partials()->add_gates()->set_radius_m(5);
+  EXPECT_NE(ValidateConfig(c).message().find("partials.gates[0] needs"), std::string::npos)
+      << ValidateConfig(c).message();
+}
+
 TEST(Vehicle, SetRangeIsAcceptedThenExecutedOnTheNextPing) {
   auto v = Make(SmallMission());
   Vehicle::Outbox out;

@@ -21,10 +21,10 @@ struct OfflineResult {
 // Mosaics `config`'s source into `out_dir`: mosaic.png + mosaic.pgw (the whole mosaic), and
 // partials/partial_NNNN.png + .pgw (each partial mosaic as it would be sent: JPEG-decoded
 // values, coverage as alpha), offline.json, and registration.jsonl (one line per ping: how it was
-// placed, navigation or correlation, and why; see RegistrationRecord). World files are in the UTM zone of the mission
-// origin, or in the local frame (metres from the origin) when the input has no navigation.
-// `progress` draws a progress bar on stderr. A damaged input is an error after writing what
-// came before the damage.
+// placed, navigation or correlation, and why; see RegistrationRecord). World files are in the UTM
+// zone of the mission origin, or in the local frame (metres from the origin) when the input has no
+// navigation. `progress` draws a progress bar on stderr. A damaged input is an error after writing
+// what came before the damage.
 Result<OfflineResult> RunOffline(const config::SubseaConfig& config, const std::string& out_dir,
                                  bool progress);
 

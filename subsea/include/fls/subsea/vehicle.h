@@ -21,6 +21,7 @@
 #include "fls/proto/wire.pb.h"
 #include "fls/sim/simulator.h"
 #include "fls/subsea/nav_filter.h"
+#include "fls/subsea/partial_policy.h"
 #include "fls/subsea/projector.h"
 #include "fls/subsea/registration.h"
 
@@ -146,6 +147,9 @@ class Vehicle {
   uint64_t partial_first_frame_ = 0;
   double partial_start_s_ = 0.0;
   uint32_t partial_frames_ = 0;
+  uint64_t partial_last_frame_ = 0;
+  double partial_end_s_ = 0.0;
+  PartialPolicy partial_policy_;
   uint64_t last_frame_ = 0;
   double last_frame_s_ = 0.0;
   uint64_t next_message_id_ = 1;
