@@ -4,16 +4,6 @@
 #include <cmath>
 
 namespace fls::subsea {
-namespace {
-
-double WrapDeg(double d) {
-  d = std::fmod(d + 180.0, 360.0);
-  if (d < 0) d += 360.0;
-  return d - 180.0;
-}
-
-}  // namespace
-
 NavSample NavFilter::Filter(const NavSample& measured, double t_s) {
   NavSample out = measured;
   const double z[2] = {measured.x_m, measured.y_m};
@@ -104,8 +94,8 @@ NavSample NavFilter::Filter(const NavSample& measured, double t_s) {
   out.lon_deg = 0.0;
   const double tau = config_.heading_time_constant_s;
   const double k = tau > 0 && dt > 0 ? dt / (tau + dt) : 1.0;
-  heading_deg_ =
-      std::fmod(heading_deg_ + k * WrapDeg(measured.heading_deg - heading_deg_) + 360.0, 360.0);
+  heading_deg_ = std::fmod(
+      heading_deg_ + k * std::remainder(measured.heading_deg - heading_deg_, 360.0) + 360.0, 360.0);
   out.heading_deg = heading_deg_;
   return out;
 }

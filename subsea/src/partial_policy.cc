@@ -6,12 +6,6 @@
 namespace fls::subsea {
 namespace {
 
-double Wrap180(double deg) {
-  deg = std::fmod(deg + 180.0, 360.0);
-  if (deg < 0) deg += 360.0;
-  return deg - 180.0;
-}
-
 bool Within(double x, double y, double cx, double cy, double r) {
   return std::hypot(x - cx, y - cy) <= r;
 }
@@ -32,7 +26,7 @@ void PartialPolicy::AddHeading(double heading_deg) {
     StartPartial(heading_deg);
   } else {
     // Unwrapped against the previous frame, so a full orbit counts 360 degrees.
-    last_unwrapped_deg_ += Wrap180(heading_deg - last_unwrapped_deg_);
+    last_unwrapped_deg_ += std::remainder(heading_deg - last_unwrapped_deg_, 360.0);
     min_deg_ = std::min(min_deg_, last_unwrapped_deg_);
     max_deg_ = std::max(max_deg_, last_unwrapped_deg_);
   }
@@ -59,7 +53,7 @@ PartialPolicy::Action PartialPolicy::OnFrame(double x_m, double y_m, double head
   }
   bool publish_first = false;
   if (config_.max_heading_span_deg > 0 && frames_ > 0) {
-    const double h = last_unwrapped_deg_ + Wrap180(heading_deg - last_unwrapped_deg_);
+    const double h = last_unwrapped_deg_ + std::remainder(heading_deg - last_unwrapped_deg_, 360.0);
     const double span = std::max(max_deg_, h) - std::min(min_deg_, h);
     publish_first = span > config_.max_heading_span_deg;
   }

@@ -83,12 +83,20 @@ cv::Mat BandPassed(const cv::Mat& values, const cv::Mat& mask, double sigma_cell
 }
 
 // As Normalised, for float `values` already zero outside `mask`.
-cv::Mat NormalisedFloat(const cv::Mat& values, const cv::Mat& mask, cv::Mat* mask01) {
+// `clip` > 0 limits the normalised values to [-clip, clip]: a robust correlation in which a few
+// strong features (highlights, shadows, which change with the viewing geometry) weigh no more
+// than the texture around them.
+cv::Mat NormalisedFloat(const cv::Mat& values, const cv::Mat& mask, cv::Mat* mask01,
+                        double clip = 0.0) {
   cv::Scalar mean, stddev;
   cv::meanStdDev(values, mean, stddev, mask);
   const double s = stddev[0] > 1e-9 ? stddev[0] : 1.0;
   cv::Mat out;
   values.convertTo(out, CV_32F, 1.0 / s, -mean[0] / s);
+  if (clip > 0) {
+    out = cv::min(out, clip);
+    out = cv::max(out, -clip);
+  }
   out.setTo(0.0f, mask == 0);
   mask.convertTo(*mask01, CV_32F);
   cv::threshold(*mask01, *mask01, 0.0, 1.0, cv::THRESH_BINARY);
@@ -308,6 +316,16 @@ RegistrationResult RegisterOnMosaic(const TileMosaic& mosaic, const GridRaster& 
                                     : RegisterNcc(values, alpha, fv, fm, cropped);
 }
 
+bool ShiftRasterByWholeCells(double dx_cells, double dy_cells, double max_residual_cells,
+                             GridRaster* raster) {
+  const double rx = std::round(dx_cells), ry = std::round(dy_cells);
+  if (std::abs(dx_cells - rx) > max_residual_cells || std::abs(dy_cells - ry) > max_residual_cells)
+    return false;
+  raster->col0 += static_cast<int64_t>(rx);
+  raster->row0 += static_cast<int64_t>(ry);
+  return true;
+}
+
 double TextureOf(const cv::Mat& values, const cv::Mat& mask) {
   if (values.empty()) return 0.0;
   if (!mask.empty() && cv::countNonZero(mask) == 0) return 0.0;
@@ -345,8 +363,10 @@ RegistrationResult RegisterNcc(const cv::Mat& mosaic_values, const cv::Mat& mosa
                                    options.smooth_sigma_cells);
       return b(cv::Rect(box.x - grown.x, box.y - grown.y, box.width, box.height));
     };
-    f = NormalisedFloat(band(frame_values, frame_mask, fbox), frame_mask(fbox), &fm);
-    m = NormalisedFloat(band(mosaic_values, mosaic_alpha, mbox), mosaic_alpha(mbox), &mm);
+    f = NormalisedFloat(band(frame_values, frame_mask, fbox), frame_mask(fbox), &fm,
+                        options.clip_sigmas);
+    m = NormalisedFloat(band(mosaic_values, mosaic_alpha, mbox), mosaic_alpha(mbox), &mm,
+                        options.clip_sigmas);
   } else {
     f = Normalised(frame_values(fbox), frame_mask(fbox), &fm);
     m = Normalised(mosaic_values(mbox), mosaic_alpha(mbox), &mm);

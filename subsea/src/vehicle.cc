@@ -287,7 +287,10 @@ bool Vehicle::Ping(double now_s, Outbox* out) {
         if (last_record_.why.empty()) last_record_.why = "correction bounded by navigation";
       }
     }
-    if (offset_m_ != used) {
+    const Eigen::Vector2d change_cells = (offset_m_ - used) / mosaic_.cell_m();
+    if (offset_m_ != used &&
+        !ShiftRasterByWholeCells(change_cells.x(), -change_cells.y(),
+                                 config_.mosaic().max_shift_residual_cells(), &raster)) {
       guess = pose;
       guess.easting_m += offset_m_.x();
       guess.northing_m += offset_m_.y();

@@ -6,6 +6,7 @@
 #include <numbers>
 #include <opencv2/core.hpp>
 #include <random>
+#include <utility>
 
 namespace fls::subsea {
 namespace {
@@ -25,6 +26,21 @@ SonarFrame UnevenFrame(int beams, int samples, double range_m, int depth = CV_8U
   return f;
 }
 
+// Value-weighted centroid (easting, northing) of a raster's cells; {nan, nan} if all are 0.
+std::pair<double, double> Centroid(const GridRaster& g, double cell_m) {
+  double sw = 0, se = 0, sn = 0;
+  for (int y = 0; y < g.values.rows; ++y) {
+    for (int x = 0; x < g.values.cols; ++x) {
+      const double w = g.values.at<uint8_t>(y, x);
+      sw += w;
+      se += w * ((g.col0 + x + 0.5) * cell_m);
+      sn += w * (-(g.row0 + y + 0.5) * cell_m);
+    }
+  }
+  if (sw <= 0) return {std::nan(""), std::nan("")};
+  return {se / sw, sn / sw};
+}
+
 TEST(Projector, PutsABrightSampleWhereTheGeometrySays) {
   constexpr double kCellM = 0.1;
   constexpr double kToleranceM = 0.1;  // One cell.
@@ -34,21 +50,12 @@ TEST(Projector, PutsABrightSampleWhereTheGeometrySays) {
   const SonarPose2d pose{500123.4, 4770001.7, 30.0};
   const GridRaster g = ProjectFrame(f, pose, kCellM, {});
   ASSERT_FALSE(g.values.empty());
-  // Weighted centroid of the projected spot.
-  double sw = 0, se = 0, sn = 0;
-  for (int y = 0; y < g.values.rows; ++y) {
-    for (int x = 0; x < g.values.cols; ++x) {
-      const double w = g.values.at<uint8_t>(y, x);
-      sw += w;
-      se += w * ((g.col0 + x + 0.5) * kCellM);
-      sn += w * (-(g.row0 + y + 0.5) * kCellM);
-    }
-  }
-  ASSERT_GT(sw, 0);
+  const auto [ce, cn] = Centroid(g, kCellM);
+  ASSERT_FALSE(std::isnan(ce));
   const double r = (sample + 0.5) * f.range_resolution_m;
   const double a = (pose.heading_deg + f.bearings_deg[beam]) * kDegToRad;
-  EXPECT_NEAR(se / sw, pose.easting_m + r * std::sin(a), kToleranceM);
-  EXPECT_NEAR(sn / sw, pose.northing_m + r * std::cos(a), kToleranceM);
+  EXPECT_NEAR(ce, pose.easting_m + r * std::sin(a), kToleranceM);
+  EXPECT_NEAR(cn, pose.northing_m + r * std::cos(a), kToleranceM);
 }
 
 TEST(Projector, CoversTheFanAreaWithinItsCuts) {
@@ -123,20 +130,12 @@ TEST(FanProjector, PutsABrightSampleWhereTheGeometrySays) {
   FanProjector projector(kCellM, {});
   const GridRaster g = projector.Project(f, pose);
   ASSERT_FALSE(g.values.empty());
-  double sw = 0, se = 0, sn = 0;
-  for (int y = 0; y < g.values.rows; ++y) {
-    for (int x = 0; x < g.values.cols; ++x) {
-      const double w = g.values.at<uint8_t>(y, x);
-      sw += w;
-      se += w * ((g.col0 + x + 0.5) * kCellM);
-      sn += w * (-(g.row0 + y + 0.5) * kCellM);
-    }
-  }
-  ASSERT_GT(sw, 0);
+  const auto [ce, cn] = Centroid(g, kCellM);
+  ASSERT_FALSE(std::isnan(ce));
   const double r = (sample + 0.5) * f.range_resolution_m;
   const double a = (pose.heading_deg + f.bearings_deg[beam]) * kDegToRad;
-  EXPECT_NEAR(se / sw, pose.easting_m + r * std::sin(a), kToleranceM);
-  EXPECT_NEAR(sn / sw, pose.northing_m + r * std::cos(a), kToleranceM);
+  EXPECT_NEAR(ce, pose.easting_m + r * std::sin(a), kToleranceM);
+  EXPECT_NEAR(cn, pose.northing_m + r * std::cos(a), kToleranceM);
 }
 
 // With the sonar's height known, a sample at slant range r lands at ground range
@@ -156,23 +155,15 @@ TEST(Projection, HeightMapsSlantRangeToGroundRange) {
     FanProjector projector(kCellM, {});
     for (const GridRaster& g : {ProjectFrame(f, pose, kCellM, {}), projector.Project(f, pose)}) {
       ASSERT_FALSE(g.values.empty());
-      double sw = 0, se = 0, sn = 0;
-      for (int y = 0; y < g.values.rows; ++y) {
-        for (int x = 0; x < g.values.cols; ++x) {
-          const double w = g.values.at<uint8_t>(y, x);
-          sw += w;
-          se += w * ((g.col0 + x + 0.5) * kCellM);
-          sn += w * (-(g.row0 + y + 0.5) * kCellM);
-        }
-      }
-      ASSERT_GT(sw, 0);
+      const auto [ce, cn] = Centroid(g, kCellM);
+      ASSERT_FALSE(std::isnan(ce));
       const double slant = (sample + 1) * f.range_resolution_m;  // Centre of the 2x2 spot.
       const double ground = std::sqrt(slant * slant - height * height);
       const double bearing = 0.5 * (f.bearings_deg[beam] + f.bearings_deg[beam + 1]);
       const double a = (pose.heading_deg + bearing) * kDegToRad;
       SCOPED_TRACE(testing::Message() << "height " << height);
-      EXPECT_NEAR(se / sw, pose.easting_m + ground * std::sin(a), kToleranceM);
-      EXPECT_NEAR(sn / sw, pose.northing_m + ground * std::cos(a), kToleranceM);
+      EXPECT_NEAR(ce, pose.easting_m + ground * std::sin(a), kToleranceM);
+      EXPECT_NEAR(cn, pose.northing_m + ground * std::cos(a), kToleranceM);
     }
   }
 }

@@ -27,12 +27,19 @@ int main(int argc, char** argv) {
       ("beams", po::value<int>()->default_value(512), "beams (sim)")
       ("samples", po::value<int>()->default_value(1024), "range samples (sim)")
       ("no-nav-filter", "registration: mosaic without the navigation filter")
+      ("targets", po::value<uint32_t>()->default_value(6), "registration: targets per transect")
+      ("clutter", po::value<uint32_t>()->default_value(20), "registration: clutter objects"
+       " per transect")
       ("trace-dir", po::value<std::string>(),
        "registration: write SCENARIO_METHOD.jsonl per run there (one line per ping: how it was "
-       "placed, why, and its true error)")
+       "placed, why, and its true error) and SCENARIO_compare.jpg/.png (the methods' mosaics "
+       "stacked, true targets ringed)")
       ("seed", po::value<uint64_t>()->default_value(1), "registration: the missions' seed")
       ("correlate-every", po::value<int>()->default_value(1),
        "mosaic: register every Nth frame against the mosaic (NCC); 0: off")
+      ("max-shift-residual-cells", po::value<double>()->default_value(0.0),
+       "mosaic: a correction this close to whole cells moves the frame instead of re-projecting "
+       "it (as mosaic.max_shift_residual_cells)")
       ("memory-budget-mb", po::value<int>()->default_value(256),
        "mosaic: tiles kept in memory, the rest spilled to a temp dir; 0: no limit");
   // clang-format on
@@ -73,6 +80,7 @@ int main(int argc, char** argv) {
     o.samples = vm["samples"].as<int>();
     o.correlate_every = vm["correlate-every"].as<int>();
     o.memory_budget_mb = vm["memory-budget-mb"].as<int>();
+    o.max_shift_residual_cells = vm["max-shift-residual-cells"].as<double>();
     if (o.correlate_every < 0 || o.memory_budget_mb < 0) {
       return fls::Fail(spec.program, "--correlate-every and --memory-budget-mb must be >= 0",
                        fls::kExitUsage);
@@ -81,6 +89,8 @@ int main(int argc, char** argv) {
   } else if (suite == "registration") {
     fls::bench::RegistrationBenchOptions o;
     o.nav_filter = vm.count("no-nav-filter") == 0;
+    o.targets = vm["targets"].as<uint32_t>();
+    o.clutter = vm["clutter"].as<uint32_t>();
     o.seed = vm["seed"].as<uint64_t>();
     if (vm.count("trace-dir")) o.trace_dir = vm["trace-dir"].as<std::string>();
     result = fls::bench::RunRegistrationBench(o);

@@ -209,7 +209,9 @@ Result<nlohmann::json> RunMosaicBench(const MosaicBenchOptions& o) {
       const subsea::RegistrationResult rr =
           subsea::RegisterOnMosaic(mosaic, g, subsea::Matcher::kNcc, reg);
       ++correlated;
-      if (rr.ok) {
+      if (rr.ok &&
+          !subsea::ShiftRasterByWholeCells(rr.dx_cells, rr.dy_cells, o.max_shift_residual_cells,
+                                           &g)) {
         // As the vehicle: re-project at the corrected pose (the pool's frames are not a real
         // survey, so the shift itself means nothing here; its cost does).
         subsea::SonarPose2d p = track[i];
@@ -313,9 +315,13 @@ Result<nlohmann::json> RunMosaicBench(const MosaicBenchOptions& o) {
       mosaic.spilled_tile_count(), o.correlate_every, static_cast<unsigned long long>(correlated),
       static_cast<unsigned long long>(corrected));
   if (o.frames >= 2000) {
-    std::printf("  ms per frame: first 1,000 %.3f, last 1,000 %.3f (ratio %.2f)\n",
-                mean_ms(0, 1000), mean_ms(o.frames - 1000, o.frames),
-                mean_ms(o.frames - 1000, o.frames) / mean_ms(0, 1000));
+    const double first = Median(std::vector<double>(ms.begin(), ms.begin() + 1000));
+    const double last = Median(std::vector<double>(ms.end() - 1000, ms.end()));
+    std::printf(
+        "  ms per frame: first 1,000 %.3f, last 1,000 %.3f (ratio %.2f); medians %.3f, %.3f "
+        "(ratio %.2f)\n",
+        mean_ms(0, 1000), mean_ms(o.frames - 1000, o.frames),
+        mean_ms(o.frames - 1000, o.frames) / mean_ms(0, 1000), first, last, last / first);
   }
   nlohmann::json out{
       {"frames", o.frames},
@@ -339,6 +345,7 @@ Result<nlohmann::json> RunMosaicBench(const MosaicBenchOptions& o) {
       {"peak_rss_mb", rss},
       {"correlation", o.correlate_every > 0},
       {"correlate_every", o.correlate_every},
+      {"max_shift_residual_cells", o.max_shift_residual_cells},
       {"frames_correlated", correlated},
       {"frames_reprojected", corrected},
       {"tiles", mosaic.tile_count()},
@@ -358,6 +365,10 @@ Result<nlohmann::json> RunMosaicBench(const MosaicBenchOptions& o) {
   if (o.frames >= 2000) {
     out["ms_per_frame_first_1k"] = mean_ms(0, 1000);
     out["ms_per_frame_last_1k"] = mean_ms(o.frames - 1000, o.frames);
+    // Medians too: on a shared machine a burst of other work moves a mean, hardly a median.
+    out["median_ms_per_frame_first_1k"] =
+        Median(std::vector<double>(ms.begin(), ms.begin() + 1000));
+    out["median_ms_per_frame_last_1k"] = Median(std::vector<double>(ms.end() - 1000, ms.end()));
   }
   return out;
 }

@@ -5,6 +5,8 @@
 #include <cmath>
 #include <cstdio>
 #include <fstream>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 #include <vector>
 
 #include "fls/bench/suites.h"
@@ -37,8 +39,8 @@ config::SubseaConfig MissionConfig(const Scenario& sc, const std::string& method
   sim->set_seabed(sc.seabed);
   sim->set_vehicle(sc.vehicle);
   sim->set_seed(o.seed);
-  sim->set_targets(6);
-  sim->set_clutter(20);
+  sim->set_targets(o.targets);
+  sim->set_clutter(o.clutter);
   if (sc.ins_drift_mps > 0) {
     sim->set_ins_drift_mps(sc.ins_drift_mps);
     sim->set_usbl_interval_s(0);
@@ -51,6 +53,39 @@ config::SubseaConfig MissionConfig(const Scenario& sc, const std::string& method
   if (!o.nav_filter) c.mutable_nav_filter()->set_enabled(false);
   c.mutable_partials()->set_every_frames(1000000);
   return c;
+}
+
+// The methods' mosaics of one scenario stacked top to bottom over a common box, each labelled,
+// with a ring at every true target position: where the mosaic disagrees with the truth shows.
+Status WriteComparison(const std::string& path, const std::vector<std::string>& names,
+                       const std::vector<const TileMosaic*>& mosaics, const CellBox& box,
+                       const std::vector<Eigen::Vector2d>& targets_utm) {
+  if (mosaics.empty() || box.empty()) return Status::Ok();
+  const double cell = mosaics[0]->cell_m();
+  std::vector<cv::Mat> panels;
+  for (size_t i = 0; i < mosaics.size(); ++i) {
+    cv::Mat values, alpha, panel;
+    mosaics[i]->Render(box, &values, &alpha);
+    cv::cvtColor(values, panel, cv::COLOR_GRAY2BGR);
+    for (const Eigen::Vector2d& t : targets_utm) {
+      const cv::Point c(static_cast<int>(mosaics[i]->ColOf(t.x()) - box.col0),
+                        static_cast<int>(mosaics[i]->RowOf(t.y()) - box.row0));
+      cv::circle(panel, c, static_cast<int>(std::lround(1.5 / cell)), cv::Scalar(0, 200, 255), 1,
+                 cv::LINE_AA);
+    }
+    cv::putText(panel, names[i], cv::Point(8, 24), cv::FONT_HERSHEY_SIMPLEX, 0.7,
+                cv::Scalar(80, 255, 80), 2, cv::LINE_AA);
+    panels.push_back(panel);
+  }
+  cv::Mat all;
+  cv::vconcat(panels, all);
+  // JPEG for documents, PNG to look at without loss.
+  for (const std::string& p : {path + ".jpg", path + ".png"}) {
+    if (!cv::imwrite(p, all, {cv::IMWRITE_JPEG_QUALITY, 80})) {
+      return Status::IoError("cannot write " + p);
+    }
+  }
+  return Status::Ok();
 }
 
 }  // namespace
@@ -68,6 +103,7 @@ Result<nlohmann::json> RunRegistrationBench(const RegistrationBenchOptions& o) {
   std::printf("  %-14s %-9s %9s %9s %9s %8s %7s\n", "scenario", "method", "final_m", "rms_m",
               "max_m", "reg_pct", "wall_s");
   for (const Scenario& sc : scenarios) {
+    std::vector<std::unique_ptr<subsea::Vehicle>> kept;  // For the comparison picture.
     for (const char* method : methods) {
       const auto t0 = std::chrono::steady_clock::now();
       auto created = subsea::Vehicle::Create(MissionConfig(sc, method, o));
@@ -109,6 +145,37 @@ Result<nlohmann::json> RunRegistrationBench(const RegistrationBenchOptions& o) {
                                            {"frames", n}};
       std::printf("  %-14s %-9s %9.2f %9.2f %9.2f %7.0f%% %7.1f\n", sc.name, method, final_e, rms,
                   max_e, reg_pct, wall_s);
+      if (!o.trace_dir.empty()) kept.push_back(std::move(created.value()));
+    }
+    if (!kept.empty()) {
+      const config::SubseaConfig c = MissionConfig(sc, "nav_only", o);
+      auto frame = geo::LocalFrame::Create({c.origin_lat_deg(), c.origin_lon_deg()});
+      if (!frame.ok()) return frame.status();
+      std::vector<Eigen::Vector2d> targets;
+      const nlohmann::json truth = kept[0]->simulator()->TruthJson();
+      for (const auto& t : truth["targets"]) {
+        const geo::UtmCoord u = frame->LocalToUtm({t["x_m"].get<double>(), t["y_m"].get<double>()});
+        targets.emplace_back(u.easting_m, u.northing_m);
+      }
+      CellBox box = kept[0]->mosaic().Bounds();
+      std::vector<std::string> names;
+      std::vector<const TileMosaic*> mosaics;
+      for (size_t i = 0; i < kept.size(); ++i) {
+        names.push_back(std::string(sc.name) + ": " + methods[i]);
+        mosaics.push_back(&kept[i]->mosaic());
+      }
+      // The end of the transect, where navigation has drifted most, close up.
+      const CellBox end{box.col1 - box.width() / 4, box.row0, box.col1, box.row1};
+      if (Status s = WriteComparison(o.trace_dir + "/" + sc.name + "_compare_end", names, mosaics,
+                                     end, targets);
+          !s.ok()) {
+        return s;
+      }
+      if (Status s = WriteComparison(o.trace_dir + "/" + sc.name + "_compare", names, mosaics, box,
+                                     targets);
+          !s.ok()) {
+        return s;
+      }
     }
   }
   return out;

@@ -54,6 +54,10 @@ struct RegistrationOptions {
   // RegisterNcc, with the high-pass: both sides smoothed first by a masked Gaussian of this sigma,
   // which damps single-ping speckle (a ping against an averaged mosaic); 0: no smoothing.
   double smooth_sigma_cells = 1.0;
+  // RegisterNcc, with the high-pass: band-passed values beyond this many standard deviations are
+  // clipped, so that a few strong features (highlights, and shadows that shorten as the vehicle
+  // nears) weigh no more than the texture; 0: no clipping.
+  double clip_sigmas = 0.0;
   // Thresholds for `reliable`.
   double min_texture = 2.0;  // Std of the band-passed mosaic, 0..255 scale.
   // `texture` is the std of the mosaic smoothed by this sigma and high-passed as above (0, or no
@@ -94,6 +98,12 @@ enum class Matcher { kNcc, kPhase };
 // and the radius, not on the mosaic's size.
 RegistrationResult RegisterOnMosaic(const TileMosaic& mosaic, const GridRaster& raster,
                                     Matcher matcher, const RegistrationOptions& options);
+
+// Moves `raster` by the shift rounded to whole cells when what rounding leaves is at most
+// `max_residual_cells` on each axis (a placement error of that much, instead of re-projecting the
+// frame); true if it did. Else leaves it and returns false: re-project at the corrected pose.
+bool ShiftRasterByWholeCells(double dx_cells, double dy_cells, double max_residual_cells,
+                             GridRaster* raster);
 
 // Standard deviation of `values` (CV_8UC1) over the non-zero cells of `mask` (CV_8UC1, same size;
 // empty for all cells); 0 when no cell counts. Low on a featureless seabed.

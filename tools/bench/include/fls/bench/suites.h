@@ -37,6 +37,9 @@ struct MosaicBenchOptions {
   // 0: off.
   int correlate_every = 1;
   int memory_budget_mb = 256;  // The mosaic's tiles in memory; beyond, spilled to a temp dir.
+  // As mosaic.max_shift_residual_cells: a correction this close to whole cells moves the raster
+  // instead of re-projecting it (0, the vehicle's default: always re-project).
+  double max_shift_residual_cells = 0.0;
 };
 
 // Mosaicking rate of the fast path against OpenCV's whole-image path (one thread each).
@@ -51,6 +54,8 @@ struct RegistrationBenchOptions {
   double cell_m = 0.2;
   uint64_t seed = 1;
   bool nav_filter = true;  // The vehicle's navigation filter in front of the mosaic.
+  uint32_t targets = 6;    // Mine-like objects along each transect.
+  uint32_t clutter = 20;   // Rocks and debris.
   // When set, one JSON line per ping per run (the registration record and the true error) goes to
   // trace_dir/SCENARIO_METHOD.jsonl.
   std::string trace_dir;
