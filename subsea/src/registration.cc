@@ -205,6 +205,41 @@ cv::Point2d QuadraticPeak(const cv::Mat& s, cv::Point at) {
   return {parabola(f[1][0], f[1][1], f[1][2]), parabola(f[0][1], f[1][1], f[2][1])};
 }
 
+// The peak's shape: a quadratic fitted (least squares) to the valid cells of the 5x5 around
+// `at`; sets the curvatures along its principal axes (positive = falls off) and the unit vector
+// of the better-constrained one. A ridge (ripples, a long edge) has one weak axis: along it the
+// position is ambiguous.
+void SetPeakShape(const cv::Mat& s, cv::Point at, RegistrationResult* result) {
+  cv::Mat a(0, 6, CV_64F), b(0, 1, CV_64F);
+  for (int j = -2; j <= 2; ++j) {
+    for (int i = -2; i <= 2; ++i) {
+      const int x = at.x + i, y = at.y + j;
+      if (x < 0 || y < 0 || x >= s.cols || y >= s.rows) continue;
+      const float v = s.at<float>(y, x);
+      if (v <= kInvalid * 0.5f) continue;
+      const double row[6] = {1.0,           double(i),     double(j),
+                             double(i * i), double(i * j), double(j * j)};
+      a.push_back(cv::Mat(1, 6, CV_64F, const_cast<double*>(row)).clone());
+      b.push_back(static_cast<double>(v));
+    }
+  }
+  cv::Mat coef;
+  if (a.rows < 9 || !cv::solve(a, b, coef, cv::DECOMP_SVD)) return;
+  // Hessian of the fit: [[2 c3, c4], [c4, 2 c5]]; its eigenvalues are <= 0 at a maximum.
+  const double hxx = 2 * coef.at<double>(3), hxy = coef.at<double>(4), hyy = 2 * coef.at<double>(5);
+  const double mean = 0.5 * (hxx + hyy),
+               diff = std::sqrt(0.25 * (hxx - hyy) * (hxx - hyy) + hxy * hxy);
+  const double strong = -(mean - diff), weak = -(mean + diff);  // Largest and smallest fall-off.
+  result->strong_curvature = strong;
+  result->weak_curvature = weak;
+  // Eigenvector of the most negative eigenvalue (mean - diff).
+  double ux = hxy, uy = (mean - diff) - hxx;
+  if (std::abs(ux) + std::abs(uy) < 1e-12) ux = hxx <= hyy ? 1.0 : 0.0, uy = 1.0 - ux;
+  const double n = std::hypot(ux, uy);
+  result->strong_axis_x = ux / n;
+  result->strong_axis_y = uy / n;
+}
+
 // Sub-cell offset of a Gaussian-shaped peak: a parabola through the logarithms of the three values
 // along each axis (exact for a sampled Gaussian); falls back to the quadratic fit when a value is
 // not positive.
@@ -404,6 +439,7 @@ RegistrationResult RegisterNcc(const cv::Mat& mosaic_values, const cv::Mat& mosa
   SetTexture(mosaic_values(mbox), mosaic_alpha(mbox), frame_mask, fbox, at, options, &result);
   if (!result.ok) return result;
   const cv::Point2d sub = QuadraticPeak(surface, at);
+  SetPeakShape(surface, at, &result);
   result.dx_cells = at.x - r + sub.x;
   result.dy_cells = at.y - r + sub.y;
   SetReliable(options.min_ncc_peak, options.min_ncc_distinctness, options.min_texture, &result);

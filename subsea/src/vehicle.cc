@@ -103,6 +103,15 @@ Status ValidateConfig(const config::SubseaConfig& c) {
   if (const std::string& p = c.mosaic().projection(); p != "ground_range" && p != "orthographic") {
     return bad("mosaic.projection '" + p + "' is not ground_range or orthographic");
   }
+  const auto& m = c.mosaic();
+  if (!(m.auto_agree_cells() > 0)) return bad("mosaic.auto_agree_cells must be > 0");
+  if (!(m.auto_max_correction_sigmas() >= 0))
+    return bad("mosaic.auto_max_correction_sigmas must be >= 0");
+  if (!(m.max_shift_residual_cells() >= 0 && m.max_shift_residual_cells() <= 0.5))
+    return bad("mosaic.max_shift_residual_cells must be in [0, 0.5]");
+  if (!(m.auto_ridge_curvature_ratio() >= 0 && m.auto_ridge_curvature_ratio() <= 1))
+    return bad("mosaic.auto_ridge_curvature_ratio must be in [0, 1]");
+  if (!(m.ncc_clip_sigmas() >= 0)) return bad("mosaic.ncc_clip_sigmas must be >= 0");
   if (Blend b; !ParseBlend(c.mosaic().blend(), &b)) {
     return bad("mosaic.blend '" + c.mosaic().blend() + "' is not mean, average or new_only");
   }
@@ -342,6 +351,7 @@ bool Vehicle::Register(const GridRaster& raster, Eigen::Vector2d* shift_m) {
   int r = static_cast<int>(mc.search_radius_cells());
   RegistrationOptions options;
   options.patch_cells = static_cast<int>(mc.patch_cells());
+  options.clip_sigmas = mc.ncc_clip_sigmas();
   auto correlate = [&](int radius) {
     options.search_radius_cells = radius;
     return RegisterOnMosaic(mosaic_, raster,
@@ -369,6 +379,14 @@ bool Vehicle::Register(const GridRaster& raster, Eigen::Vector2d* shift_m) {
       } else {
         rr.dx_cells = pr.dx_cells;
         rr.dy_cells = pr.dy_cells;
+        const double ratio = mc.auto_ridge_curvature_ratio();
+        if (ratio > 0 && rr.strong_curvature > 0 &&
+            rr.weak_curvature < ratio * rr.strong_curvature) {
+          // A ridge: only the shift across it is known; along it, keep navigation.
+          const double along = rr.dx_cells * rr.strong_axis_x + rr.dy_cells * rr.strong_axis_y;
+          rr.dx_cells = along * rr.strong_axis_x;
+          rr.dy_cells = along * rr.strong_axis_y;
+        }
       }
     }
     // Switch mode only after `hysteresis` pings that all say the other mode is right.

@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "fls/bench/suites.h"
+#include "fls/common/files.h"
 #include "fls/subsea/vehicle.h"
 
 namespace fls::bench {
@@ -98,6 +99,9 @@ Result<nlohmann::json> RunRegistrationBench(const RegistrationBenchOptions& o) {
   };
   const char* methods[] = {"nav_only", "ncc", "phase", "auto"};
   nlohmann::json out = {{"scenarios", nlohmann::json::object()}};
+  if (!o.trace_dir.empty()) {
+    if (Status s = EnsureDirectory(o.trace_dir); !s.ok()) return s;
+  }
   std::printf("registration: %.0f m transects at %.1f Hz, %.2f m cells, seed %llu\n", o.length_m,
               o.ping_rate_hz, o.cell_m, static_cast<unsigned long long>(o.seed));
   std::printf("  %-14s %-9s %9s %9s %9s %8s %7s\n", "scenario", "method", "final_m", "rms_m",

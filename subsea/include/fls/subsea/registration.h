@@ -39,7 +39,12 @@ struct RegistrationResult {
                             // the surface (3x3), or its lowest value when there is none; same
                             // units as `peak`.
   double texture = 0;       // Std of the mosaic over the overlap at the peak (0..255 scale).
-  std::string why;          // Set when !ok or !reliable: a short reason for logs.
+  // RegisterNcc: the peak's fall-off (surface units per cell^2, from a quadratic on its 5x5)
+  // along its best- and worst-constrained axes, and the unit vector (x east, y south) of the
+  // best. weak << strong: a ridge (ripples, a long edge) along which the shift is ambiguous.
+  double strong_curvature = 0, weak_curvature = 0;
+  double strong_axis_x = 1, strong_axis_y = 0;
+  std::string why;  // Set when !ok or !reliable: a short reason for logs.
 };
 
 struct RegistrationOptions {
