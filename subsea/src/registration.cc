@@ -274,11 +274,25 @@ cv::Mat GaussianSpectralWeight(cv::Size size, double sigma_cells) {
 
 // The frame's box to use: the data bounding box, or the options' patch around the mask centroid.
 cv::Rect FrameBox(const cv::Mat& frame_mask, int patch_cells) {
-  const cv::Rect bbox = cv::boundingRect(frame_mask);
-  if (patch_cells <= 0 || bbox.empty()) return bbox;
-  const cv::Moments m = cv::moments(frame_mask, /*binaryImage=*/true);
-  const int cx = static_cast<int>(std::lround(m.m10 / m.m00));
-  const int cy = static_cast<int>(std::lround(m.m01 / m.m00));
+  if (patch_cells <= 0) return cv::boundingRect(frame_mask);
+  // The centroid from every 4th cell of every 4th row: within a cell or two of the exact one, at
+  // a sixteenth of the cost on a whole projected frame.
+  constexpr int kStep = 4;
+  double sx = 0, sy = 0, n = 0;
+  for (int y = kStep / 2; y < frame_mask.rows; y += kStep) {
+    const uint8_t* row = frame_mask.ptr<uint8_t>(y);
+    for (int x = kStep / 2; x < frame_mask.cols; x += kStep) {
+      if (row[x]) sx += x, sy += y, ++n;
+    }
+  }
+  if (n == 0) {
+    const cv::Rect bbox = cv::boundingRect(frame_mask);  // Small or thin: look at every cell.
+    if (bbox.empty()) return bbox;
+    const cv::Moments m = cv::moments(frame_mask, /*binaryImage=*/true);
+    sx = m.m10, sy = m.m01, n = m.m00;
+  }
+  const int cx = static_cast<int>(std::lround(sx / n));
+  const int cy = static_cast<int>(std::lround(sy / n));
   cv::Rect patch(cx - patch_cells / 2, cy - patch_cells / 2, patch_cells, patch_cells);
   return patch & cv::Rect(0, 0, frame_mask.cols, frame_mask.rows);
 }
@@ -323,10 +337,30 @@ void SetReliable(double min_peak, double min_distinctness, double min_texture,
 
 }  // namespace
 
+namespace {
+
+// Box-averages `values` by `d` (its size a multiple of d); the mask keeps only coarse cells whose
+// d x d fine cells all hold data, so no coarse value mixes data and emptiness.
+void Decimate(const cv::Mat& values, const cv::Mat& mask, int d, cv::Mat* coarse_values,
+              cv::Mat* coarse_mask) {
+  const cv::Size size(values.cols / d, values.rows / d);
+  cv::resize(values, *coarse_values, size, 0, 0, cv::INTER_AREA);
+  cv::Mat full;
+  cv::threshold(mask, full, 0, 255, cv::THRESH_BINARY);
+  cv::Mat coverage;
+  cv::resize(full, coverage, size, 0, 0, cv::INTER_AREA);
+  *coarse_mask = coverage >= 255;
+}
+
+}  // namespace
+
 RegistrationResult RegisterOnMosaic(const TileMosaic& mosaic, const GridRaster& raster,
                                     Matcher matcher, const RegistrationOptions& options) {
-  const int r = options.search_radius_cells;
-  if (raster.values.empty() || r < 1) {
+  const int d = std::max(1, options.decimation);
+  // The radius in whole coarse cells, so the frame sits on the coarse grid inside the mosaic.
+  const int r_coarse = (options.search_radius_cells + d - 1) / d;
+  const int r = r_coarse * d;
+  if (raster.values.empty() || options.search_radius_cells < 1) {
     RegistrationResult result;
     result.why = raster.values.empty() ? "nothing projected" : "search_radius_cells must be >= 1";
     return result;
@@ -334,21 +368,43 @@ RegistrationResult RegisterOnMosaic(const TileMosaic& mosaic, const GridRaster& 
   // The patch with a margin for the band-pass filter; the matcher finds the same patch in it
   // (the centroid of the cropped mask stays within a cell or two of the full mask's).
   const int margin = options.patch_cells > 0 && options.highpass_sigma_cells > 0
-                         ? static_cast<int>(std::ceil(3.0 * options.highpass_sigma_cells)) + 1
+                         ? static_cast<int>(std::ceil(3.0 * options.highpass_sigma_cells)) + d
                          : 0;
   const cv::Rect patch = FrameBox(raster.mask, options.patch_cells);
-  const cv::Rect crop = cv::Rect(patch.x - margin, patch.y - margin, patch.width + 2 * margin,
-                                 patch.height + 2 * margin) &
-                        cv::Rect(0, 0, raster.values.cols, raster.values.rows);
+  cv::Rect crop = cv::Rect(patch.x - margin, patch.y - margin, patch.width + 2 * margin,
+                           patch.height + 2 * margin) &
+                  cv::Rect(0, 0, raster.values.cols, raster.values.rows);
+  crop.width -= crop.width % d;  // Whole coarse cells.
+  crop.height -= crop.height % d;
+  if (crop.width < d || crop.height < d) {
+    RegistrationResult result;
+    result.why = "frame has fewer valid cells than min_overlap_cells";
+    return result;
+  }
   const CellBox box{raster.col0 + crop.x - r, raster.row0 + crop.y - r,
                     raster.col0 + crop.x + crop.width + r, raster.row0 + crop.y + crop.height + r};
   cv::Mat values, alpha;
   mosaic.Render(box, &values, &alpha);
   RegistrationOptions cropped = options;
   if (margin == 0) cropped.patch_cells = 0;  // The crop is the patch.
-  const cv::Mat fv = raster.values(crop), fm = raster.mask(crop);
-  return matcher == Matcher::kPhase ? RegisterPhase(values, alpha, fv, fm, cropped)
-                                    : RegisterNcc(values, alpha, fv, fm, cropped);
+  cv::Mat fv = raster.values(crop), fm = raster.mask(crop);
+  if (d > 1) {
+    // Everything in coarse cells; the shift comes back in fine ones.
+    Decimate(cv::Mat(values), cv::Mat(alpha), d, &values, &alpha);
+    Decimate(fv, fm, d, &fv, &fm);
+    cropped.search_radius_cells = r_coarse;
+    cropped.patch_cells = (cropped.patch_cells + d - 1) / d;
+    cropped.min_overlap_cells = std::max(1, options.min_overlap_cells / (d * d));
+    cropped.highpass_sigma_cells /= d;
+    cropped.smooth_sigma_cells /= d;
+    cropped.texture_sigma_cells /= d;
+  }
+  RegistrationResult result = matcher == Matcher::kPhase
+                                  ? RegisterPhase(values, alpha, fv, fm, cropped)
+                                  : RegisterNcc(values, alpha, fv, fm, cropped);
+  result.dx_cells *= d;
+  result.dy_cells *= d;
+  return result;
 }
 
 bool ShiftRasterByWholeCells(double dx_cells, double dy_cells, double max_residual_cells,

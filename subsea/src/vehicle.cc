@@ -112,6 +112,8 @@ Status ValidateConfig(const config::SubseaConfig& c) {
   if (!(m.auto_ridge_curvature_ratio() >= 0 && m.auto_ridge_curvature_ratio() <= 1))
     return bad("mosaic.auto_ridge_curvature_ratio must be in [0, 1]");
   if (!(m.ncc_clip_sigmas() >= 0)) return bad("mosaic.ncc_clip_sigmas must be >= 0");
+  if (m.registration_decimation() < 1 || m.registration_decimation() > 8)
+    return bad("mosaic.registration_decimation must be 1..8");
   if (Blend b; !ParseBlend(c.mosaic().blend(), &b)) {
     return bad("mosaic.blend '" + c.mosaic().blend() + "' is not mean, average or new_only");
   }
@@ -279,7 +281,17 @@ bool Vehicle::Ping(double now_s, Outbox* out) {
   if (method_ != Method::kNavOnly && !raster.values.empty() && !mosaic_.Bounds().empty()) {
     const Eigen::Vector2d used = offset_m_;
     if (Eigen::Vector2d shift_m; Register(raster, &shift_m)) {
-      offset_m_ += shift_m;
+      // auto on an absolute fix (DGPS, white errors) weighs the correlation against it by their
+      // variances. Dead reckoning's error persists from ping to ping, and the mosaic the
+      // correlation matches is anchored where the first pings were: it takes it in full.
+      double gain = 1.0;
+      const double sigma_reg = config_.mosaic().auto_registration_sigma_m();
+      if (method_ == Method::kAuto && sigma_reg > 0 && frame->nav &&
+          frame->nav->source == NavSource::kDgps && frame->nav->position_stddev_m > 0) {
+        const double var_nav = frame->nav->position_stddev_m * frame->nav->position_stddev_m;
+        gain = var_nav / (var_nav + sigma_reg * sigma_reg);
+      }
+      offset_m_ += gain * shift_m;
     } else if (method_ == Method::kAuto && frame->nav && frame->nav->source == NavSource::kDgps) {
       // An absolute fix each ping: a correction made on earlier pings says nothing of this
       // one's error (dead reckoning, whose error persists, keeps it).
@@ -352,6 +364,7 @@ bool Vehicle::Register(const GridRaster& raster, Eigen::Vector2d* shift_m) {
   RegistrationOptions options;
   options.patch_cells = static_cast<int>(mc.patch_cells());
   options.clip_sigmas = mc.ncc_clip_sigmas();
+  options.decimation = static_cast<int>(mc.registration_decimation());
   auto correlate = [&](int radius) {
     options.search_radius_cells = radius;
     return RegisterOnMosaic(mosaic_, raster,

@@ -133,6 +133,28 @@ TEST(RegisterNcc, PatchAroundTheMaskCentroidAlsoRecoversTheShift) {
   EXPECT_NEAR(r.dy_cells, -3.7, kNccToleranceCells);
 }
 
+// The path the vehicle takes: a TileMosaic holding the seabed and a projected raster placed
+// off by a known shift; at full and at half resolution (decimation 2, for speed) the shift
+// comes back in fine cells.
+TEST(RegisterOnMosaic, RecoversKnownShiftAtFullAndHalfResolution) {
+  constexpr double kDx = 3.6, kDy = -2.3;
+  constexpr int64_t kCol0 = 1000, kRow0 = -500;  // The frame's box on the mosaic grid.
+  const Scene s = MakeScene(Seabed(11), kDx, kDy, 111);
+  TileMosaic mosaic(0.1, 64);
+  mosaic.AddRaster(kCol0 - kRadius, kRow0 - kRadius, s.mosaic_values, s.mosaic_alpha);
+  const GridRaster raster{kCol0, kRow0, s.frame_values, s.frame_mask};
+  for (const auto& [decimation, tolerance] : {std::pair{1, 0.1}, std::pair{2, 0.2}}) {
+    RegistrationOptions o = Options();
+    o.patch_cells = 96;
+    o.decimation = decimation;
+    const RegistrationResult r = RegisterOnMosaic(mosaic, raster, Matcher::kNcc, o);
+    SCOPED_TRACE(testing::Message() << "decimation " << decimation);
+    ASSERT_TRUE(r.ok) << r.why;
+    EXPECT_NEAR(r.dx_cells, kDx, tolerance);
+    EXPECT_NEAR(r.dy_cells, kDy, tolerance);
+  }
+}
+
 // Featureless seabed: constant plus independent noise in mosaic and frame (speckle is not
 // repeatable between pings).
 Scene FeaturelessScene() {

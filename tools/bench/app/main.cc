@@ -1,4 +1,5 @@
 // fls-bench SUITE [--json] [options]: the project's benchmarks.
+#include <algorithm>
 #include <iostream>
 
 #include "fls/bench/suites.h"
@@ -38,8 +39,11 @@ int main(int argc, char** argv) {
       ("correlate-every", po::value<int>()->default_value(1),
        "mosaic: register every Nth frame against the mosaic (NCC); 0: off")
       ("max-shift-residual-cells", po::value<double>()->default_value(0.0),
-       "mosaic: a correction this close to whole cells moves the frame instead of re-projecting "
-       "it (as mosaic.max_shift_residual_cells)")
+       "mosaic, registration: a correction this close to whole cells moves the frame instead of "
+       "re-projecting it (as mosaic.max_shift_residual_cells)")
+      ("decimation", po::value<int>()->default_value(1),
+       "mosaic, registration: correlate on cells this many times coarser (as "
+       "mosaic.registration_decimation)")
       ("memory-budget-mb", po::value<int>()->default_value(256),
        "mosaic: tiles kept in memory, the rest spilled to a temp dir; 0: no limit");
   // clang-format on
@@ -81,6 +85,10 @@ int main(int argc, char** argv) {
     o.correlate_every = vm["correlate-every"].as<int>();
     o.memory_budget_mb = vm["memory-budget-mb"].as<int>();
     o.max_shift_residual_cells = vm["max-shift-residual-cells"].as<double>();
+    o.decimation = vm["decimation"].as<int>();
+    if (o.decimation < 1 || o.decimation > 8) {
+      return fls::Fail(spec.program, "--decimation must be 1..8", fls::kExitUsage);
+    }
     if (o.correlate_every < 0 || o.memory_budget_mb < 0) {
       return fls::Fail(spec.program, "--correlate-every and --memory-budget-mb must be >= 0",
                        fls::kExitUsage);
@@ -91,6 +99,8 @@ int main(int argc, char** argv) {
     o.nav_filter = vm.count("no-nav-filter") == 0;
     o.targets = vm["targets"].as<uint32_t>();
     o.clutter = vm["clutter"].as<uint32_t>();
+    o.decimation = static_cast<uint32_t>(std::clamp(vm["decimation"].as<int>(), 1, 8));
+    o.max_shift_residual_cells = vm["max-shift-residual-cells"].as<double>();
     o.seed = vm["seed"].as<uint64_t>();
     if (vm.count("trace-dir")) o.trace_dir = vm["trace-dir"].as<std::string>();
     result = fls::bench::RunRegistrationBench(o);

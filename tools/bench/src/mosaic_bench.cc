@@ -198,6 +198,7 @@ Result<nlohmann::json> RunMosaicBench(const MosaicBenchOptions& o) {
   subsea::RegistrationOptions reg;  // The vehicle's defaults (mosaic.search_radius_cells, ...).
   reg.search_radius_cells = 10;
   reg.patch_cells = 96;
+  reg.decimation = o.decimation;
   uint64_t correlated = 0, corrected = 0;
   std::vector<double> ms(o.frames);
   const auto t_all = Clock::now();
@@ -209,9 +210,8 @@ Result<nlohmann::json> RunMosaicBench(const MosaicBenchOptions& o) {
       const subsea::RegistrationResult rr =
           subsea::RegisterOnMosaic(mosaic, g, subsea::Matcher::kNcc, reg);
       ++correlated;
-      if (rr.ok &&
-          !subsea::ShiftRasterByWholeCells(rr.dx_cells, rr.dy_cells, o.max_shift_residual_cells,
-                                           &g)) {
+      if (rr.ok && !subsea::ShiftRasterByWholeCells(rr.dx_cells, rr.dy_cells,
+                                                    o.max_shift_residual_cells, &g)) {
         // As the vehicle: re-project at the corrected pose (the pool's frames are not a real
         // survey, so the shift itself means nothing here; its cost does).
         subsea::SonarPose2d p = track[i];
@@ -346,6 +346,7 @@ Result<nlohmann::json> RunMosaicBench(const MosaicBenchOptions& o) {
       {"correlation", o.correlate_every > 0},
       {"correlate_every", o.correlate_every},
       {"max_shift_residual_cells", o.max_shift_residual_cells},
+      {"decimation", o.decimation},
       {"frames_correlated", correlated},
       {"frames_reprojected", corrected},
       {"tiles", mosaic.tile_count()},

@@ -51,6 +51,8 @@ config::SubseaConfig MissionConfig(const Scenario& sc, const std::string& method
   c.mutable_mosaic()->set_cell_m(o.cell_m);
   c.mutable_mosaic()->set_near_cut_m(8.0);
   c.mutable_mosaic()->set_registration(method);
+  c.mutable_mosaic()->set_registration_decimation(o.decimation);
+  c.mutable_mosaic()->set_max_shift_residual_cells(o.max_shift_residual_cells);
   if (!o.nav_filter) c.mutable_nav_filter()->set_enabled(false);
   c.mutable_partials()->set_every_frames(1000000);
   return c;

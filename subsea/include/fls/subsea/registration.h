@@ -63,6 +63,10 @@ struct RegistrationOptions {
   // clipped, so that a few strong features (highlights, and shadows that shorten as the vehicle
   // nears) weigh no more than the texture; 0: no clipping.
   double clip_sigmas = 0.0;
+  // RegisterOnMosaic: correlate on cells this many times coarser (box-averaged; the radius,
+  // patch and filter widths above stay in fine cells), for speed; the shift comes back in fine
+  // cells. 1: full resolution.
+  int decimation = 1;
   // Thresholds for `reliable`.
   double min_texture = 2.0;  // Std of the band-passed mosaic, 0..255 scale.
   // `texture` is the std of the mosaic smoothed by this sigma and high-passed as above (0, or no

@@ -40,6 +40,7 @@ struct MosaicBenchOptions {
   // As mosaic.max_shift_residual_cells: a correction this close to whole cells moves the raster
   // instead of re-projecting it (0, the vehicle's default: always re-project).
   double max_shift_residual_cells = 0.0;
+  int decimation = 1;  // As mosaic.registration_decimation.
 };
 
 // Mosaicking rate of the fast path against OpenCV's whole-image path (one thread each).
@@ -53,9 +54,11 @@ struct RegistrationBenchOptions {
   double ping_rate_hz = 2.0;
   double cell_m = 0.2;
   uint64_t seed = 1;
-  bool nav_filter = true;  // The vehicle's navigation filter in front of the mosaic.
-  uint32_t targets = 6;    // Mine-like objects along each transect.
-  uint32_t clutter = 20;   // Rocks and debris.
+  bool nav_filter = true;                 // The vehicle's navigation filter in front of the mosaic.
+  uint32_t targets = 6;                   // Mine-like objects along each transect.
+  uint32_t clutter = 20;                  // Rocks and debris.
+  uint32_t decimation = 1;                // mosaic.registration_decimation.
+  double max_shift_residual_cells = 0.0;  // mosaic.max_shift_residual_cells.
   // When set, one JSON line per ping per run (the registration record and the true error) goes to
   // trace_dir/SCENARIO_METHOD.jsonl.
   std::string trace_dir;
