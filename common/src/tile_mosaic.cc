@@ -448,42 +448,9 @@ void TileMosaic::Render(const CellBox& box, cv::Mat* values, cv::Mat* alpha) con
   (void)RenderChecked(box, values, alpha);  // Failures are also kept in spill_status().
 }
 
-Status TileMosaic::RenderChecked(const CellBox& box, cv::Mat* values, cv::Mat* alpha) const {
-  assert(!box.empty());
+template <typename Fn>
+Status TileMosaic::ForEachTileIn(const CellBox& box, Fn&& fn) const {
   Status status;
-  *values = cv::Mat::zeros(static_cast<int>(box.height()), static_cast<int>(box.width()), CV_8UC1);
-  *alpha = cv::Mat::zeros(values->size(), CV_8UC1);
-  const int64_t t = tile_cells_;
-  for (int64_t ty = FloorDiv(box.row0, t); ty * t < box.row1; ++ty) {
-    for (int64_t tx = FloorDiv(box.col0, t); tx * t < box.col1; ++tx) {
-      const Tile* tile = FindTile(tx, ty, &status);
-      if (!tile) continue;
-      const int64_t c0 = std::max(box.col0, tx * t), c1 = std::min(box.col1, (tx + 1) * t);
-      const int64_t r0 = std::max(box.row0, ty * t), r1 = std::min(box.row1, (ty + 1) * t);
-      for (int64_t r = r0; r < r1; ++r) {
-        const float* s = tile->sum.ptr<float>(static_cast<int>(r - ty * t));
-        const float* w = tile->weight.ptr<float>(static_cast<int>(r - ty * t));
-        uint8_t* v = values->ptr<uint8_t>(static_cast<int>(r - box.row0));
-        uint8_t* a = alpha->ptr<uint8_t>(static_cast<int>(r - box.row0));
-        for (int64_t c = c0; c < c1; ++c) {
-          const int64_t tc = c - tx * t;
-          if (w[tc] <= 0.0f) continue;
-          const float mean = s[tc] / w[tc];
-          v[c - box.col0] = static_cast<uint8_t>(std::clamp(std::lround(mean), 0L, 255L));
-          a[c - box.col0] = 255;
-        }
-      }
-      EnforceBudget();  // Done with this tile: it may go back to disk.
-    }
-  }
-  return status;
-}
-
-Status TileMosaic::RenderSums(const CellBox& box, cv::Mat* sum, cv::Mat* weight) const {
-  assert(!box.empty());
-  Status status;
-  *sum = cv::Mat::zeros(static_cast<int>(box.height()), static_cast<int>(box.width()), CV_32FC1);
-  *weight = cv::Mat::zeros(sum->size(), CV_32FC1);
   const int64_t t = tile_cells_;
   for (int64_t ty = FloorDiv(box.row0, t); ty * t < box.row1; ++ty) {
     for (int64_t tx = FloorDiv(box.col0, t); tx * t < box.col1; ++tx) {
@@ -495,12 +462,40 @@ Status TileMosaic::RenderSums(const CellBox& box, cv::Mat* sum, cv::Mat* weight)
                          static_cast<int>(c1 - c0), static_cast<int>(r1 - r0));
       const cv::Rect dst(static_cast<int>(c0 - box.col0), static_cast<int>(r0 - box.row0),
                          src.width, src.height);
-      tile->sum(src).copyTo((*sum)(dst));
-      tile->weight(src).copyTo((*weight)(dst));
-      EnforceBudget();
+      fn(*tile, src, dst);
+      EnforceBudget();  // Done with this tile: it may go back to disk.
     }
   }
   return status;
+}
+
+Status TileMosaic::RenderChecked(const CellBox& box, cv::Mat* values, cv::Mat* alpha) const {
+  assert(!box.empty());
+  *values = cv::Mat::zeros(static_cast<int>(box.height()), static_cast<int>(box.width()), CV_8UC1);
+  *alpha = cv::Mat::zeros(values->size(), CV_8UC1);
+  return ForEachTileIn(box, [&](const Tile& tile, const cv::Rect& src, const cv::Rect& dst) {
+    for (int y = 0; y < src.height; ++y) {
+      const float* s = tile.sum.ptr<float>(src.y + y) + src.x;
+      const float* w = tile.weight.ptr<float>(src.y + y) + src.x;
+      uint8_t* v = values->ptr<uint8_t>(dst.y + y) + dst.x;
+      uint8_t* a = alpha->ptr<uint8_t>(dst.y + y) + dst.x;
+      for (int x = 0; x < src.width; ++x) {
+        if (w[x] <= 0.0f) continue;
+        v[x] = static_cast<uint8_t>(std::clamp(std::lround(s[x] / w[x]), 0L, 255L));
+        a[x] = 255;
+      }
+    }
+  });
+}
+
+Status TileMosaic::RenderSums(const CellBox& box, cv::Mat* sum, cv::Mat* weight) const {
+  assert(!box.empty());
+  *sum = cv::Mat::zeros(static_cast<int>(box.height()), static_cast<int>(box.width()), CV_32FC1);
+  *weight = cv::Mat::zeros(sum->size(), CV_32FC1);
+  return ForEachTileIn(box, [&](const Tile& tile, const cv::Rect& src, const cv::Rect& dst) {
+    tile.sum(src).copyTo((*sum)(dst));
+    tile.weight(src).copyTo((*weight)(dst));
+  });
 }
 
 size_t TileMosaic::memory_bytes() const {

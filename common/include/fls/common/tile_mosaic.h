@@ -166,6 +166,11 @@ class TileMosaic {
   bool Touch(uint64_t key, Tile* tile, Status* status) const;
   // Spills least-recently-touched tiles until the ones in memory fit the budget.
   void EnforceBudget() const;
+  // Calls fn(tile, src, dst) for each tile holding data in `box`: `src` is the part of the tile
+  // inside the box (tile cells), `dst` the same cells in box coordinates. The first spill
+  // failure met, if any.
+  template <typename Fn>
+  Status ForEachTileIn(const CellBox& box, Fn&& fn) const;
   Status WriteTile(uint64_t key, const Tile& tile) const;
   Status ReadTile(uint64_t key, Tile* tile) const;
   std::string TilePath(uint64_t key) const;
