@@ -48,10 +48,22 @@ NavSample NavFilter::Filter(const NavSample& measured, double t_s) {
   const double since_good_s = rejecting_since_s_ >= 0 ? t_s - rejecting_since_s_ + dt : dt;
   const double bound_m = config_.tolerance_m + 3.0 * std::sqrt(r) +
                          0.5 * config_.max_accel_mps2 * since_good_s * since_good_s;
-  const bool jump = d2 > 16.0 && innovation2 > bound_m * bound_m;
+  bool jump = d2 > 16.0 && innovation2 > bound_m * bound_m;
+  if (!jump && rejecting_since_s_ >= 0) {
+    // The physical bound grows while the filter dead-reckons; a measurement still displaced by
+    // about the jump first seen is the same jump, not the vehicle's own manoeuvre.
+    const double noise_m = config_.tolerance_m + 3.0 * std::sqrt(r);
+    const double dx = z[0] - axes_[0].p - jump_m_[0], dy = z[1] - axes_[1].p - jump_m_[1];
+    jump = innovation2 > noise_m * noise_m && dx * dx + dy * dy < bound_m * bound_m &&
+           dx * dx + dy * dy < 0.25 * innovation2;
+  }
   const bool lasted = rejecting_since_s_ >= 0 && t_s - rejecting_since_s_ >= config_.reacquire_s;
   if (jump && !lasted) {
-    if (rejecting_since_s_ < 0) rejecting_since_s_ = t_s;
+    if (rejecting_since_s_ < 0) {
+      rejecting_since_s_ = t_s;
+      jump_m_[0] = z[0] - axes_[0].p;
+      jump_m_[1] = z[1] - axes_[1].p;
+    }
     last_repaired_ = true;
     ++repaired_;
   } else if (jump) {

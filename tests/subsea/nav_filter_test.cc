@@ -50,6 +50,14 @@ TEST(NavFilter, RepairsInjectedDgpsJumps) {
   EXPECT_GE(r.repaired, 55u);              // About 60 samples were inside the jumps.
 }
 
+// A 6 m jump lasting 10 s: longer than the acceleration bound needs to grow past it (about
+// 6 s), shorter than the reacquire time: still repaired, not crept in.
+TEST(NavFilter, RepairsAJumpThatOutlastsTheAccelerationBound) {
+  const FlightErrors r = Fly({{20.0, 10.0, 3.6, -4.8}}, 45.0);
+  EXPECT_GT(r.max_raw_error_m, 5.5);
+  EXPECT_LT(r.max_filtered_error_m, 2.0);
+}
+
 TEST(NavFilter, LeavesCleanNavigationAlone) {
   const FlightErrors r = Fly({}, 60.0);
   EXPECT_LT(r.repaired, 3u);

@@ -49,6 +49,7 @@ class NavFilter {
   Axis axes_[2];
   double heading_deg_ = 0.0;
   double rejecting_since_s_ = -1.0;
+  double jump_m_[2] = {0, 0};  // The displacement when the current jump began (east, north).
   bool last_repaired_ = false;
   uint64_t repaired_ = 0;
   uint64_t reacquired_ = 0;
