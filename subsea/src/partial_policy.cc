@@ -18,7 +18,7 @@ void PartialPolicy::Reset() { frames_ = 0; }
 
 void PartialPolicy::StartPartial(double heading_deg) {
   frames_ = 0;
-  first_heading_deg_ = last_unwrapped_deg_ = min_deg_ = max_deg_ = heading_deg;
+  last_unwrapped_deg_ = min_deg_ = max_deg_ = heading_deg;
 }
 
 void PartialPolicy::AddHeading(double heading_deg) {

@@ -38,19 +38,14 @@ std::string CheckInputs(const cv::Mat& mosaic_values, const cv::Mat& mosaic_alph
   return {};
 }
 
-// `values` as float, (v - mean) / std over `mask`, 0 outside; `mask01` gets the mask as 0/1.
-// Normalising keeps the float correlation sums well conditioned.
-cv::Mat Normalised(const cv::Mat& values, const cv::Mat& mask, cv::Mat* mask01) {
-  cv::Scalar mean, stddev;
-  cv::meanStdDev(values, mean, stddev, mask);
-  const double s = stddev[0] > 1e-9 ? stddev[0] : 1.0;
-  cv::Mat out;
-  values.convertTo(out, CV_32F, 1.0 / s, -mean[0] / s);
-  cv::Mat zero_outside = mask == 0;
-  out.setTo(0.0f, zero_outside);
-  mask.convertTo(*mask01, CV_32F);
-  cv::threshold(*mask01, *mask01, 0.0, 1.0, cv::THRESH_BINARY);
-  return out;
+// The Gaussian mean of `v` (CV_32F, zero outside the 0/1 weights `w`) over the weighted cells
+// only, so the data's border is not darkened.
+cv::Mat MaskedMean(const cv::Mat& v, const cv::Mat& w, double sigma_cells) {
+  cv::Mat blurred_v, blurred_w, mean;
+  cv::GaussianBlur(v, blurred_v, cv::Size(), sigma_cells, sigma_cells, cv::BORDER_CONSTANT);
+  cv::GaussianBlur(w, blurred_w, cv::Size(), sigma_cells, sigma_cells, cv::BORDER_CONSTANT);
+  cv::divide(blurred_v, cv::max(blurred_w, 1e-6), mean);
+  return mean;
 }
 
 // `values` (CV_8UC1) minus its local mean: a Gaussian of `sigma_cells` normalised over the
@@ -64,30 +59,17 @@ cv::Mat BandPassed(const cv::Mat& values, const cv::Mat& mask, double sigma_cell
   cv::threshold(mask, w, 0, 1, cv::THRESH_BINARY);
   w.convertTo(w, CV_32F);
   v = v.mul(w);
-  cv::Mat blurred_v, blurred_w;
-  if (smooth_sigma_cells > 0) {
-    // Speckle first: a masked blur of the same kind.
-    cv::GaussianBlur(v, blurred_v, cv::Size(), smooth_sigma_cells, smooth_sigma_cells,
-                     cv::BORDER_CONSTANT);
-    cv::GaussianBlur(w, blurred_w, cv::Size(), smooth_sigma_cells, smooth_sigma_cells,
-                     cv::BORDER_CONSTANT);
-    cv::divide(blurred_v, cv::max(blurred_w, 1e-6), v);
-    v = v.mul(w);
-  }
-  cv::GaussianBlur(v, blurred_v, cv::Size(), sigma_cells, sigma_cells, cv::BORDER_CONSTANT);
-  cv::GaussianBlur(w, blurred_w, cv::Size(), sigma_cells, sigma_cells, cv::BORDER_CONSTANT);
-  cv::Mat local_mean;
-  cv::divide(blurred_v, cv::max(blurred_w, 1e-6), local_mean);
-  cv::Mat out = v - local_mean;
+  // Speckle first, by a masked blur of the same kind.
+  if (smooth_sigma_cells > 0) v = MaskedMean(v, w, smooth_sigma_cells).mul(w);
+  cv::Mat out = v - MaskedMean(v, w, sigma_cells);
   return out.mul(w);
 }
 
-// As Normalised, for float `values` already zero outside `mask`.
-// `clip` > 0 limits the normalised values to [-clip, clip]: a robust correlation in which a few
-// strong features (highlights, shadows, which change with the viewing geometry) weigh no more
-// than the texture around them.
-cv::Mat NormalisedFloat(const cv::Mat& values, const cv::Mat& mask, cv::Mat* mask01,
-                        double clip = 0.0) {
+// `values` as float, (v - mean) / std over `mask`, 0 outside; `mask01` gets the mask as 0/1.
+// Normalising keeps the float correlation sums well conditioned. `clip` > 0 limits the normalised
+// values to [-clip, clip]: a robust correlation in which a few strong features (highlights,
+// shadows, which change with the viewing geometry) weigh no more than the texture around them.
+cv::Mat Normalised(const cv::Mat& values, const cv::Mat& mask, cv::Mat* mask01, double clip = 0.0) {
   cv::Scalar mean, stddev;
   cv::meanStdDev(values, mean, stddev, mask);
   const double s = stddev[0] > 1e-9 ? stddev[0] : 1.0;
@@ -454,10 +436,10 @@ RegistrationResult RegisterNcc(const cv::Mat& mosaic_values, const cv::Mat& mosa
                                    options.smooth_sigma_cells);
       return b(cv::Rect(box.x - grown.x, box.y - grown.y, box.width, box.height));
     };
-    f = NormalisedFloat(band(frame_values, frame_mask, fbox), frame_mask(fbox), &fm,
-                        options.clip_sigmas);
-    m = NormalisedFloat(band(mosaic_values, mosaic_alpha, mbox), mosaic_alpha(mbox), &mm,
-                        options.clip_sigmas);
+    f = Normalised(band(frame_values, frame_mask, fbox), frame_mask(fbox), &fm,
+                   options.clip_sigmas);
+    m = Normalised(band(mosaic_values, mosaic_alpha, mbox), mosaic_alpha(mbox), &mm,
+                   options.clip_sigmas);
   } else {
     f = Normalised(frame_values(fbox), frame_mask(fbox), &fm);
     m = Normalised(mosaic_values(mbox), mosaic_alpha(mbox), &mm);

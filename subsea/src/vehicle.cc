@@ -277,37 +277,11 @@ bool Vehicle::Ping(double now_s, Outbox* out) {
     last_record_.why = "nothing projected";
   } else if (mosaic_.Bounds().empty()) {
     last_record_.why = "first ping: no mosaic to match";
-  }
-  if (method_ != Method::kNavOnly && !raster.values.empty() && !mosaic_.Bounds().empty()) {
+  } else {
     const Eigen::Vector2d used = offset_m_;
-    if (Eigen::Vector2d shift_m; Register(raster, &shift_m)) {
-      // auto on an absolute fix (DGPS, white errors) weighs the correlation against it by their
-      // variances. Dead reckoning's error persists from ping to ping, and the mosaic the
-      // correlation matches is anchored where the first pings were: it takes it in full.
-      double gain = 1.0;
-      const double sigma_reg = config_.mosaic().auto_registration_sigma_m();
-      if (method_ == Method::kAuto && sigma_reg > 0 && frame->nav &&
-          frame->nav->source == NavSource::kDgps && frame->nav->position_stddev_m > 0) {
-        const double var_nav = frame->nav->position_stddev_m * frame->nav->position_stddev_m;
-        gain = var_nav / (var_nav + sigma_reg * sigma_reg);
-      }
-      offset_m_ += gain * shift_m;
-    } else if (method_ == Method::kAuto && frame->nav && frame->nav->source == NavSource::kDgps) {
-      // An absolute fix each ping: a correction made on earlier pings says nothing of this
-      // one's error (dead reckoning, whose error persists, keeps it).
-      offset_m_.setZero();
-    }
-    const double sigmas = config_.mosaic().auto_max_correction_sigmas();
-    if (method_ == Method::kAuto && sigmas > 0 && frame->nav &&
-        frame->nav->source != NavSource::kDgps && frame->nav->position_stddev_m > 0) {
-      // Dead reckoning's truth lies within a few of its sigmas: so does the correction. (A DGPS
-      // fix's sigma says nothing of its jumps, which correlation is there to catch.)
-      const double bound = sigmas * frame->nav->position_stddev_m;
-      if (offset_m_.norm() > bound) {
-        offset_m_ *= bound / offset_m_.norm();
-        if (last_record_.why.empty()) last_record_.why = "correction bounded by navigation";
-      }
-    }
+    Eigen::Vector2d shift_m;
+    const bool registered = Register(raster, &shift_m);
+    UpdateCorrection(frame->nav, registered ? &shift_m : nullptr);
     const Eigen::Vector2d change_cells = (offset_m_ - used) / mosaic_.cell_m();
     if (offset_m_ != used &&
         !ShiftRasterByWholeCells(change_cells.x(), -change_cells.y(),
@@ -356,6 +330,38 @@ bool Vehicle::Ping(double now_s, Outbox* out) {
     PublishPartial(now_s, out);
   }
   return true;
+}
+
+void Vehicle::UpdateCorrection(const std::optional<NavSample>& nav,
+                               const Eigen::Vector2d* shift_m) {
+  const bool dgps = nav && nav->source == NavSource::kDgps;
+  const double nav_sigma_m = nav ? nav->position_stddev_m : 0.0;
+  if (shift_m) {
+    // auto on an absolute fix (DGPS, white errors) weighs the correlation against it by their
+    // variances. Dead reckoning's error persists from ping to ping, and the mosaic the
+    // correlation matches is anchored where the first pings were: it takes it in full.
+    double gain = 1.0;
+    const double sigma_reg = config_.mosaic().auto_registration_sigma_m();
+    if (method_ == Method::kAuto && sigma_reg > 0 && dgps && nav_sigma_m > 0) {
+      const double var_nav = nav_sigma_m * nav_sigma_m;
+      gain = var_nav / (var_nav + sigma_reg * sigma_reg);
+    }
+    offset_m_ += gain * *shift_m;
+  } else if (method_ == Method::kAuto && dgps) {
+    // An absolute fix each ping: a correction made on earlier pings says nothing of this
+    // one's error (dead reckoning, whose error persists, keeps it).
+    offset_m_.setZero();
+  }
+  const double sigmas = config_.mosaic().auto_max_correction_sigmas();
+  if (method_ == Method::kAuto && sigmas > 0 && nav && !dgps && nav_sigma_m > 0) {
+    // Dead reckoning's truth lies within a few of its sigmas: so does the correction. (A DGPS
+    // fix's sigma says nothing of its jumps, which correlation is there to catch.)
+    const double bound = sigmas * nav_sigma_m;
+    if (offset_m_.norm() > bound) {
+      offset_m_ *= bound / offset_m_.norm();
+      if (last_record_.why.empty()) last_record_.why = "correction bounded by navigation";
+    }
+  }
 }
 
 bool Vehicle::Register(const GridRaster& raster, Eigen::Vector2d* shift_m) {

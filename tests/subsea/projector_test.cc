@@ -41,21 +41,30 @@ std::pair<double, double> Centroid(const GridRaster& g, double cell_m) {
   return {se / sw, sn / sw};
 }
 
+// One bright sample (beam 97 of an uneven table, sample 300) seen from a UTM-sized pose, and
+// where the geometry says its centroid must land: r along heading + bearing.
+struct BrightSample {
+  static constexpr double kCellM = 0.1;
+  static constexpr double kToleranceM = 0.1;  // One cell.
+  static constexpr int kBeam = 97, kSample = 300;
+  SonarFrame frame = UnevenFrame(128, 400, 20.0);
+  SonarPose2d pose{500123.4, 4770001.7, 30.0};
+  BrightSample() { frame.image.at<uint8_t>(kSample, kBeam) = 255; }
+
+  void ExpectAtItsPlace(const GridRaster& g) const {
+    ASSERT_FALSE(g.values.empty());
+    const auto [ce, cn] = Centroid(g, kCellM);
+    ASSERT_FALSE(std::isnan(ce));
+    const double r = (kSample + 0.5) * frame.range_resolution_m;
+    const double a = (pose.heading_deg + frame.bearings_deg[kBeam]) * kDegToRad;
+    EXPECT_NEAR(ce, pose.easting_m + r * std::sin(a), kToleranceM);
+    EXPECT_NEAR(cn, pose.northing_m + r * std::cos(a), kToleranceM);
+  }
+};
+
 TEST(Projector, PutsABrightSampleWhereTheGeometrySays) {
-  constexpr double kCellM = 0.1;
-  constexpr double kToleranceM = 0.1;  // One cell.
-  SonarFrame f = UnevenFrame(128, 400, 20.0);
-  const int beam = 97, sample = 300;
-  f.image.at<uint8_t>(sample, beam) = 255;
-  const SonarPose2d pose{500123.4, 4770001.7, 30.0};
-  const GridRaster g = ProjectFrame(f, pose, kCellM, {});
-  ASSERT_FALSE(g.values.empty());
-  const auto [ce, cn] = Centroid(g, kCellM);
-  ASSERT_FALSE(std::isnan(ce));
-  const double r = (sample + 0.5) * f.range_resolution_m;
-  const double a = (pose.heading_deg + f.bearings_deg[beam]) * kDegToRad;
-  EXPECT_NEAR(ce, pose.easting_m + r * std::sin(a), kToleranceM);
-  EXPECT_NEAR(cn, pose.northing_m + r * std::cos(a), kToleranceM);
+  const BrightSample b;
+  b.ExpectAtItsPlace(ProjectFrame(b.frame, b.pose, BrightSample::kCellM, {}));
 }
 
 TEST(Projector, CoversTheFanAreaWithinItsCuts) {
@@ -121,21 +130,9 @@ Agreement Compare(const GridRaster& fast, const GridRaster& ref) {
 }
 
 TEST(FanProjector, PutsABrightSampleWhereTheGeometrySays) {
-  constexpr double kCellM = 0.1;
-  constexpr double kToleranceM = 0.1;  // One cell.
-  SonarFrame f = UnevenFrame(128, 400, 20.0);
-  const int beam = 97, sample = 300;
-  f.image.at<uint8_t>(sample, beam) = 255;
-  const SonarPose2d pose{500123.4, 4770001.7, 30.0};
-  FanProjector projector(kCellM, {});
-  const GridRaster g = projector.Project(f, pose);
-  ASSERT_FALSE(g.values.empty());
-  const auto [ce, cn] = Centroid(g, kCellM);
-  ASSERT_FALSE(std::isnan(ce));
-  const double r = (sample + 0.5) * f.range_resolution_m;
-  const double a = (pose.heading_deg + f.bearings_deg[beam]) * kDegToRad;
-  EXPECT_NEAR(ce, pose.easting_m + r * std::sin(a), kToleranceM);
-  EXPECT_NEAR(cn, pose.northing_m + r * std::cos(a), kToleranceM);
+  const BrightSample b;
+  FanProjector projector(BrightSample::kCellM, {});
+  b.ExpectAtItsPlace(projector.Project(b.frame, b.pose));
 }
 
 // With the sonar's height known, a sample at slant range r lands at ground range

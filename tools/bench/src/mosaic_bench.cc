@@ -314,14 +314,19 @@ Result<nlohmann::json> RunMosaicBench(const MosaicBenchOptions& o) {
       run_full ? fps / full.fps : 0.0, fps / crop.fps, rss, mosaic.tile_count(),
       mosaic.spilled_tile_count(), o.correlate_every, static_cast<unsigned long long>(correlated),
       static_cast<unsigned long long>(corrected));
-  if (o.frames >= 2000) {
-    const double first = Median(std::vector<double>(ms.begin(), ms.begin() + 1000));
-    const double last = Median(std::vector<double>(ms.end() - 1000, ms.end()));
+  // The first and last 1,000 frames: means (the contract's keys) and medians (on a shared
+  // machine a burst of other work moves a mean, hardly a median).
+  const bool ends = o.frames >= 2000;
+  const double first_mean = ends ? mean_ms(0, 1000) : 0.0;
+  const double last_mean = ends ? mean_ms(o.frames - 1000, o.frames) : 0.0;
+  const double first_median = ends ? Median({ms.begin(), ms.begin() + 1000}) : 0.0;
+  const double last_median = ends ? Median({ms.end() - 1000, ms.end()}) : 0.0;
+  if (ends) {
     std::printf(
         "  ms per frame: first 1,000 %.3f, last 1,000 %.3f (ratio %.2f); medians %.3f, %.3f "
         "(ratio %.2f)\n",
-        mean_ms(0, 1000), mean_ms(o.frames - 1000, o.frames),
-        mean_ms(o.frames - 1000, o.frames) / mean_ms(0, 1000), first, last, last / first);
+        first_mean, last_mean, last_mean / first_mean, first_median, last_median,
+        last_median / first_median);
   }
   nlohmann::json out{
       {"frames", o.frames},
@@ -363,13 +368,11 @@ Result<nlohmann::json> RunMosaicBench(const MosaicBenchOptions& o) {
       {"cell_m", o.cell_m},
       {"cut", {{"near_m", o.near_m}, {"edge_deg", o.edge_deg}}},
       {"threads", 1}};
-  if (o.frames >= 2000) {
-    out["ms_per_frame_first_1k"] = mean_ms(0, 1000);
-    out["ms_per_frame_last_1k"] = mean_ms(o.frames - 1000, o.frames);
-    // Medians too: on a shared machine a burst of other work moves a mean, hardly a median.
-    out["median_ms_per_frame_first_1k"] =
-        Median(std::vector<double>(ms.begin(), ms.begin() + 1000));
-    out["median_ms_per_frame_last_1k"] = Median(std::vector<double>(ms.end() - 1000, ms.end()));
+  if (ends) {
+    out["ms_per_frame_first_1k"] = first_mean;
+    out["ms_per_frame_last_1k"] = last_mean;
+    out["median_ms_per_frame_first_1k"] = first_median;
+    out["median_ms_per_frame_last_1k"] = last_median;
   }
   return out;
 }

@@ -50,7 +50,7 @@ class PartialPolicy {
 
   PartialPolicyConfig config_;
   uint32_t frames_ = 0;
-  double first_heading_deg_ = 0, last_unwrapped_deg_ = 0;
+  double last_unwrapped_deg_ = 0;  // This frame's heading, unwrapped across north.
   double min_deg_ = 0, max_deg_ = 0;
   std::optional<size_t> open_gate_;
 };

@@ -114,6 +114,9 @@ class Vehicle {
   // Correlates `raster` against the mosaic around it; true (with the correction in metres,
   // east and north) when the method says to use it.
   bool Register(const GridRaster& raster, Eigen::Vector2d* shift_m);
+  // The accumulated correction after this ping: `shift_m` (null if correlation did not place
+  // it) taken in by the method's rules for the navigation `nav` came from.
+  void UpdateCorrection(const std::optional<NavSample>& nav, const Eigen::Vector2d* shift_m);
   void HandleCommand(const wire::Command& command, double now_s, Outbox* out);
   wire::CommandAck Decide(const wire::Command& command, double now_s, Outbox* out);
   void SendAck(const wire::CommandAck& ack, double now_s, Outbox* out);
