@@ -11,8 +11,9 @@ int main(int argc, char** argv) {
   const fls::CliSpec spec{
       "fls-bench", "SUITE [--json] [options]",
       "Benchmarks. Suites in this build:\n"
-      "  mosaic  projection + tile mosaic of 512 x 1024 pings (130 deg, 50 m, 0.1 m cells, one\n"
-      "          thread) against OpenCV's whole-image path (warpAffine + accumulate), same frames\n"
+      "  mosaic  projection + NCC registration + tile mosaic of 512 x 1024 pings (130 deg, 50 m,\n"
+      "          0.1 m cells, one thread) against OpenCV's whole-image path (warpAffine +\n"
+      "          accumulate, no registration), same frames\n"
       "  registration  simulated transects (feature_rich, featureless, dgps_jumps) mosaicked\n"
       "          with nav_only, ncc, phase and auto: position errors against the truth\n"
       "  sim   the simulator's rendering rate for 512 beams x 1024 samples on one core,\n"
