@@ -31,6 +31,7 @@ fls_test(transport_test SOURCES common/transport_test.cc DEPS fls_common fls_lin
 fls_test(subsea_test
   SOURCES subsea/nav_filter_test.cc subsea/projector_test.cc subsea/registration_test.cc
           subsea/partial_policy_test.cc subsea/static_sonar_test.cc subsea/vehicle_test.cc
+          subsea/vehicle_registration_test.cc
   DEPS fls_subsea)
 fls_test(atr_test SOURCES subsea/atr_test.cc DEPS fls_subsea)
 fls_test(topside_test

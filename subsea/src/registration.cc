@@ -584,7 +584,9 @@ RegistrationResult RegisterNcc(const cv::Mat& mosaic_values, const cv::Mat& mosa
   if (at.x < 0) return result;
   SetTexture(mosaic_values(mbox), mosaic_alpha(mbox), frame_mask, fbox, at, options, &result);
   if (!result.ok) return result;
-  const cv::Point2d sub = QuadraticPeak(surface, at);
+  // The log-parabola fit: the least-squares quadratic on the 3x3 pulls a sharp peak towards the
+  // integer cell, a bias a frame-to-mosaic chain adds up ping after ping (docs/mosaicing.md).
+  const cv::Point2d sub = GaussianPeak(surface, at);
   SetPeakShape(surface, at, &result);
   result.dx_cells = at.x - r + sub.x;
   result.dy_cells = at.y - r + sub.y;

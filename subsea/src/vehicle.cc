@@ -138,6 +138,9 @@ Status ValidateConfig(const config::SubseaConfig& c) {
   if (!(m.auto_ridge_curvature_ratio() >= 0 && m.auto_ridge_curvature_ratio() <= 1))
     return bad("mosaic.auto_ridge_curvature_ratio must be in [0, 1]");
   if (!(m.ncc_clip_sigmas() >= 0)) return bad("mosaic.ncc_clip_sigmas must be >= 0");
+  if (!(m.auto_agree_fraction() >= 0)) return bad("mosaic.auto_agree_fraction must be >= 0");
+  if (!(m.auto_track_cells() >= 0)) return bad("mosaic.auto_track_cells must be >= 0");
+  if (!(m.auto_jump_m() >= 0)) return bad("mosaic.auto_jump_m must be >= 0");
   if (m.registration_decimation() < 1 || m.registration_decimation() > 8)
     return bad("mosaic.registration_decimation must be 1..8");
   if (Blend b; !ParseBlend(c.mosaic().blend(), &b)) {
@@ -324,6 +327,8 @@ bool Vehicle::Ping(double now_s, Outbox* out) {
     SendAck(ack, now_s, out);
   }
   last_pose_ = LocalPose(*frame);
+  frame_time_s_ = frame->timestamp_s;
+  NoteNavigationStep(last_pose_.head<2>());
   range_m_ = frame->settings.range_m > 0 ? frame->settings.range_m : frame->range_max_m();
   tilt_deg_ = frame->settings.tilt_deg;
   const geo::UtmCoord utm = frame_.LocalToUtm(last_pose_.head<2>());
@@ -378,7 +383,7 @@ bool Vehicle::Ping(double now_s, Outbox* out) {
   return true;
 }
 
-void Vehicle::UpdateCorrection(const std::optional<NavSample>& nav,
+void Vehicle::UpdateCorrection(const std::optional<NavSample>& nav, double now_s,
                                const Eigen::Vector2d* shift_m) {
   const bool dgps = nav && nav->source == NavSource::kDgps;
   const double nav_sigma_m = nav ? nav->position_stddev_m : 0.0;
@@ -388,15 +393,26 @@ void Vehicle::UpdateCorrection(const std::optional<NavSample>& nav,
     // correlation matches is anchored where the first pings were: it takes it in full.
     double gain = 1.0;
     const double sigma_reg = config_.mosaic().auto_registration_sigma_m();
-    if (method_ == Method::kAuto && sigma_reg > 0 && dgps && nav_sigma_m > 0) {
+    // A jump of the fix, or a correction to one held, is no white noise: taken in full.
+    if (method_ == Method::kAuto && sigma_reg > 0 && dgps && nav_sigma_m > 0 && !jump_shift_ &&
+        !holding_jump_) {
       const double var_nav = nav_sigma_m * nav_sigma_m;
       gain = var_nav / (var_nav + sigma_reg * sigma_reg);
     }
     offset_m_ += gain * *shift_m;
+    if (jump_shift_) {
+      holding_jump_ = true;
+      jump_seen_s_ = now_s;
+    }
   } else if (method_ == Method::kAuto && dgps) {
     // An absolute fix each ping: a correction made on earlier pings says nothing of this
-    // one's error (dead reckoning, whose error persists, keeps it).
-    offset_m_.setZero();
+    // one's error (dead reckoning, whose error persists, keeps it). A jump of the fix that
+    // correlation caught lasts until the fix moves again.
+    if (!holding_jump_ || nav_stepped_ ||
+        now_s - jump_seen_s_ >= config_.nav_filter().reacquire_s()) {
+      offset_m_.setZero();
+      holding_jump_ = false;
+    }
   }
   const double sigmas = config_.mosaic().auto_max_correction_sigmas();
   if (method_ == Method::kAuto && sigmas > 0 && nav && !dgps && nav_sigma_m > 0) {
@@ -408,6 +424,25 @@ void Vehicle::UpdateCorrection(const std::optional<NavSample>& nav,
       if (last_record_.why.empty()) last_record_.why = "correction bounded by navigation";
     }
   }
+}
+
+void Vehicle::NoteNavigationStep(const Eigen::Vector2d& position) {
+  // A step: this ping's motion differs from the vehicle's smooth motion (an average of the
+  // motions that were no steps) by a jump's size: the fix jumped, or came back.
+  const double jump_m = config_.mosaic().auto_jump_m() > 0 ? config_.mosaic().auto_jump_m()
+                                                           : config_.nav_filter().tolerance_m();
+  const Eigen::Vector2d motion = position - last_nav_;
+  nav_stepped_ = nav_pings_ >= 2 && (motion - smooth_motion_).norm() >= jump_m;
+  if (nav_stepped_) {
+    nav_step_m_ = motion - smooth_motion_;
+    nav_step_s_ = frame_time_s_;
+  } else if (nav_pings_ == 1) {
+    smooth_motion_ = motion;
+  } else if (nav_pings_ >= 2) {
+    smooth_motion_ += 0.3 * (motion - smooth_motion_);
+  }
+  last_nav_ = position;
+  ++nav_pings_;
 }
 
 GridRaster Vehicle::Place(const SonarFrame& frame, const SonarPose2d& pose) {
@@ -440,8 +475,9 @@ GridRaster Vehicle::Place(const SonarFrame& frame, const SonarPose2d& pose) {
   }
   const Eigen::Vector2d used = offset_m_;
   Eigen::Vector2d shift_m;
+  dead_reckoning_ = frame.nav && frame.nav->source != NavSource::kDgps;
   const bool registered = Register(probe, &shift_m);
-  UpdateCorrection(frame.nav, registered ? &shift_m : nullptr);
+  UpdateCorrection(frame.nav, frame.timestamp_s, registered ? &shift_m : nullptr);
   if (!clip) {
     // The whole frame was projected to register: keep it when it stays, or moves by whole cells.
     const Eigen::Vector2d change_cells = (offset_m_ - used) / mosaic_.cell_m();
@@ -480,21 +516,32 @@ bool Vehicle::Register(const GridRaster& raster, Eigen::Vector2d* shift_m) {
     rr = correlate(r);
   }
   bool use = rr.ok;
-  if (method_ == Method::kAuto) {
-    // A second opinion from the other matcher: the phase peak, kept when both agree.
+  jump_shift_ = false;
+  const double shift_cells = std::hypot(rr.dx_cells, rr.dy_cells);
+  // Dead reckoning's error grows by far less than a cell per ping: a peak next to its guess is
+  // the right one, whatever the surface holds further away.
+  const bool tracking = method_ == Method::kAuto && dead_reckoning_ && rr.ok &&
+                        mc.auto_track_cells() > 0 && shift_cells <= mc.auto_track_cells() &&
+                        rr.peak >= options.min_ncc_peak && rr.texture >= options.min_texture;
+  if (tracking) {
+    rr.reliable = true;
+    auto_correlating_ = true;
+    auto_streak_ = 0;
+  } else if (method_ == Method::kAuto) {
+    const bool ncc_reliable = rr.ok && rr.reliable;
+    // A second opinion from the other matcher; the NCC's shift is kept when both agree.
     if (rr.ok && rr.reliable) {
       const RegistrationResult pr = RegisterOnMosaic(mosaic_, raster, Matcher::kPhase, options);
       const double gap = std::hypot(pr.dx_cells - rr.dx_cells, pr.dy_cells - rr.dy_cells);
+      const double agree = std::max(mc.auto_agree_cells(), mc.auto_agree_fraction() * shift_cells);
       if (!pr.ok || !pr.reliable) {
         rr.reliable = false;
         rr.why = "phase correlation disagrees: " + pr.why;
-      } else if (gap > mc.auto_agree_cells()) {
+      } else if (gap > agree) {
         rr.reliable = false;
         rr.why =
             "NCC and phase correlation disagree by " + Num(std::round(gap * 10) / 10) + " cells";
       } else {
-        rr.dx_cells = pr.dx_cells;
-        rr.dy_cells = pr.dy_cells;
         const double ratio = mc.auto_ridge_curvature_ratio();
         if (ratio > 0 && rr.strong_curvature > 0 &&
             rr.weak_curvature < ratio * rr.strong_curvature) {
@@ -513,6 +560,23 @@ bool Vehicle::Register(const GridRaster& raster, Eigen::Vector2d* shift_m) {
       auto_streak_ = 0;
     }
     use = auto_correlating_ && rr.ok && rr.reliable;
+    if (!dead_reckoning_ && mc.auto_jump_m() > 0 && ncc_reliable) {
+      // A DGPS jump, taken now: both matchers see the fix displaced by metres, or the NCC
+      // undoes a step the fix itself just made.
+      const double cell = mosaic_.cell_m();
+      const Eigen::Vector2d shift(rr.dx_cells * cell, -rr.dy_cells * cell);
+      const bool both = rr.reliable && shift.norm() >= mc.auto_jump_m();
+      const double tolerance =
+          std::max(mc.auto_agree_cells() * cell, mc.auto_agree_fraction() * nav_step_m_.norm());
+      const bool undoes_step = nav_step_s_ >= 0 && nav_step_m_.norm() >= mc.auto_jump_m() &&
+                               frame_time_s_ - nav_step_s_ < config_.nav_filter().reacquire_s() &&
+                               (offset_m_ + shift + nav_step_m_).norm() <= tolerance;
+      if (both || undoes_step) {
+        use = true;
+        jump_shift_ = true;
+        rr.reliable = true;
+      }
+    }
   }
   RegistrationRecord& rec = last_record_;
   rec.attempted = true;
@@ -523,7 +587,7 @@ bool Vehicle::Register(const GridRaster& raster, Eigen::Vector2d* shift_m) {
   rec.texture = rr.texture;
   rec.mode = use ? "correlation" : "navigation";
   if (use) {
-    rec.why.clear();
+    rec.why = jump_shift_ ? "a jump of the fix, taken at once" : "";
   } else if (!rr.ok) {
     rec.why = rr.why;
   } else if (!rr.reliable) {

@@ -137,6 +137,8 @@ Result<nlohmann::json> RunRegistrationBench(const RegistrationBenchOptions& o) {
           line["true_error_m"] = e;
           line["true_x_m"] = truth.x_m;
           line["true_y_m"] = truth.y_m;
+          line["nav_x_m"] = v.position().x();
+          line["nav_y_m"] = v.position().y();
           trace << line.dump() << "\n";
         }
       }

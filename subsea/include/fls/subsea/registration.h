@@ -59,7 +59,7 @@ struct RegistrationOptions {
   double highpass_sigma_cells = 4.0;
   // RegisterNcc, with the high-pass: both sides smoothed first by a masked Gaussian of this sigma,
   // which damps single-ping speckle (a ping against an averaged mosaic); 0: no smoothing.
-  double smooth_sigma_cells = 1.0;
+  double smooth_sigma_cells = 1.5;
   // RegisterNcc, with the high-pass: band-passed values beyond this many standard deviations are
   // clipped, so that a few strong features (highlights, and shadows that shorten as the vehicle
   // nears) weigh no more than the texture; 0: no clipping.

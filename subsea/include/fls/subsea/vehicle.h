@@ -133,6 +133,7 @@ class Vehicle {
   // Correlates `raster` against the mosaic around it; true (with the correction in metres,
   // east and north) when the method says to use it.
   bool Register(const GridRaster& raster, Eigen::Vector2d* shift_m);
+  void NoteNavigationStep(const Eigen::Vector2d& position);
   // The registration options from the mosaic config (the search radius as configured).
   RegistrationOptions MakeRegistrationOptions() const;
   // Places `frame` seen from `pose` (navigation plus the correction so far): registers it when
@@ -142,7 +143,8 @@ class Vehicle {
   GridRaster Place(const SonarFrame& frame, const SonarPose2d& pose);
   // The accumulated correction after this ping: `shift_m` (null if correlation did not place
   // it) taken in by the method's rules for the navigation `nav` came from.
-  void UpdateCorrection(const std::optional<NavSample>& nav, const Eigen::Vector2d* shift_m);
+  void UpdateCorrection(const std::optional<NavSample>& nav, double now_s,
+                        const Eigen::Vector2d* shift_m);
   void HandleCommand(const wire::Command& command, double now_s, Outbox* out);
   wire::CommandAck Decide(const wire::Command& command, double now_s, Outbox* out);
   void SendAck(const wire::CommandAck& ack, double now_s, Outbox* out);
@@ -165,6 +167,18 @@ class Vehicle {
   Eigen::Vector2d offset_m_{0, 0};  // Registration's accumulated correction (east, north).
   bool auto_correlating_ = false;   // kAuto's current mode.
   int auto_streak_ = 0;             // Pings the other way in a row (hysteresis).
+  bool dead_reckoning_ = false;     // This ping's navigation is not an absolute fix.
+  bool jump_shift_ = false;         // This ping's shift is a DGPS jump (auto_jump_cells).
+  bool holding_jump_ = false;       // The offset holds a jump's correction across pings,
+  double jump_seen_s_ = 0;          // since this frame time.
+  // The navigation's last position and smooth motion, to see it step (NoteNavigationStep).
+  int nav_pings_ = 0;
+  bool nav_stepped_ = false;
+  Eigen::Vector2d last_nav_ = Eigen::Vector2d::Zero(), smooth_motion_ = Eigen::Vector2d::Zero();
+  // The navigation's last step (east, north) and when it came (-1: none yet).
+  Eigen::Vector2d nav_step_m_ = Eigen::Vector2d::Zero();
+  double nav_step_s_ = -1;
+  double frame_time_s_ = 0;  // This ping's frame time.
   RegistrationRecord last_record_;
   Eigen::Vector3d last_pose_{0, 0, 0};  // x, y, heading of the last ping.
   double range_m_ = 0.0;
