@@ -58,4 +58,10 @@ Status EnsureDirectory(const std::string& dir) {
   return Status::Ok();
 }
 
+std::string ExecutableDir() {
+  std::error_code ec;
+  const std::filesystem::path self = std::filesystem::read_symlink("/proc/self/exe", ec);
+  return ec ? std::string(".") : self.parent_path().string();
+}
+
 }  // namespace fls

@@ -4,6 +4,7 @@
 
 #include "fls/bench/suites.h"
 #include "fls/common/cli.h"
+#include "fls/common/files.h"
 
 namespace po = boost::program_options;
 
@@ -14,6 +15,11 @@ int main(int argc, char** argv) {
       "  atr   the paper's Tables 1-2: target-driven ATR on raw frames and on partial mosaics\n"
       "        (every 5, 10, 20 frames) of simulated circles around a cylinder with echosounder\n"
       "        interference (--seeds missions from --seed); detection speed, 2,000 x 2,000 cells\n"
+      "  link  the transport over fls-link-sim's half-duplex 5,400 bps medium (1,000 m, 2,048 B\n"
+      "        packets) in virtual time: cases clean, loss10 (10 % i.i.d.), burst30 (30 % in\n"
+      "        Gilbert-Elliott bursts): efficiency, messages delivered, command latency (p95)\n"
+      "        while 5 x 200 KB mosaics are in transfer; then fls-link-sim as a process on\n"
+      "        loopback: throttle fidelity (--throttle-bps) and the relay's ceiling\n"
       "  mosaic  projection + NCC registration + tile mosaic of 512 x 1024 pings (130 deg, 50 m,\n"
       "          0.1 m cells, one thread) against OpenCV's whole-image path (warpAffine +\n"
       "          accumulate, no registration), same frames\n"
@@ -43,7 +49,11 @@ int main(int argc, char** argv) {
        "registration: write SCENARIO_METHOD.jsonl per run there (one line per ping: how it was "
        "placed, why, and its true error) and SCENARIO_compare.jpg/.png (the methods' mosaics "
        "stacked, true targets ringed)")
-      ("seed", po::value<uint64_t>()->default_value(1), "registration: the missions' seed")
+      ("seed", po::value<uint64_t>()->default_value(1), "registration: the missions' seed; link: "
+       "the medium's")
+      ("throttle-bps", po::value<double>()->default_value(100000),
+       "link: fls-link-sim's configured rate in the throttle run")
+      ("no-processes", "link: skip the runs of fls-link-sim as a process")
       ("seeds", po::value<int>()->default_value(10), "atr: missions, seeds --seed onwards")
       ("picture", po::value<std::string>(), "atr: write a raw frame and its partial mosaic "
        "(10 frames) with the detections drawn to this PNG")
@@ -100,7 +110,8 @@ int main(int argc, char** argv) {
     return fls::Fail(spec.program, "--frames and --repetitions must be >= 1", fls::kExitUsage);
   }
   fls::Result<nlohmann::json> result = fls::Status::InvalidArgument(
-      "unknown suite '" + suite + "' (this build has: atr, mosaic, reduction, registration, sim)");
+      "unknown suite '" + suite +
+      "' (this build has: atr, link, mosaic, reduction, registration, sim)");
   if (suite == "mosaic") {
     fls::bench::MosaicBenchOptions o;
     if (vm.count("frames")) o.frames = vm["frames"].as<int>();
@@ -152,6 +163,15 @@ int main(int argc, char** argv) {
     o.seed = vm["seed"].as<uint64_t>();
     if (vm.count("trace-dir")) o.trace_dir = vm["trace-dir"].as<std::string>();
     result = fls::bench::RunRegistrationBench(o);
+  } else if (suite == "link") {
+    fls::bench::LinkBenchOptions o;
+    o.seed = vm["seed"].as<uint64_t>();
+    o.throttle_bps = vm["throttle-bps"].as<double>();
+    if (!(o.throttle_bps >= 1000 && o.throttle_bps <= 1e9)) {
+      return fls::Fail(spec.program, "--throttle-bps must be in [1000, 1e9]", fls::kExitUsage);
+    }
+    if (vm.count("no-processes") == 0) o.bin_dir = fls::ExecutableDir();
+    result = fls::bench::RunLinkBench(o);
   } else if (suite == "sim") {
     fls::bench::SimBenchOptions o;
     if (vm.count("frames")) o.frames = vm["frames"].as<int>();

@@ -9,6 +9,8 @@
 #include <cerrno>
 #include <cstring>
 #include <filesystem>
+#include <fstream>
+#include <regex>
 #include <thread>
 
 extern char** environ;
@@ -88,6 +90,31 @@ int ChildProcess::Stop(std::chrono::milliseconds grace) {
   if (auto code = WaitFor(grace)) return *code;
   Signal(SIGKILL);
   return WaitFor(std::chrono::milliseconds(5000)).value_or(255);
+}
+
+Status ReadLinkSimPorts(const std::string& path, ChildProcess& link, unsigned* subsea,
+                        unsigned* topside) {
+  const std::regex re("subsea_port=([0-9]+) topside_port=([0-9]+)");
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(20);
+  while (std::chrono::steady_clock::now() < deadline) {
+    std::ifstream in(path);
+    std::string line;
+    std::smatch m;
+    while (std::getline(in, line)) {
+      if (std::regex_search(line, m, re)) {
+        *subsea = static_cast<unsigned>(std::stoul(m[1]));
+        *topside = static_cast<unsigned>(std::stoul(m[2]));
+        return Status::Ok();
+      }
+    }
+    if (auto code = link.Poll()) {
+      return Status::Unavailable("fls-link-sim exited with " + std::to_string(*code) +
+                                 " before listening; see " + link.stderr_path());
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  return Status::Unavailable("fls-link-sim did not report its ports within 20 s; see " +
+                             link.stderr_path());
 }
 
 }  // namespace fls::demo

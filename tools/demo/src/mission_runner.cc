@@ -25,10 +25,7 @@ using std::chrono::milliseconds;
 constexpr double kDemoCellM = 0.2;
 
 std::string BinDir(const config::DemoConfig& c) {
-  if (!c.bin_dir().empty()) return c.bin_dir();
-  std::error_code ec;
-  const fs::path self = fs::read_symlink("/proc/self/exe", ec);
-  return ec ? std::string(".") : self.parent_path().string();
+  return c.bin_dir().empty() ? ExecutableDir() : c.bin_dir();
 }
 
 std::string Fmt(double v) {
@@ -59,31 +56,6 @@ Result<std::string> DemoCommands() {
     << "command { go_back { lat_deg: " << Fmt(p->lat_deg) << " lon_deg: " << Fmt(p->lon_deg)
     << " radius_m: 3 } }\n";
   return s.str();
-}
-
-// Waits for "listening subsea_port=P topside_port=Q" in the link simulator's stdout.
-Status ReadPorts(const std::string& path, ChildProcess& link, unsigned* subsea, unsigned* topside) {
-  const std::regex re("subsea_port=([0-9]+) topside_port=([0-9]+)");
-  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(20);
-  while (std::chrono::steady_clock::now() < deadline) {
-    std::ifstream in(path);
-    std::string line;
-    std::smatch m;
-    while (std::getline(in, line)) {
-      if (std::regex_search(line, m, re)) {
-        *subsea = static_cast<unsigned>(std::stoul(m[1]));
-        *topside = static_cast<unsigned>(std::stoul(m[2]));
-        return Status::Ok();
-      }
-    }
-    if (auto code = link.Poll()) {
-      return Status::Unavailable("fls-link-sim exited with " + std::to_string(*code) +
-                                 " before listening; see " + link.stderr_path());
-    }
-    std::this_thread::sleep_for(milliseconds(20));
-  }
-  return Status::Unavailable("fls-link-sim did not report its ports within 20 s; see " +
-                             link.stderr_path());
 }
 
 Result<nlohmann::json> ReadJson(const std::string& path) {
@@ -145,8 +117,8 @@ Result<MissionOutcome> RunMission(const config::DemoConfig& c) {
                           (logs / "fls-link-sim.log").string());
   if (!link.ok()) return link.status();
   unsigned subsea_port = 0, topside_port = 0;
-  if (Status s =
-          ReadPorts((logs / "fls-link-sim.out").string(), *link, &subsea_port, &topside_port);
+  if (Status s = ReadLinkSimPorts((logs / "fls-link-sim.out").string(), *link, &subsea_port,
+                                  &topside_port);
       !s.ok()) {
     return s;
   }

@@ -25,4 +25,8 @@ Result<std::vector<uint8_t>> ReadFileBytes(const std::string& path);
 // Creates `dir` and its parents if missing; an error names the directory.
 Status EnsureDirectory(const std::string& dir);
 
+// The directory of the running executable (from /proc/self/exe), or "." if it cannot be read:
+// where the tools find the daemons built beside them.
+std::string ExecutableDir();
+
 }  // namespace fls

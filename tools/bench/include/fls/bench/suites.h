@@ -38,7 +38,7 @@ struct MosaicBenchOptions {
   // projected once, at the corrected pose; 0: off.
   int correlate_every = 1;
   int memory_budget_mb = 256;  // The mosaic's tiles in memory; beyond, spilled to a temp dir.
-  int decimation = 1;  // As mosaic.registration_decimation.
+  int decimation = 1;          // As mosaic.registration_decimation.
 };
 
 // Mosaicking rate of the fast path against OpenCV's whole-image path (one thread each).
@@ -110,5 +110,23 @@ struct ReductionBenchOptions {
 // against a PNG-fast and a memcpy floor. Keys: reduction {small|large: {frames, area_m2, raw_mb,
 // png_kb, jpeg_kb, sent_kb, ratio, psnr_db, ...}}, comparison, speed.
 Result<nlohmann::json> RunReductionBench(const ReductionBenchOptions& options);
+
+struct LinkBenchOptions {
+  uint64_t seed = 1;             // Of the medium's losses and the payloads.
+  int mosaics = 5;               // Mosaics the vehicle sends at once.
+  size_t mosaic_bytes = 200000;  // Each.
+  size_t command_bytes = 40;     // The vessel's commands while they are in transfer,
+  double command_every_s = 30;   // one this often.
+  // fls-link-sim's directory; empty: the process runs (throttle, relay ceiling) are skipped.
+  std::string bin_dir;
+  double throttle_bps = 100000;  // The throttle run's configured rate,
+  int throttle_frames = 60;      // over this many 1,024-byte frames.
+  int relay_frames = 2000;       // The ceiling run: 60 kB frames through a 100 Gbps channel.
+};
+
+// The transport (common/link ARQ) over the shared half-duplex medium of fls-link-sim in virtual
+// time, cases clean / loss10 / burst30: messages delivered, efficiency, command latency while
+// mosaics are in transfer; then fls-link-sim as a process: throttle fidelity and relay ceiling.
+Result<nlohmann::json> RunLinkBench(const LinkBenchOptions& options);
 
 }  // namespace fls::bench

@@ -44,4 +44,9 @@ class ChildProcess {
   std::string stderr_path_;
 };
 
+// Waits up to 20 s for fls-link-sim's "listening subsea_port=P topside_port=Q" line in its
+// stdout file `path`; Unavailable, naming its log, if it exits or stays silent.
+Status ReadLinkSimPorts(const std::string& path, ChildProcess& link, unsigned* subsea,
+                        unsigned* topside);
+
 }  // namespace fls::demo

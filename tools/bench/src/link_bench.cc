@@ -1,0 +1,381 @@
+// fls-bench link: the transport over the simulated acoustic medium (virtual time, the same
+// Medium fls-link-sim runs), and fls-link-sim itself as a process on loopback (its throttle's
+// fidelity and its relay's ceiling).
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <map>
+#include <random>
+#include <thread>
+#include <vector>
+
+#include "fls/bench/suites.h"
+#include "fls/common/asio.h"
+#include "fls/common/framing.h"
+#include "fls/common/link/arq.h"
+#include "fls/demo/child_process.h"
+#include "fls/link_sim/medium.h"
+
+namespace fls::bench {
+namespace {
+
+using link::ArqReceiver;
+using link::ArqSender;
+using link_sim::End;
+using link_sim::Medium;
+
+struct Message {
+  uint64_t id;
+  double at_s;
+  double ttl_s;
+  std::vector<uint8_t> bytes;
+};
+
+// One end of the link: the ARQ sender of what it originates and the receiver of what the far
+// end originates, sharing one modem.
+struct Station {
+  Station(size_t packet_bytes)
+      : sender(link::ArqSenderConfig{.packet_bytes = packet_bytes,
+                                     .batch_packets = 8,
+                                     .initial_rto_s = 30.0,
+                                     .min_rto_s = 4.0,
+                                     .max_rto_s = 600.0,
+                                     .clock_granularity_s = 0.1,
+                                     .max_backoff = 4.0,
+                                     .max_messages = 256}),
+        receiver(link::ArqReceiverConfig{.packet_bytes = packet_bytes,
+                                         .ack_delay_s = 8.0,
+                                         .dedup_window = 4096,
+                                         .reassembly = link::ReassemblerConfig{}}) {}
+  ArqSender sender;
+  ArqReceiver receiver;
+  bool ack_turn = true;  // Alternates ACKs and data when both are ready.
+};
+
+struct CaseResult {
+  uint64_t sent = 0, delivered = 0, duplicates = 0, expired = 0;
+  uint64_t app_bytes = 0;
+  double elapsed_s = 0;
+  std::vector<double> command_latency_s;
+};
+
+// A packet from `from`'s modem: its ACKs go to the sender, its data to the receiver.
+void Receive(Station& at, Seconds now, const std::vector<uint8_t>& bytes) {
+  auto packet = link::DecodePacket(bytes);
+  if (!packet.ok()) {
+    (void)at.receiver.OnPacket(now, bytes);  // Counted as refused there.
+    return;
+  }
+  if (std::holds_alternative<link::AckPacket>(*packet)) {
+    (void)at.sender.OnPacket(now, bytes);
+  } else {
+    (void)at.receiver.OnPacket(now, bytes);
+  }
+}
+
+// Drives both stations over `medium` until every message is confirmed or expired. Each end
+// hands its modem a packet only when the modem's queue is empty, as a modem driver would.
+CaseResult RunCase(Medium& medium, size_t packet_bytes, std::vector<Message> mosaics,
+                   std::vector<Message> commands) {
+  Station subsea(packet_bytes), topside(packet_bytes);
+  CaseResult out;
+  std::map<uint64_t, double> offered_at;
+  std::map<uint64_t, bool> is_command;
+  std::vector<std::pair<End, Message>> pending;
+  for (auto& m : mosaics) pending.emplace_back(End::kSubsea, std::move(m));
+  for (auto& m : commands) pending.emplace_back(End::kTopside, std::move(m));
+  std::sort(pending.begin(), pending.end(),
+            [](const auto& a, const auto& b) { return a.second.at_s < b.second.at_s; });
+  out.sent = pending.size();
+  std::map<uint64_t, int> delivered;
+  size_t next = 0;
+  Seconds now{0};
+  double first_offer_s = pending.empty() ? 0 : pending.front().second.at_s;
+  double last_delivery_s = first_offer_s;
+  uint64_t settled = 0;
+  auto station = [&](End e) -> Station& { return e == End::kSubsea ? subsea : topside; };
+  for (int iter = 0; iter < 5'000'000; ++iter) {
+    while (next < pending.size() && pending[next].second.at_s <= now.count()) {
+      auto& [end, m] = pending[next++];
+      offered_at[m.id] = m.at_s;
+      is_command[m.id] = end == End::kTopside;
+      if (!station(end).sender.Send(now, m.id, m.bytes, m.ttl_s).ok()) ++out.expired;
+    }
+    for (End e : {End::kSubsea, End::kTopside}) {
+      for (auto& p : medium.TakeArrived(now, e)) Receive(station(e), now, p.bytes);
+      for (auto& d : station(e).receiver.TakeDelivered()) {
+        if (delivered[d.id]++ > 0) {
+          ++out.duplicates;
+          continue;
+        }
+        ++out.delivered;
+        out.app_bytes += d.bytes.size();
+        last_delivery_s = std::max(last_delivery_s, d.at.count());
+        if (is_command[d.id]) out.command_latency_s.push_back(d.at.count() - offered_at[d.id]);
+      }
+      for (const link::ArqEvent& ev : station(e).sender.TakeEvents()) {
+        ++settled;
+        if (ev.kind == link::ArqEvent::Kind::kExpired) ++out.expired;
+      }
+    }
+    if (settled >= out.sent && next == pending.size()) break;
+    for (End e : {End::kSubsea, End::kTopside}) {
+      if (medium.queued(e) != 0) continue;
+      Station& s = station(e);
+      std::optional<std::vector<uint8_t>> p;
+      if (s.ack_turn) {
+        p = s.receiver.NextPacket(now);
+        if (!p) p = s.sender.NextPacket(now);
+      } else {
+        p = s.sender.NextPacket(now);
+        if (!p) p = s.receiver.NextPacket(now);
+      }
+      if (p) {
+        s.ack_turn = !s.ack_turn;
+        (void)medium.Offer(now, e, std::move(*p));
+      }
+    }
+    std::optional<Seconds> wake = medium.NextEvent();
+    auto take = [&wake](std::optional<Seconds> t) {
+      if (t && (!wake || *t < *wake)) wake = t;
+    };
+    for (End e : {End::kSubsea, End::kTopside}) {
+      if (medium.queued(e) != 0) continue;
+      take(station(e).sender.NextTimer(now));
+      take(station(e).receiver.NextTimer());
+    }
+    if (next < pending.size()) take(Seconds(pending[next].second.at_s));
+    if (!wake) break;
+    now = std::max(now, *wake);
+  }
+  out.elapsed_s = last_delivery_s - first_offer_s;
+  return out;
+}
+
+std::vector<uint8_t> RandomBytes(size_t n, std::mt19937& rng) {
+  std::vector<uint8_t> v(n);
+  for (auto& b : v) b = static_cast<uint8_t>(rng());
+  return v;
+}
+
+double Percentile(std::vector<double> v, double p) {
+  if (v.empty()) return 0.0;
+  std::sort(v.begin(), v.end());
+  const double pos = p * static_cast<double>(v.size() - 1);
+  const size_t lo = static_cast<size_t>(std::floor(pos));
+  const size_t hi = std::min(v.size() - 1, lo + 1);
+  return v[lo] + (pos - static_cast<double>(lo)) * (v[hi] - v[lo]);
+}
+
+// ---------------------------------------------------------------------------------------------
+// fls-link-sim as a process.
+
+using boost::asio::ip::tcp;
+
+struct RelayRun {
+  double configured_bps = 0;
+  double measured_bps = 0;  // Frame bytes (header included) over the arrival span.
+  uint64_t frames = 0, bytes = 0;
+  double seconds = 0;
+};
+
+// Starts fls-link-sim at `bitrate_bps` with no delay, sends `frames` frames of `payload_bytes`
+// from its subsea side, at most `window` ahead of what the topside side has received, and times
+// their arrival at the topside side.
+Result<RelayRun> TimeRelay(const std::string& bin_dir, const std::string& work_dir,
+                           double bitrate_bps, size_t payload_bytes, int frames, int window) {
+  const std::string out_path = work_dir + "/fls-link-sim.out";
+  auto child = demo::ChildProcess::Start(
+      bin_dir + "/fls-link-sim",
+      {"--subsea-port", "0", "--topside-port", "0", "--bitrate-bps", std::to_string(bitrate_bps),
+       "--delay-ms", "0", "--log-level", "warn"},
+      out_path, work_dir + "/fls-link-sim.log");
+  if (!child.ok()) return child.status();
+  unsigned subsea_port = 0, topside_port = 0;
+  if (Status s = demo::ReadLinkSimPorts(out_path, *child, &subsea_port, &topside_port); !s.ok()) {
+    return s;
+  }
+  boost::asio::io_context io;
+  tcp::socket up(io), down(io);
+  boost::system::error_code ec;
+  up.connect({boost::asio::ip::make_address("127.0.0.1"), static_cast<uint16_t>(subsea_port)}, ec);
+  if (!ec) {
+    down.connect({boost::asio::ip::make_address("127.0.0.1"), static_cast<uint16_t>(topside_port)},
+                 ec);
+  }
+  if (ec) return Status::Unavailable("cannot connect to fls-link-sim: " + ec.message());
+  up.set_option(tcp::no_delay(true));
+  std::atomic<int> received{0};
+  std::atomic<bool> failed{false};
+  std::thread writer([&] {
+    std::mt19937 rng(7);
+    const std::vector<uint8_t> frame = EncodeFrame(RandomBytes(payload_bytes, rng));
+    for (int i = 0; i < frames && !failed; ++i) {
+      while (i - received.load() >= window && !failed) std::this_thread::yield();
+      boost::system::error_code wec;
+      boost::asio::write(up, boost::asio::buffer(frame), wec);
+      if (wec) failed = true;
+    }
+  });
+  std::vector<uint8_t> buffer;
+  std::vector<uint8_t> chunk(1 << 16);
+  std::chrono::steady_clock::time_point first{}, last{};
+  const auto deadline =
+      std::chrono::steady_clock::now() +
+      std::chrono::seconds(30 +
+                           static_cast<int>(8.0 * frames * (payload_bytes + 16) / bitrate_bps));
+  RelayRun run;
+  run.configured_bps = bitrate_bps;
+  while (received < frames && !failed && std::chrono::steady_clock::now() < deadline) {
+    const size_t n = down.read_some(boost::asio::buffer(chunk), ec);
+    if (ec) {
+      failed = true;
+      break;
+    }
+    buffer.insert(buffer.end(), chunk.begin(), chunk.begin() + static_cast<long>(n));
+    size_t used = 0;
+    for (;;) {
+      const FrameDecode d = DecodeFrame(std::span(buffer).subspan(used), payload_bytes + 16);
+      if (d.kind == FrameDecode::Kind::kNeedMore) break;
+      used += d.consumed;
+      if (d.kind != FrameDecode::Kind::kFrame) continue;
+      const auto t = std::chrono::steady_clock::now();
+      if (received == 0) first = t;
+      last = t;
+      ++received;
+    }
+    buffer.erase(buffer.begin(), buffer.begin() + static_cast<long>(used));
+  }
+  failed = failed || received < frames;
+  writer.join();
+  child->Stop(std::chrono::milliseconds(2000));
+  if (failed) {
+    return Status::Unavailable("fls-link-sim delivered " + std::to_string(received.load()) +
+                               " of " + std::to_string(frames) + " frames");
+  }
+  run.frames = static_cast<uint64_t>(frames);
+  run.bytes = run.frames * (payload_bytes + kFrameHeaderBytes);
+  run.seconds = std::chrono::duration<double>(last - first).count();
+  // The first frame's arrival starts the clock: the span covers the other frames' air time.
+  run.measured_bps =
+      run.seconds > 0
+          ? 8.0 * static_cast<double>(run.bytes - (payload_bytes + kFrameHeaderBytes)) / run.seconds
+          : 0.0;
+  return run;
+}
+
+}  // namespace
+
+Result<nlohmann::json> RunLinkBench(const LinkBenchOptions& o) {
+  nlohmann::json out = {{"cases", nlohmann::json::array()}};
+  auto preset = link_sim::ModemPreset("clean-5400");
+  if (!preset.ok()) return preset.status();
+  const link_sim::ModemConfig modem = *preset;  // 5,400 bps, 2,048 B, half duplex, 1,000 m.
+  struct Case {
+    const char* name;
+    const char* loss_name;
+    double loss_rate;  // The long-run fraction of packets lost.
+    link_sim::LossModel loss;
+  };
+  // Gilbert-Elliott: bursts of 3 packets on average, 30 % of packets lost in the long run.
+  const link_sim::GilbertElliottLoss burst{.p_good_to_bad = 0.3 / 0.7 / 3.0,
+                                           .p_bad_to_good = 1.0 / 3.0,
+                                           .loss_good = 0.0,
+                                           .loss_bad = 1.0};
+  const Case cases[] = {
+      {"clean", "none", 0.0, link_sim::NoLoss{}},
+      {"loss10", "iid", 0.10, link_sim::IidLoss{.loss_probability = 0.10}},
+      {"burst30", "gilbert-elliott", link_sim::StationaryLossRate(burst), burst},
+  };
+  std::printf(
+      "link: %.0f bps, %zu B packets, %s duplex, %.0f m; %d mosaics of %zu B from the "
+      "vehicle, a %zu B command every %.0f s from the vessel\n",
+      modem.bitrate_bps, modem.packet_bytes, modem.full_duplex ? "full" : "half", modem.distance_m,
+      o.mosaics, o.mosaic_bytes, o.command_bytes, o.command_every_s);
+  std::printf("  %-8s %-16s %5s %5s %9s %10s %8s %10s %14s\n", "case", "loss model", "loss", "sent",
+              "delivered", "duplicates", "expired", "efficiency", "cmd_p95_s");
+  const double packet_s = link_sim::AirTime(modem, modem.packet_bytes).count();
+  const double propagation_s = link_sim::PropagationDelay(modem, modem.distance_m).count();
+  for (const Case& c : cases) {
+    link_sim::ImpairmentConfig imp;
+    imp.loss = c.loss;
+    auto medium = Medium::Create(modem, imp, o.seed);
+    if (!medium.ok()) return medium.status();
+    std::mt19937 rng(static_cast<uint32_t>(o.seed));
+    std::vector<Message> mosaics, commands;
+    for (int i = 0; i < o.mosaics; ++i) {
+      mosaics.push_back({static_cast<uint64_t>(1 + i), 0.0, 1e6, RandomBytes(o.mosaic_bytes, rng)});
+    }
+    // Commands while the mosaics are in transfer (the clean transfer's duration).
+    const double transfer_s = 8.0 * o.mosaics * o.mosaic_bytes / modem.bitrate_bps;
+    uint64_t id = 1000;
+    for (double t = 10.0; t < transfer_s * 0.8; t += o.command_every_s) {
+      commands.push_back({id++, t, 600.0, RandomBytes(o.command_bytes, rng)});
+    }
+    const CaseResult r = RunCase(*medium, modem.packet_bytes, std::move(mosaics), commands);
+    const double efficiency =
+        r.elapsed_s > 0 ? 8.0 * static_cast<double>(r.app_bytes) / (modem.bitrate_bps * r.elapsed_s)
+                        : 0.0;
+    const double p95 = Percentile(r.command_latency_s, 0.95);
+    std::printf("  %-8s %-16s %5.2f %5llu %9llu %10llu %8llu %10.3f %14.2f\n", c.name, c.loss_name,
+                c.loss_rate, static_cast<unsigned long long>(r.sent),
+                static_cast<unsigned long long>(r.delivered),
+                static_cast<unsigned long long>(r.duplicates),
+                static_cast<unsigned long long>(r.expired), efficiency, p95);
+    out["cases"].push_back({{"name", c.name},
+                            {"bitrate_bps", modem.bitrate_bps},
+                            {"distance_m", modem.distance_m},
+                            {"duplex", modem.full_duplex ? "full" : "half"},
+                            {"loss", c.loss_rate},
+                            {"loss_model", c.loss_name},
+                            {"packet_bytes", modem.packet_bytes},
+                            {"sent", r.sent},
+                            {"delivered", r.delivered},
+                            {"duplicates", r.duplicates},
+                            {"expired", r.expired},
+                            {"elapsed_s", r.elapsed_s},
+                            {"efficiency", efficiency},
+                            {"commands", r.command_latency_s.size()},
+                            {"command_latency_s_p50", Percentile(r.command_latency_s, 0.5)},
+                            {"command_latency_s_p95", p95},
+                            {"command_latency_s_max", Percentile(r.command_latency_s, 1.0)}});
+  }
+  out["command_latency_bound_s"] = propagation_s + 2 * packet_s + 0.5;
+  std::printf("  command latency bound (propagation + 2 packet times + 0.5 s): %.2f s\n",
+              propagation_s + 2 * packet_s + 0.5);
+
+  if (o.bin_dir.empty()) return out;
+  // fls-link-sim on loopback: the throttle, then the relay's ceiling.
+  const std::string work =
+      (std::filesystem::temp_directory_path() / ("fls-bench-link-" + std::to_string(::getpid())))
+          .string();
+  std::filesystem::create_directories(work);
+  auto throttle = TimeRelay(o.bin_dir, work, o.throttle_bps, 1024, o.throttle_frames, 4);
+  if (!throttle.ok()) return throttle.status();
+  const double error_pct = 100.0 * (throttle->measured_bps / throttle->configured_bps - 1.0);
+  std::printf(
+      "  throttle: configured %.0f bps, measured %.0f bps (%+.2f %%, %llu frames of 1,040 "
+      "B over %.2f s)\n",
+      throttle->configured_bps, throttle->measured_bps, error_pct,
+      static_cast<unsigned long long>(throttle->frames), throttle->seconds);
+  out["throttle"] = {{"configured_bps", throttle->configured_bps},
+                     {"measured_bps", throttle->measured_bps},
+                     {"error_pct", error_pct}};
+  auto ceiling = TimeRelay(o.bin_dir, work, 1e11, 60000, o.relay_frames, 64);
+  if (!ceiling.ok()) return ceiling.status();
+  std::printf(
+      "  relay ceiling: %.0f Mbps through fls-link-sim (%llu frames of 60 kB over %.2f s, "
+      "a 100 Gbps channel)\n",
+      ceiling->measured_bps / 1e6, static_cast<unsigned long long>(ceiling->frames),
+      ceiling->seconds);
+  out["relay"] = {{"measured_mbps", ceiling->measured_bps / 1e6},
+                  {"frames", ceiling->frames},
+                  {"frame_bytes", 60000 + kFrameHeaderBytes}};
+  std::filesystem::remove_all(work);
+  return out;
+}
+
+}  // namespace fls::bench
