@@ -46,4 +46,4 @@ fls_test(integration_test
           integration/offline_test.cc integration/sim_cli_test.cc integration/bench_link_test.cc
   DEPS fls_common)
 add_dependencies(integration_test fls-demo fls-link-sim fls-subsea fls-topside fls-inspect fls-sim
-                 fls-bench)
+                 fls-bench fls-linkbudget)

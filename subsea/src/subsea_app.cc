@@ -49,6 +49,12 @@ Status SubseaApp::Run() {
     ping_timer.async_wait([&](boost::system::error_code ec) {
       if (ec) return;
       Vehicle::Outbox out;
+      // The link budget models the acoustic link's queue; a longer queue in the client itself
+      // (the link-sim not taking frames) replaces it.
+      const double now_s = clock.Now().count();
+      if (static_cast<double>(link.backlog_bytes()) > vehicle.link_backlog_bytes(now_s)) {
+        vehicle.SetLinkBacklog(now_s, link.backlog_bytes());
+      }
       const uint64_t partials_before = vehicle.counters().partial_mosaics_sent;
       const bool pinged = vehicle.Ping(clock.Now().count(), &out);
       send_all(out);
@@ -95,6 +101,8 @@ Status SubseaApp::Run() {
                                               {"frames_processed", c.frames_processed},
                                               {"partial_mosaics_sent", c.partial_mosaics_sent},
                                               {"partial_bytes_sent", c.partial_bytes_sent},
+                                              {"partials_adapted", c.partials_adapted},
+                                              {"partials_over_budget", c.partials_over_budget},
                                               {"messages_sent", c.messages_sent},
                                               {"commands_received", c.commands_received},
                                               {"commands_duplicate", c.commands_duplicate},

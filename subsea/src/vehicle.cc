@@ -141,6 +141,14 @@ Status ValidateConfig(const config::SubseaConfig& c) {
   if (!(m.auto_agree_fraction() >= 0)) return bad("mosaic.auto_agree_fraction must be >= 0");
   if (!(m.auto_track_cells() >= 0)) return bad("mosaic.auto_track_cells must be >= 0");
   if (!(m.auto_jump_m() >= 0)) return bad("mosaic.auto_jump_m must be >= 0");
+  const auto& lb = c.link_budget();
+  if (!(lb.bitrate_bps() >= 0)) return bad("link_budget.bitrate_bps must be >= 0 (0: off)");
+  if (!(lb.efficiency() > 0 && lb.efficiency() <= 1))
+    return bad("link_budget.efficiency must be in (0, 1]");
+  if (!(lb.deadline_s() > 0)) return bad("link_budget.deadline_s must be > 0");
+  if (lb.min_quality() < 1) return bad("link_budget.min_quality must be >= 1");
+  if (lb.max_scale() < 1 || lb.max_scale() > 8) return bad("link_budget.max_scale must be 1..8");
+  if (!(lb.crop_margin_m() >= 0)) return bad("link_budget.crop_margin_m must be >= 0");
   if (m.registration_decimation() < 1 || m.registration_decimation() > 8)
     return bad("mosaic.registration_decimation must be 1..8");
   if (Blend b; !ParseBlend(c.mosaic().blend(), &b)) {
@@ -308,6 +316,14 @@ Eigen::Vector3d Vehicle::LocalPose(const SonarFrame& f) {
 
 bool Vehicle::Ping(double now_s, Outbox* out) {
   if (source_done_) return false;
+  // Everything this ping hands to the link counts in the link budget's backlog.
+  struct Account {
+    Vehicle* v;
+    double now_s;
+    Outbox* out;
+    size_t first;
+    ~Account() { v->NoteSent(now_s, *out, first); }
+  } account{this, now_s, out, out->size()};
   std::optional<SonarFrame> frame = std::exchange(pending_, std::nullopt);
   // The read-ahead first frame was made before any command; later ones after them.
   const bool fresh = !frame.has_value();
@@ -658,6 +674,115 @@ PartialEncodeOptions Vehicle::EncodeOptions(int quality, int scale) const {
   return o;
 }
 
+void Vehicle::NoteSent(double now_s, const Outbox& out, size_t first) {
+  double added = 0;
+  for (size_t i = first; i < out.size(); ++i) added += static_cast<double>(out[i].size());
+  backlog_bytes_ = link_backlog_bytes(now_s) + added;
+  backlog_at_s_ = now_s;
+}
+
+void Vehicle::SetLinkBacklog(double now_s, uint64_t bytes) {
+  backlog_bytes_ = static_cast<double>(bytes);
+  backlog_at_s_ = now_s;
+}
+
+double Vehicle::link_backlog_bytes(double now_s) const {
+  const auto& lb = config_.link_budget();
+  const double drained =
+      lb.bitrate_bps() * lb.efficiency() / 8.0 * std::max(0.0, now_s - backlog_at_s_);
+  return lb.bitrate_bps() > 0 ? std::max(0.0, backlog_bytes_ - drained) : backlog_bytes_;
+}
+
+Status Vehicle::EncodeWithinBudget(const cv::Mat& values, const cv::Mat& alpha, const CellBox& box,
+                                   const std::vector<wire::Detection>& detections, double now_s,
+                                   wire::PartialMosaic* pm, std::string* note) {
+  const auto& pc = config_.partials();
+  const auto& lb = config_.link_budget();
+  // Only the detections' surroundings: the rest stays in the summary's count.
+  auto crop_around = [&](double margin) {
+    std::vector<GridPoint> points;
+    for (const wire::Detection& d : detections) {
+      const geo::UtmCoord u = frame_.LocalToUtm({d.x_m(), d.y_m()});
+      points.push_back({u.easting_m, u.northing_m});
+    }
+    return BoxAround(partial_, points, margin).Intersect(box);
+  };
+  const int base_scale = static_cast<int>(std::max<uint32_t>(1, pc.scale()));
+  PartialEncodeOptions options = EncodeOptions(static_cast<int>(quality_), base_scale);
+  if (pc.crop_margin_m() > 0 && !detections.empty()) options.crop = crop_around(pc.crop_margin_m());
+  if (Status s = EncodePartialImage(values, alpha, box, partial_.cell_m(), zone_, options, pm);
+      !s.ok() || lb.bitrate_bps() <= 0) {
+    return s;
+  }
+  // The envelope around the image: its header, the partial's fields and the detections.
+  double extra = 96;
+  for (const wire::Detection& d : detections) extra += static_cast<double>(d.ByteSizeLong()) + 3;
+  const double rate = lb.bitrate_bps() * lb.efficiency() / 8.0;  // Application bytes a second.
+  const double budget = rate * lb.deadline_s() - link_backlog_bytes(now_s);
+  auto size_of = [&](const wire::PartialMosaic& m) {
+    return static_cast<double>(m.ByteSizeLong()) + extra;
+  };
+  auto arrival_s = [&](const wire::PartialMosaic& m) {
+    return (link_backlog_bytes(now_s) + size_of(m)) / rate;
+  };
+  if (size_of(*pm) <= budget) return Status::Ok();
+  // Coarser quality first, then coarser cells, then the crop: the smallest candidate that fits,
+  // or the smallest of all.
+  wire::PartialMosaic best = *pm;
+  std::string best_note;
+  auto consider = [&](const PartialEncodeOptions& o, const std::string& what) -> bool {
+    wire::PartialMosaic candidate;
+    if (!EncodePartialImage(values, alpha, box, partial_.cell_m(), zone_, o, &candidate).ok()) {
+      return false;
+    }
+    if (size_of(candidate) < size_of(best)) {
+      best = std::move(candidate);
+      best_note = what;
+    }
+    return size_of(best) <= budget;
+  };
+  const int min_quality = static_cast<int>(std::min<uint32_t>(lb.min_quality(), quality_));
+  bool fits = false;
+  // Half the quality at most before coarser cells; min_quality only at the coarsest.
+  const int max_scale = static_cast<int>(lb.max_scale());
+  for (int scale = base_scale; !fits && scale <= max_scale; scale *= 2) {
+    const int floor_quality =
+        scale * 2 > max_scale
+            ? min_quality
+            : std::max(min_quality, static_cast<int>(std::lround(0.5 * quality_)));
+    for (double q = static_cast<double>(quality_); !fits; q *= 0.8) {
+      const int quality = std::max(floor_quality, static_cast<int>(std::lround(q)));
+      if (scale == base_scale && quality == static_cast<int>(quality_)) {
+        if (quality <= floor_quality) break;
+        continue;
+      }
+      PartialEncodeOptions o = options;
+      o.quality = quality;
+      o.scale = scale;
+      fits = consider(o, "quality " + std::to_string(quality) + ", scale " + std::to_string(scale));
+      if (quality <= floor_quality) break;
+    }
+  }
+  if (!fits && lb.crop_margin_m() > 0 && !detections.empty()) {
+    PartialEncodeOptions o = options;
+    o.quality = min_quality;
+    o.scale = static_cast<int>(std::max<uint32_t>(lb.max_scale(), 1));
+    o.crop = crop_around(lb.crop_margin_m());
+    fits = consider(o, "quality " + std::to_string(o.quality) + ", scale " +
+                           std::to_string(o.scale) + ", cropped to the detections");
+  }
+  *pm = std::move(best);
+  if (!best_note.empty()) ++counters_.partials_adapted;
+  if (!fits) ++counters_.partials_over_budget;
+  char eta[64];
+  std::snprintf(eta, sizeof(eta), "%.0f s", arrival_s(*pm));
+  *note = best_note.empty() ? std::string(", over the link budget") : ", link budget: " + best_note;
+  *note +=
+      fits ? std::string(", due in ") + eta
+           : std::string(", still late: due in ") + eta + " against " + Num(lb.deadline_s()) + " s";
+  return Status::Ok();
+}
+
 void Vehicle::PublishPartial(double now_s, Outbox* out) {
   const CellBox box = partial_.Bounds();
   if (!box.empty()) {
@@ -705,20 +830,9 @@ void Vehicle::PublishPartial(double now_s, Outbox* out) {
           ps.id(), ps.first_frame(), ps.last_frame(), ps.object_count(), send_threshold_,
           out->back().size());
     } else {
-      PartialEncodeOptions options =
-          EncodeOptions(static_cast<int>(quality_), static_cast<int>(config_.partials().scale()));
-      if (const double margin = config_.partials().crop_margin_m();
-          margin > 0 && !detections.empty()) {
-        // Only the detections' surroundings: the rest stays in the summary's count.
-        std::vector<GridPoint> points;
-        for (const wire::Detection& d : detections) {
-          const geo::UtmCoord u = frame_.LocalToUtm({d.x_m(), d.y_m()});
-          points.push_back({u.easting_m, u.northing_m});
-        }
-        options.crop = BoxAround(partial_, points, margin).Intersect(box);
-      }
       wire::PartialMosaic pm;
-      if (Status s = EncodePartialImage(values, alpha, box, partial_.cell_m(), zone_, options, &pm);
+      std::string budget_note;
+      if (Status s = EncodeWithinBudget(values, alpha, box, detections, now_s, &pm, &budget_note);
           !s.ok()) {
         spdlog::error("partial mosaic {} not published: {}", next_partial_id_, s.message());
       } else {
@@ -735,10 +849,11 @@ void Vehicle::PublishPartial(double now_s, Outbox* out) {
         ++counters_.partial_mosaics_sent;
         counters_.detections_sent += pm.detections_size();
         counters_.partial_bytes_sent += out->back().size();
-        spdlog::info("partial mosaic {}: frames {}..{}, {}x{} cells, {} detection(s){}, {} bytes",
+        spdlog::info("partial mosaic {}: frames {}..{}, {}x{} cells, {} detection(s){}, {} bytes{}",
                      pm.id(), pm.first_frame(), pm.last_frame(), pm.width_cells(),
                      pm.height_cells(), pm.detections_size(),
-                     near_expected ? " (near an expected target)" : "", out->back().size());
+                     near_expected ? " (near an expected target)" : "", out->back().size(),
+                     budget_note);
       }
     }
   }
@@ -754,6 +869,12 @@ void Vehicle::PublishPartial(double now_s, Outbox* out) {
 }
 
 void Vehicle::HandleMessage(std::span<const uint8_t> bytes, double now_s, Outbox* out) {
+  const size_t first = out->size();
+  HandleEnvelope(bytes, now_s, out);
+  NoteSent(now_s, *out, first);
+}
+
+void Vehicle::HandleEnvelope(std::span<const uint8_t> bytes, double now_s, Outbox* out) {
   auto env = ParseEnvelope(bytes);
   if (!env.ok()) {
     ++counters_.messages_bad;

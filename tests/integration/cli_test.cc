@@ -10,7 +10,7 @@ namespace fls {
 namespace {
 
 const char* const kExecutables[] = {"fls-subsea", "fls-link-sim", "fls-topside", "fls-demo",
-                                    "fls-sim",    "fls-inspect",  "fls-bench"};
+                                    "fls-sim",    "fls-inspect",  "fls-bench",   "fls-linkbudget"};
 
 std::string Exe(const std::string& name) { return test::BinDir() + "/" + name; }
 

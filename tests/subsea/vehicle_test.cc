@@ -524,6 +524,79 @@ TEST(VehicleAtr, SendsTheConfiguredCodecCroppedToTheDetections) {
   EXPECT_GE(mosaics, 1);
 }
 
+// The partial mosaics of a mission, with the bytes each takes on the link.
+std::vector<std::pair<wire::PartialMosaic, wire::Envelope>> Mosaics(
+    const std::vector<wire::Envelope>& envs) {
+  std::vector<std::pair<wire::PartialMosaic, wire::Envelope>> out;
+  for (const auto& e : envs) {
+    if (e.kind() != wire::KIND_PARTIAL_MOSAIC) continue;
+    wire::PartialMosaic pm;
+    EXPECT_TRUE(ParsePayload(e, &pm).ok());
+    out.emplace_back(pm, e);
+  }
+  return out;
+}
+
+TEST(VehicleLinkBudget, AdaptsEachPartialToArriveWithinTheDeadline) {
+  config::SubseaConfig c = TargetMission(1);
+  c.mutable_partials()->set_every_frames(50);
+  const auto unbudgeted = Mosaics(RunAll(*Make(c)));
+  ASSERT_FALSE(unbudgeted.empty());
+  auto* lb = c.mutable_link_budget();
+  lb->set_bitrate_bps(2000);
+  lb->set_deadline_s(60);
+  auto v = Make(c);
+  const auto envs = RunAll(*v);
+  const auto budgeted = Mosaics(envs);
+  ASSERT_EQ(budgeted.size(), unbudgeted.size());
+  // An independent model of the link: every envelope the vehicle sent drains at the rate.
+  const double rate = 2000 * 0.9 / 8;
+  double backlog = 0, at = 0;
+  size_t next_mosaic = 0;
+  for (const auto& e : envs) {
+    backlog = std::max(0.0, backlog - rate * (e.timestamp_s() - at));
+    at = e.timestamp_s();
+    const double bytes = static_cast<double>(e.ByteSizeLong());
+    if (e.kind() == wire::KIND_PARTIAL_MOSAIC) {
+      const auto& [pm, env] = budgeted[next_mosaic];
+      EXPECT_LE((backlog + bytes) / rate, 60.0 + 1.0) << "partial " << pm.id();
+      // Smaller than configured, and still a whole picture with its detections.
+      EXPECT_LT(env.ByteSizeLong(), unbudgeted[next_mosaic].second.ByteSizeLong());
+      EXPECT_EQ(pm.detections_size(), unbudgeted[next_mosaic].first.detections_size());
+      ASSERT_OK(DecodePartialImage(pm, 10'000'000));
+      ++next_mosaic;
+    }
+    backlog += bytes;
+  }
+  EXPECT_EQ(v->counters().partials_adapted, budgeted.size());
+  EXPECT_EQ(v->counters().partials_over_budget, 0u);
+}
+
+TEST(VehicleLinkBudget, LeavesAPartialThatFitsAsConfigured) {
+  config::SubseaConfig c = TargetMission(1);
+  c.mutable_partials()->set_every_frames(50);
+  const auto unbudgeted = Mosaics(RunAll(*Make(c)));
+  c.mutable_link_budget()->set_bitrate_bps(1e6);
+  auto v = Make(c);
+  const auto budgeted = Mosaics(RunAll(*v));
+  ASSERT_EQ(budgeted.size(), unbudgeted.size());
+  for (size_t i = 0; i < budgeted.size(); ++i) {
+    EXPECT_EQ(budgeted[i].first.image(), unbudgeted[i].first.image());
+  }
+  EXPECT_EQ(v->counters().partials_adapted, 0u);
+}
+
+TEST(VehicleLinkBudget, ReportsAPartialThatCannotMeetTheDeadline) {
+  config::SubseaConfig c = TargetMission(1);
+  c.mutable_partials()->set_every_frames(50);
+  c.mutable_link_budget()->set_bitrate_bps(80);  // 9 bytes a second.
+  c.mutable_link_budget()->set_deadline_s(10);
+  auto v = Make(c);
+  const auto budgeted = Mosaics(RunAll(*v));
+  ASSERT_FALSE(budgeted.empty());  // Still sent: the operator sees it late rather than never.
+  EXPECT_EQ(v->counters().partials_over_budget, budgeted.size());
+}
+
 TEST(VehicleAtr, SetPublishingChangesTheThresholdAndTheFrameCount) {
   auto v = Make(TargetMission(1));
   Vehicle::Outbox out;

@@ -15,45 +15,16 @@
 #include "fls/bench/suites.h"
 #include "fls/common/asio.h"
 #include "fls/common/framing.h"
-#include "fls/common/link/arq.h"
 #include "fls/demo/child_process.h"
 #include "fls/link_sim/medium.h"
+#include "fls/link_sim/transport_run.h"
 
 namespace fls::bench {
 namespace {
 
-using link::ArqReceiver;
-using link::ArqSender;
 using link_sim::End;
 using link_sim::Medium;
-
-struct Message {
-  uint64_t id;
-  double at_s;
-  double ttl_s;
-  std::vector<uint8_t> bytes;
-};
-
-// One end of the link: the ARQ sender of what it originates and the receiver of what the far
-// end originates, sharing one modem.
-struct Station {
-  Station(size_t packet_bytes)
-      : sender(link::ArqSenderConfig{.packet_bytes = packet_bytes,
-                                     .batch_packets = 8,
-                                     .initial_rto_s = 30.0,
-                                     .min_rto_s = 4.0,
-                                     .max_rto_s = 600.0,
-                                     .clock_granularity_s = 0.1,
-                                     .max_backoff = 4.0,
-                                     .max_messages = 256}),
-        receiver(link::ArqReceiverConfig{.packet_bytes = packet_bytes,
-                                         .ack_delay_s = 8.0,
-                                         .dedup_window = 4096,
-                                         .reassembly = link::ReassemblerConfig{}}) {}
-  ArqSender sender;
-  ArqReceiver receiver;
-  bool ack_turn = true;  // Alternates ACKs and data when both are ready.
-};
+using link_sim::TransportMessage;
 
 struct CaseResult {
   uint64_t sent = 0, delivered = 0, duplicates = 0, expired = 0;
@@ -61,99 +32,6 @@ struct CaseResult {
   double elapsed_s = 0;
   std::vector<double> command_latency_s;
 };
-
-// A packet from `from`'s modem: its ACKs go to the sender, its data to the receiver.
-void Receive(Station& at, Seconds now, const std::vector<uint8_t>& bytes) {
-  auto packet = link::DecodePacket(bytes);
-  if (!packet.ok()) {
-    (void)at.receiver.OnPacket(now, bytes);  // Counted as refused there.
-    return;
-  }
-  if (std::holds_alternative<link::AckPacket>(*packet)) {
-    (void)at.sender.OnPacket(now, bytes);
-  } else {
-    (void)at.receiver.OnPacket(now, bytes);
-  }
-}
-
-// Drives both stations over `medium` until every message is confirmed or expired. Each end
-// hands its modem a packet only when the modem's queue is empty, as a modem driver would.
-CaseResult RunCase(Medium& medium, size_t packet_bytes, std::vector<Message> mosaics,
-                   std::vector<Message> commands) {
-  Station subsea(packet_bytes), topside(packet_bytes);
-  CaseResult out;
-  std::map<uint64_t, double> offered_at;
-  std::map<uint64_t, bool> is_command;
-  std::vector<std::pair<End, Message>> pending;
-  for (auto& m : mosaics) pending.emplace_back(End::kSubsea, std::move(m));
-  for (auto& m : commands) pending.emplace_back(End::kTopside, std::move(m));
-  std::sort(pending.begin(), pending.end(),
-            [](const auto& a, const auto& b) { return a.second.at_s < b.second.at_s; });
-  out.sent = pending.size();
-  std::map<uint64_t, int> delivered;
-  size_t next = 0;
-  Seconds now{0};
-  double first_offer_s = pending.empty() ? 0 : pending.front().second.at_s;
-  double last_delivery_s = first_offer_s;
-  uint64_t settled = 0;
-  auto station = [&](End e) -> Station& { return e == End::kSubsea ? subsea : topside; };
-  for (int iter = 0; iter < 5'000'000; ++iter) {
-    while (next < pending.size() && pending[next].second.at_s <= now.count()) {
-      auto& [end, m] = pending[next++];
-      offered_at[m.id] = m.at_s;
-      is_command[m.id] = end == End::kTopside;
-      if (!station(end).sender.Send(now, m.id, m.bytes, m.ttl_s).ok()) ++out.expired;
-    }
-    for (End e : {End::kSubsea, End::kTopside}) {
-      for (auto& p : medium.TakeArrived(now, e)) Receive(station(e), now, p.bytes);
-      for (auto& d : station(e).receiver.TakeDelivered()) {
-        if (delivered[d.id]++ > 0) {
-          ++out.duplicates;
-          continue;
-        }
-        ++out.delivered;
-        out.app_bytes += d.bytes.size();
-        last_delivery_s = std::max(last_delivery_s, d.at.count());
-        if (is_command[d.id]) out.command_latency_s.push_back(d.at.count() - offered_at[d.id]);
-      }
-      for (const link::ArqEvent& ev : station(e).sender.TakeEvents()) {
-        ++settled;
-        if (ev.kind == link::ArqEvent::Kind::kExpired) ++out.expired;
-      }
-    }
-    if (settled >= out.sent && next == pending.size()) break;
-    for (End e : {End::kSubsea, End::kTopside}) {
-      if (medium.queued(e) != 0) continue;
-      Station& s = station(e);
-      std::optional<std::vector<uint8_t>> p;
-      if (s.ack_turn) {
-        p = s.receiver.NextPacket(now);
-        if (!p) p = s.sender.NextPacket(now);
-      } else {
-        p = s.sender.NextPacket(now);
-        if (!p) p = s.receiver.NextPacket(now);
-      }
-      if (p) {
-        s.ack_turn = !s.ack_turn;
-        (void)medium.Offer(now, e, std::move(*p));
-      }
-    }
-    std::optional<Seconds> wake = medium.NextEvent();
-    auto take = [&wake](std::optional<Seconds> t) {
-      if (t && (!wake || *t < *wake)) wake = t;
-    };
-    for (End e : {End::kSubsea, End::kTopside}) {
-      if (medium.queued(e) != 0) continue;
-      take(station(e).sender.NextTimer(now));
-      take(station(e).receiver.NextTimer());
-    }
-    if (next < pending.size()) take(Seconds(pending[next].second.at_s));
-    if (!wake) break;
-    now = std::max(now, *wake);
-  }
-  out.elapsed_s = last_delivery_s - first_offer_s;
-  return out;
-}
 
 std::vector<uint8_t> RandomBytes(size_t n, std::mt19937& rng) {
   std::vector<uint8_t> v(n);
@@ -305,17 +183,31 @@ Result<nlohmann::json> RunLinkBench(const LinkBenchOptions& o) {
     auto medium = Medium::Create(modem, imp, o.seed);
     if (!medium.ok()) return medium.status();
     std::mt19937 rng(static_cast<uint32_t>(o.seed));
-    std::vector<Message> mosaics, commands;
+    std::vector<TransportMessage> messages;
     for (int i = 0; i < o.mosaics; ++i) {
-      mosaics.push_back({static_cast<uint64_t>(1 + i), 0.0, 1e6, RandomBytes(o.mosaic_bytes, rng)});
+      messages.push_back(
+          {End::kSubsea, static_cast<uint64_t>(1 + i), 0.0, 1e6, RandomBytes(o.mosaic_bytes, rng)});
     }
     // Commands while the mosaics are in transfer (the clean transfer's duration).
     const double transfer_s = 8.0 * o.mosaics * o.mosaic_bytes / modem.bitrate_bps;
     uint64_t id = 1000;
     for (double t = 10.0; t < transfer_s * 0.8; t += o.command_every_s) {
-      commands.push_back({id++, t, 600.0, RandomBytes(o.command_bytes, rng)});
+      messages.push_back({End::kTopside, id++, t, 600.0, RandomBytes(o.command_bytes, rng)});
     }
-    const CaseResult r = RunCase(*medium, modem.packet_bytes, std::move(mosaics), commands);
+    const link_sim::TransportRunResult run = link_sim::RunTransport(*medium, messages);
+    CaseResult r;
+    r.sent = messages.size();
+    r.duplicates = run.duplicates;
+    r.app_bytes = run.app_bytes;
+    r.elapsed_s = run.last_delivery_s - run.first_offer_s;
+    for (size_t i = 0; i < messages.size(); ++i) {
+      const link_sim::TransportOutcome& oc = run.outcomes[i];
+      if (oc.delivered) ++r.delivered;
+      if (oc.expired) ++r.expired;
+      if (oc.delivered && messages[i].from == End::kTopside) {
+        r.command_latency_s.push_back(oc.delivered_s - messages[i].at_s);
+      }
+    }
     const double efficiency =
         r.elapsed_s > 0 ? 8.0 * static_cast<double>(r.app_bytes) / (modem.bitrate_bps * r.elapsed_s)
                         : 0.0;

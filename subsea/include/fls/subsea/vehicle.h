@@ -53,6 +53,8 @@ struct VehicleCounters {
                                         // the send threshold, nothing near an expected target).
   uint64_t objects_detected = 0;        // The ATR's count, over every partial published.
   uint64_t detections_sent = 0;         // Detections carried by partial mosaics sent.
+  uint64_t partials_adapted = 0;        // Sent smaller than configured to meet the link budget.
+  uint64_t partials_over_budget = 0;    // Still late at their smallest (sent so anyway).
 };
 
 // How one ping was placed: by navigation or by correlation, and why (the per-frame
@@ -89,6 +91,12 @@ class Vehicle {
   // with nothing; it never throws.
   void HandleMessage(std::span<const uint8_t> bytes, double now_s, Outbox* out);
 
+  // What the link still holds to send, in bytes, as its owner measures it: replaces the link
+  // budget's model of it (link_budget).
+  void SetLinkBacklog(double now_s, uint64_t bytes);
+  // The link budget's estimate of the bytes still queued at `now_s`.
+  double link_backlog_bytes(double now_s) const;
+
   // A VehicleStatus envelope. `backlog_bytes` is what the link still has to send.
   std::vector<uint8_t> MakeStatus(double now_s, uint64_t backlog_bytes, uint32_t backlog_messages);
 
@@ -119,6 +127,12 @@ class Vehicle {
   // origin heading north without nav.
   Eigen::Vector3d LocalPose(const SonarFrame& frame);
   void PublishPartial(double now_s, Outbox* out);
+  // The link budget's model: `bytes` handed to the link at `now_s`.
+  void NoteSent(double now_s, const Outbox& out, size_t first);
+  // Encodes the partial to meet the link budget (or as configured without one).
+  Status EncodeWithinBudget(const cv::Mat& values, const cv::Mat& alpha, const CellBox& box,
+                            const std::vector<wire::Detection>& detections, double now_s,
+                            wire::PartialMosaic* pm, std::string* note);
   // How partials are compressed: the config's codec and fill, at `quality`, on cells `scale`
   // times the mosaic's.
   PartialEncodeOptions EncodeOptions(int quality, int scale) const;
@@ -145,6 +159,7 @@ class Vehicle {
   // it) taken in by the method's rules for the navigation `nav` came from.
   void UpdateCorrection(const std::optional<NavSample>& nav, double now_s,
                         const Eigen::Vector2d* shift_m);
+  void HandleEnvelope(std::span<const uint8_t> bytes, double now_s, Outbox* out);
   void HandleCommand(const wire::Command& command, double now_s, Outbox* out);
   wire::CommandAck Decide(const wire::Command& command, double now_s, Outbox* out);
   void SendAck(const wire::CommandAck& ack, double now_s, Outbox* out);
@@ -167,6 +182,8 @@ class Vehicle {
   Eigen::Vector2d offset_m_{0, 0};  // Registration's accumulated correction (east, north).
   bool auto_correlating_ = false;   // kAuto's current mode.
   int auto_streak_ = 0;             // Pings the other way in a row (hysteresis).
+  double backlog_bytes_ = 0;        // The link budget's model of the link's queue,
+  double backlog_at_s_ = 0;         // at this time.
   bool dead_reckoning_ = false;     // This ping's navigation is not an absolute fix.
   bool jump_shift_ = false;         // This ping's shift is a DGPS jump (auto_jump_cells).
   bool holding_jump_ = false;       // The offset holds a jump's correction across pings,

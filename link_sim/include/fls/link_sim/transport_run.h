@@ -1,0 +1,60 @@
+// The reliable transport of common/link (fragmentation, selective-repeat ARQ) between the two
+// ends of a Medium, in virtual time: what fls-bench link and fls-linkbudget measure. Pure logic:
+// no sockets, clocks or threads; the same seed gives the same run.
+//
+// Each end has the ARQ sender of what it originates and the receiver of what the far end
+// originates, sharing one modem: it hands the modem a packet only when the modem's queue is
+// empty (as a modem driver asking for data would), alternating its ACKs and its data when both
+// are ready.
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include "fls/link_sim/medium.h"
+
+namespace fls::link_sim {
+
+struct TransportMessage {
+  End from = End::kSubsea;
+  uint64_t id = 0;  // Unique per sending end.
+  double at_s = 0;  // Mission time it is offered.
+  double ttl_s = 0;
+  std::vector<uint8_t> bytes;
+};
+
+struct TransportOutcome {
+  bool delivered = false;
+  bool expired = false;  // Its TTL passed unconfirmed (or the sender refused it).
+  bool refused = false;  // Refused by the sender: too large for the modem (the ACK bitmap of its
+                         // fragments would not fit one packet) or too many pending.
+  double delivered_s = 0;
+};
+
+struct BacklogSample {
+  double t_s = 0;
+  uint64_t subsea_bytes = 0;  // Offered by the subsea end and not yet delivered.
+  uint64_t topside_bytes = 0;
+};
+
+struct TransportRunResult {
+  std::vector<TransportOutcome> outcomes;  // One per message, in the order given.
+  uint64_t duplicates = 0;                 // Deliveries of a message already delivered.
+  uint64_t app_bytes = 0;                  // Delivered, both ways.
+  double first_offer_s = 0, last_delivery_s = 0;
+  std::vector<BacklogSample> backlog;  // Every `sample_every_s` (when > 0).
+};
+
+struct TransportRunOptions {
+  size_t batch_packets = 8;  // ARQ: packets per batch (one ACK each).
+  double ack_delay_s = 8.0;  // ARQ: unsolicited ACK after this much silence.
+  double sample_every_s = 0;
+  double until_s = 1e7;  // Give up at this mission time.
+};
+
+// Runs `messages` across `medium` (packet size from its modem) until every one is confirmed or
+// expired, or until_s.
+TransportRunResult RunTransport(Medium& medium, const std::vector<TransportMessage>& messages,
+                                const TransportRunOptions& options = {});
+
+}  // namespace fls::link_sim
