@@ -73,7 +73,7 @@ TransportRunResult RunTransport(Medium& medium, const std::vector<TransportMessa
       const size_t i = order[next++];
       const TransportMessage& m = messages[i];
       Station& s = station(m.from);
-      if (s.sender.Send(now, m.id, m.bytes, m.ttl_s).ok()) {
+      if (s.sender.Send(now, m.id, m.bytes, m.ttl_s, m.rank).ok()) {
         s.backlog_bytes += m.bytes.size();
       } else {
         settle(i);

@@ -626,6 +626,31 @@ TEST(ArqReceiver, DeliversEachMessageOnceWhenEveryPacketIsReplayed) {
   for (const auto& e : a.entries) EXPECT_TRUE(e.complete);
 }
 
+TEST(ArqSender, AnOutrankingMessageGoesNextAfterThePacketOnTheModem) {
+  ArqSender sender(SenderConfig());
+  const auto mosaic = RandomBytes(30000, 5);  // 15 fragments of 2,048-byte packets.
+  ASSERT_TRUE(sender.Send(Seconds(0), 1, mosaic, 1000, link::kRankPartialMosaic).ok());
+  auto id_of = [](const std::vector<uint8_t>& bytes) {
+    auto p = DecodePacket(bytes);
+    EXPECT_TRUE(p.ok());
+    return std::get<DataPacket>(*p);
+  };
+  EXPECT_EQ(id_of(*sender.NextPacket(Seconds(0))).message_id, 1u);
+  EXPECT_EQ(id_of(*sender.NextPacket(Seconds(1))).message_id, 1u);
+  const std::vector<uint8_t> status(60, 7);
+  ASSERT_TRUE(sender.Send(Seconds(2), 2, status, 100, link::kRankStatus).ok());
+  // Another of the same rank as the mosaic waits its turn.
+  ASSERT_TRUE(sender.Send(Seconds(2), 3, status, 100, link::kRankPartialMosaic).ok());
+  EXPECT_EQ(id_of(*sender.NextPacket(Seconds(2))).message_id, 2u);
+  // The batch keeps its size: eight packets, the last one polling.
+  std::vector<DataPacket> rest;
+  while (auto p = sender.NextPacket(Seconds(3))) rest.push_back(id_of(*p));
+  ASSERT_EQ(rest.size(), 5u);
+  for (const DataPacket& d : rest) EXPECT_EQ(d.message_id, 1u);
+  EXPECT_NE(rest.back().poll_id, 0u);
+  EXPECT_TRUE(sender.awaiting_ack());
+}
+
 TEST(ArqSender, RefusesReusedIdsBadTtlsAndOversizedMessages) {
   ArqSenderConfig config = SenderConfig();
   config.max_messages = 2;

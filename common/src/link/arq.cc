@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cassert>
 #include <cmath>
+#include <iterator>
+#include <limits>
 #include <string>
 #include <utility>
 
@@ -48,7 +50,8 @@ ArqSender::ArqSender(ArqSenderConfig config)
   assert(ValidateArqSenderConfig(config_).ok());
 }
 
-Status ArqSender::Send(Seconds now, uint64_t id, std::span<const uint8_t> bytes, double ttl_s) {
+Status ArqSender::Send(Seconds now, uint64_t id, std::span<const uint8_t> bytes, double ttl_s,
+                       int rank) {
   ExpireMessages(now);
   if (!(ttl_s > 0) || !std::isfinite(ttl_s)) {
     return Status::InvalidArgument("message " + std::to_string(id) + ": ttl_s must be > 0 (got " +
@@ -69,9 +72,24 @@ Status ArqSender::Send(Seconds now, uint64_t id, std::span<const uint8_t> bytes,
   m.state.assign(m.fragments.size(), FragState::kPending);
   m.ever_sent.assign(m.fragments.size(), false);
   m.deadline = now + Seconds(ttl_s);
+  m.rank = rank;
   messages_.emplace(id, std::move(m));
-  order_.push_back(id);
+  // After every message of a lower or equal rank.
+  auto rank_of = [this](uint64_t other) {
+    const auto it = messages_.find(other);
+    return it == messages_.end() ? std::numeric_limits<int>::min() : it->second.rank;
+  };
+  auto at = order_.end();
+  while (at != order_.begin() && rank_of(*std::prev(at)) > rank) --at;
+  order_.insert(at, id);
   ++stats_.messages_accepted;
+  // Outranks what the batch still has to hand out: rebuild the rest of the batch.
+  const bool outranks = std::any_of(batch_queue_.begin(), batch_queue_.end(),
+                                    [&](const FragRef& r) { return rank_of(r.id) > rank; });
+  if (outranks) {
+    batch_queue_.clear();  // Their fragments are still pending.
+    BuildBatch();
+  }
   return Status::Ok();
 }
 
@@ -93,15 +111,16 @@ void ArqSender::ExpireMessages(Seconds now) {
 }
 
 void ArqSender::BuildBatch() {
-  for (auto it = order_.begin();
-       it != order_.end() && batch_queue_.size() < config_.batch_packets;) {
+  // A batch started (and not yet polled) keeps its size: what was handed out counts.
+  const size_t capacity = std::max<size_t>(
+      1, config_.batch_packets - std::min(config_.batch_packets, batch_sent_.size()));
+  for (auto it = order_.begin(); it != order_.end() && batch_queue_.size() < capacity;) {
     auto m = messages_.find(*it);
     if (m == messages_.end()) {
       it = order_.erase(it);
       continue;
     }
-    for (uint32_t i = 0; i < m->second.state.size() && batch_queue_.size() < config_.batch_packets;
-         ++i) {
+    for (uint32_t i = 0; i < m->second.state.size() && batch_queue_.size() < capacity; ++i) {
       if (m->second.state[i] == FragState::kPending) batch_queue_.push_back({*it, i});
     }
     ++it;

@@ -15,6 +15,7 @@
 #include "fls/bench/suites.h"
 #include "fls/common/asio.h"
 #include "fls/common/framing.h"
+#include "fls/common/link/arq.h"
 #include "fls/demo/child_process.h"
 #include "fls/link_sim/medium.h"
 #include "fls/link_sim/transport_run.h"
@@ -31,6 +32,7 @@ struct CaseResult {
   uint64_t app_bytes = 0;
   double elapsed_s = 0;
   std::vector<double> command_latency_s;
+  std::vector<double> status_latency_s;
 };
 
 std::vector<uint8_t> RandomBytes(size_t n, std::mt19937& rng) {
@@ -170,11 +172,13 @@ Result<nlohmann::json> RunLinkBench(const LinkBenchOptions& o) {
   };
   std::printf(
       "link: %.0f bps, %zu B packets, %s duplex, %.0f m; %d mosaics of %zu B from the "
-      "vehicle, a %zu B command every %.0f s from the vessel\n",
+      "vehicle, a %zu B command every %.0f s from the vessel (and a %zu B status 5 s after each "
+      "from the vehicle)\n",
       modem.bitrate_bps, modem.packet_bytes, modem.full_duplex ? "full" : "half", modem.distance_m,
-      o.mosaics, o.mosaic_bytes, o.command_bytes, o.command_every_s);
-  std::printf("  %-8s %-16s %5s %5s %9s %10s %8s %10s %14s\n", "case", "loss model", "loss", "sent",
-              "delivered", "duplicates", "expired", "efficiency", "cmd_p95_s");
+      o.mosaics, o.mosaic_bytes, o.command_bytes, o.command_every_s, o.status_bytes);
+  std::printf("  %-8s %-16s %5s %5s %9s %10s %8s %10s %10s %12s\n", "case", "loss model", "loss",
+              "sent", "delivered", "duplicates", "expired", "efficiency", "cmd_p95_s",
+              "status_p95_s");
   const double packet_s = link_sim::AirTime(modem, modem.packet_bytes).count();
   const double propagation_s = link_sim::PropagationDelay(modem, modem.distance_m).count();
   for (const Case& c : cases) {
@@ -185,14 +189,18 @@ Result<nlohmann::json> RunLinkBench(const LinkBenchOptions& o) {
     std::mt19937 rng(static_cast<uint32_t>(o.seed));
     std::vector<TransportMessage> messages;
     for (int i = 0; i < o.mosaics; ++i) {
-      messages.push_back(
-          {End::kSubsea, static_cast<uint64_t>(1 + i), 0.0, 1e6, RandomBytes(o.mosaic_bytes, rng)});
+      messages.push_back({End::kSubsea, static_cast<uint64_t>(1 + i), 0.0, 1e6,
+                          RandomBytes(o.mosaic_bytes, rng), link::kRankPartialMosaic});
     }
     // Commands while the mosaics are in transfer (the clean transfer's duration).
     const double transfer_s = 8.0 * o.mosaics * o.mosaic_bytes / modem.bitrate_bps;
     uint64_t id = 1000;
     for (double t = 10.0; t < transfer_s * 0.8; t += o.command_every_s) {
-      messages.push_back({End::kTopside, id++, t, 600.0, RandomBytes(o.command_bytes, rng)});
+      messages.push_back(
+          {End::kTopside, id, t, 600.0, RandomBytes(o.command_bytes, rng), link::kRankCommand});
+      // The vehicle's status, from the same sender as the mosaics, outranking them.
+      messages.push_back({End::kSubsea, 100000 + id++, t + 5.0, 600.0,
+                          RandomBytes(o.status_bytes, rng), link::kRankStatus});
     }
     const link_sim::TransportRunResult run = link_sim::RunTransport(*medium, messages);
     CaseResult r;
@@ -204,19 +212,23 @@ Result<nlohmann::json> RunLinkBench(const LinkBenchOptions& o) {
       const link_sim::TransportOutcome& oc = run.outcomes[i];
       if (oc.delivered) ++r.delivered;
       if (oc.expired) ++r.expired;
-      if (oc.delivered && messages[i].from == End::kTopside) {
+      if (oc.delivered && messages[i].rank == link::kRankCommand) {
         r.command_latency_s.push_back(oc.delivered_s - messages[i].at_s);
+      }
+      if (oc.delivered && messages[i].rank == link::kRankStatus) {
+        r.status_latency_s.push_back(oc.delivered_s - messages[i].at_s);
       }
     }
     const double efficiency =
         r.elapsed_s > 0 ? 8.0 * static_cast<double>(r.app_bytes) / (modem.bitrate_bps * r.elapsed_s)
                         : 0.0;
     const double p95 = Percentile(r.command_latency_s, 0.95);
-    std::printf("  %-8s %-16s %5.2f %5llu %9llu %10llu %8llu %10.3f %14.2f\n", c.name, c.loss_name,
-                c.loss_rate, static_cast<unsigned long long>(r.sent),
+    std::printf("  %-8s %-16s %5.2f %5llu %9llu %10llu %8llu %10.3f %10.2f %12.2f\n", c.name,
+                c.loss_name, c.loss_rate, static_cast<unsigned long long>(r.sent),
                 static_cast<unsigned long long>(r.delivered),
                 static_cast<unsigned long long>(r.duplicates),
-                static_cast<unsigned long long>(r.expired), efficiency, p95);
+                static_cast<unsigned long long>(r.expired), efficiency, p95,
+                Percentile(r.status_latency_s, 0.95));
     out["cases"].push_back({{"name", c.name},
                             {"bitrate_bps", modem.bitrate_bps},
                             {"distance_m", modem.distance_m},
@@ -233,7 +245,8 @@ Result<nlohmann::json> RunLinkBench(const LinkBenchOptions& o) {
                             {"commands", r.command_latency_s.size()},
                             {"command_latency_s_p50", Percentile(r.command_latency_s, 0.5)},
                             {"command_latency_s_p95", p95},
-                            {"command_latency_s_max", Percentile(r.command_latency_s, 1.0)}});
+                            {"command_latency_s_max", Percentile(r.command_latency_s, 1.0)},
+                            {"status_latency_s_p95", Percentile(r.status_latency_s, 0.95)}});
   }
   out["command_latency_bound_s"] = propagation_s + 2 * packet_s + 0.5;
   std::printf("  command latency bound (propagation + 2 packet times + 0.5 s): %.2f s\n",

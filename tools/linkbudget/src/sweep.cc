@@ -11,6 +11,7 @@
 
 #include "fls/common/envelope.h"
 #include "fls/common/files.h"
+#include "fls/common/link/arq.h"
 #include "fls/link_sim/medium.h"
 #include "fls/link_sim/transport_run.h"
 #include "fls/subsea/vehicle.h"
@@ -257,8 +258,11 @@ Result<nlohmann::json> RunSweep(const SweepOptions& o) {
         std::vector<link_sim::TransportMessage> messages;
         for (size_t i = 0; i < sent.size(); ++i) {
           const double ttl = sent[i].kind == wire::KIND_PARTIAL_MOSAIC ? o.mosaic_ttl_s : 600.0;
+          const int rank = sent[i].kind == wire::KIND_PARTIAL_MOSAIC ? link::kRankPartialMosaic
+                           : sent[i].kind == wire::KIND_COMMAND_ACK  ? link::kRankAck
+                                                                     : link::kRankStatus;
           messages.push_back({link_sim::End::kSubsea, static_cast<uint64_t>(i + 1), sent[i].at_s,
-                              ttl, sent[i].bytes});
+                              ttl, sent[i].bytes, rank});
         }
         link_sim::TransportRunOptions ro;
         ro.sample_every_s = std::max(1.0, (mission_s + o.mosaic_ttl_s) / 400.0);

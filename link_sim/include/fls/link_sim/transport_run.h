@@ -21,6 +21,7 @@ struct TransportMessage {
   double at_s = 0;  // Mission time it is offered.
   double ttl_s = 0;
   std::vector<uint8_t> bytes;
+  int rank = 0;  // link::kRankCommand .. kRankDetailMosaic: lower goes first.
 };
 
 struct TransportOutcome {

@@ -33,6 +33,14 @@
 
 namespace fls::link {
 
+// Message ranks (issue 6, item 7): commands > acks > detections and status > partial mosaics >
+// detail mosaics.
+inline constexpr int kRankCommand = 0;
+inline constexpr int kRankAck = 1;
+inline constexpr int kRankStatus = 2;
+inline constexpr int kRankPartialMosaic = 3;
+inline constexpr int kRankDetailMosaic = 4;
+
 struct ArqSenderConfig {
   size_t packet_bytes = 2048;  // Largest modem packet, header included.
   size_t batch_packets = 8;    // >= 1: packets per batch (one ACK each).
@@ -84,7 +92,12 @@ class ArqSender {
   // within the receiver's dedup_window, which would drop it as a repeat) to be confirmed
   // within `ttl_s` (> 0) of `now`. InvalidArgument for a reused id, a bad TTL or a message too
   // large for MaxFragmentCount; Unavailable when max_messages are pending.
-  Status Send(Seconds now, uint64_t id, std::span<const uint8_t> bytes, double ttl_s);
+  //
+  // `rank` orders messages: a lower rank is sent first, equal ranks in acceptance order (the
+  // daemons use kRankCommand .. kRankDetail). A message that outranks the fragments of the
+  // batch being handed out takes their place at once, so it waits behind at most the packet
+  // already on the modem (and an ACK already due).
+  Status Send(Seconds now, uint64_t id, std::span<const uint8_t> bytes, double ttl_s, int rank = 0);
 
   // The next packet to put on the modem, or nullopt when waiting for an ACK or idle.
   std::optional<std::vector<uint8_t>> NextPacket(Seconds now);
@@ -114,6 +127,7 @@ class ArqSender {
     std::vector<bool> ever_sent;
     uint32_t acked = 0;
     Seconds deadline{0};
+    int rank = 0;
   };
   struct FragRef {
     uint64_t id;

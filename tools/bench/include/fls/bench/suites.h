@@ -116,6 +116,7 @@ struct LinkBenchOptions {
   int mosaics = 5;               // Mosaics the vehicle sends at once.
   size_t mosaic_bytes = 200000;  // Each.
   size_t command_bytes = 40;     // The vessel's commands while they are in transfer,
+  size_t status_bytes = 120;     // and the vehicle's status 5 s after each, outranking them,
   double command_every_s = 30;   // one this often.
   // fls-link-sim's directory; empty: the process runs (throttle, relay ceiling) are skipped.
   std::string bin_dir;
