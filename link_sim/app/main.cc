@@ -63,6 +63,9 @@ int main(int argc, char** argv) {
       ("reorder-delay-s", po::value<double>(), "with --modem: how long a reordered packet is held")
       ("seed", po::value<uint64_t>(), "with --modem: seed of every random outcome (default 1)")
       ("stats-json", po::value<std::string>(), "write statistics here at exit")
+      ("live-stats", po::value<double>(), "a line of live statistics on stderr every this many "
+       "wall seconds when it is a terminal (default 1; 0: none)")
+      ("live-stats-lines", "print the live statistics as one line each, terminal or not")
       ("log-level", po::value<std::string>()->default_value("info"), "trace|debug|info|warn|error|off");
   // clang-format on
   po::variables_map vm;
@@ -117,6 +120,8 @@ int main(int argc, char** argv) {
   if (vm.count("seed")) config.set_seed(vm["seed"].as<uint64_t>());
   if (vm.count("warp")) config.set_warp(vm["warp"].as<double>());
   if (vm.count("stats-json")) config.set_stats_json(vm["stats-json"].as<std::string>());
+  if (vm.count("live-stats")) config.set_live_stats_interval_s(vm["live-stats"].as<double>());
+  if (vm.count("live-stats-lines")) config.set_live_stats_lines(true);
   if (auto s = fls::link_sim::ValidateConfig(config); !s.ok()) {
     return fls::Fail(spec.program, "config: " + s.message(), fls::kExitUsage);
   }

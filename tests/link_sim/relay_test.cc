@@ -6,6 +6,7 @@
 #include "fls/common/asio.h"
 #include "fls/common/clock.h"
 #include "fls/common/framed_connection.h"
+#include "fls/link_sim/link_sim_app.h"
 #include "fls/testing/test_support.h"
 
 namespace fls::link_sim {
@@ -131,6 +132,34 @@ TEST(LinkSimConfig, DelayComesFromDistanceUnlessGiven) {
   EXPECT_DOUBLE_EQ(OneWayDelay(c).count(), 2.0);
   c.set_delay_ms(250);
   EXPECT_DOUBLE_EQ(OneWayDelay(c).count(), 0.25);
+}
+
+}  // namespace
+}  // namespace fls::link_sim
+
+namespace fls::link_sim {
+namespace {
+
+TEST(LiveStatsLine, ShowsEachDirectionsTrafficShareOnAirAndModemLosses) {
+  const nlohmann::json stats = {{"mission_time_s", 100.0},
+                                {"subsea_to_topside",
+                                 {{"frames_delivered", 12},
+                                  {"bytes_delivered", 45300},
+                                  {"busy_s", 10.0},
+                                  {"frames_dropped", 1},
+                                  {"medium",
+                                   {{"utilisation", 0.83},
+                                    {"packets_lost", 2},
+                                    {"packets_lost_outage", 1},
+                                    {"latency_p95_s", 3.14}}}}},
+                                {"topside_to_subsea",
+                                 {{"frames_delivered", 3},
+                                  {"bytes_delivered", 400},
+                                  {"busy_s", 1.0},
+                                  {"frames_dropped", 0}}}};
+  EXPECT_EQ(LiveStatsLine(stats),
+            "t 100.0 s | up: 12 frames 45.3 kB, on air 83 %, dropped 1, lost 3 pkts, p95 3.1 s | "
+            "down: 3 frames 0.4 kB, on air 1 %, dropped 0");
 }
 
 }  // namespace

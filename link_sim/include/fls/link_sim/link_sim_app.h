@@ -1,10 +1,18 @@
 // The fls-link-sim daemon: one Relay on an io_context until SIGINT or SIGTERM.
 #pragma once
 
+#include <nlohmann/json.hpp>
+#include <string>
+
 #include "fls/common/status.h"
 #include "fls/proto/config.pb.h"
 
 namespace fls::link_sim {
+
+// One line of live statistics from Relay::StatsJson: mission time, then per direction the
+// frames and bytes delivered, the share of time on air, frames dropped and, with a modem,
+// packets lost and the 95th-percentile packet latency. Pure.
+std::string LiveStatsLine(const nlohmann::json& stats);
 
 class LinkSimApp {
  public:
