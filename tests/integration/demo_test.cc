@@ -44,5 +44,28 @@ TEST(Demo, ShortMissionDeliversEveryPartialAndEveryAck) {
   EXPECT_TRUE(std::filesystem::exists(dir + "/global_mosaic.pgw"));
 }
 
+TEST(Demo, RunsOverAModemMediumWhenAskedTo) {
+  const std::string dir = test::TempDir("demo_modem");
+  std::string out;
+  const int rc = test::RunCommand(
+      test::BinDir() + "/fls-demo --frames 20 --modem optical --warp 4 --out " + dir, &out);
+  ASSERT_EQ(rc, 0) << out;
+  std::ifstream in(dir + "/report.json");
+  ASSERT_TRUE(in) << "no report.json";
+  const auto report = nlohmann::json::parse(in);
+  EXPECT_EQ(report["link"]["modem"]["preset"], "optical");
+  EXPECT_GT(report["link"]["subsea_to_topside"]["medium"]["packets_delivered"].get<int>(), 10);
+  EXPECT_EQ(report["partial_mosaics_received"], report["partial_mosaics_sent"]);
+  EXPECT_EQ(report["commands_acked"], report["commands_sent"]);
+}
+
+TEST(Demo, RefusesLossWithoutAModemAndAnUnknownModem) {
+  std::string out;
+  EXPECT_EQ(test::RunCommand(test::BinDir() + "/fls-demo --loss 0.1 --out /tmp/x", &out), 2);
+  EXPECT_NE(out.find("--modem"), std::string::npos) << out;
+  EXPECT_EQ(test::RunCommand(test::BinDir() + "/fls-demo --modem tin-can --out /tmp/x", &out), 2);
+  EXPECT_NE(out.find("tin-can"), std::string::npos) << out;
+}
+
 }  // namespace
 }  // namespace fls

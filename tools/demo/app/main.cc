@@ -29,6 +29,8 @@ int main(int argc, char** argv) {
       ("seed", po::value<uint64_t>(), "seed of the synthetic seabed (default 1)")
       ("warp", po::value<double>(), "run mission time this many times faster than the wall clock (default 1)")
       ("timeout-s", po::value<double>(), "give up after this much mission time (default: from frames and bit rate)")
+      ("modem", po::value<std::string>(), "run the link as modem packets over a shared half-duplex medium: micromodem-rate1|micromodem-rate5|fsk-80bps|optical|clean-5400 (its bit rate replaces --bitrate-bps)")
+      ("loss", po::value<double>(), "with --modem: i.i.d. packet loss probability (lost partials make the demo exit 1)")
       ("config", po::value<std::string>(), "config file, protobuf text format (fls.config.DemoConfig)")
       ("print-config", "print the effective config and exit");
   // clang-format on
@@ -48,6 +50,8 @@ int main(int argc, char** argv) {
   if (vm.count("seed")) config.set_seed(vm["seed"].as<uint64_t>());
   if (vm.count("warp")) config.set_warp(vm["warp"].as<double>());
   if (vm.count("timeout-s")) config.set_timeout_s(vm["timeout-s"].as<double>());
+  if (vm.count("modem")) config.set_modem(vm["modem"].as<std::string>());
+  if (vm.count("loss")) config.set_loss(vm["loss"].as<double>());
   if (auto s = fls::demo::ValidateConfig(config); !s.ok()) {
     return fls::Fail(spec.program, s.message(), fls::kExitUsage);
   }

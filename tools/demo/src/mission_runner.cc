@@ -13,6 +13,7 @@
 #include "fls/common/files.h"
 #include "fls/common/geo.h"
 #include "fls/demo/child_process.h"
+#include "fls/link_sim/medium.h"
 #include "fls/sim/trajectory.h"
 
 namespace fls::demo {
@@ -83,6 +84,14 @@ Status ValidateConfig(const config::DemoConfig& c) {
   if (!(c.warp() > 0 && c.warp() <= 1000))
     return Status::InvalidArgument("warp must be in (0, 1000]");
   if (!(c.timeout_s() >= 0)) return Status::InvalidArgument("timeout_s must be >= 0");
+  if (!c.modem().empty()) {
+    if (auto m = link_sim::ModemPreset(c.modem()); !m.ok()) {
+      return Status::InvalidArgument("--modem: " + m.status().message());
+    }
+  }
+  if (!(c.loss() >= 0 && c.loss() < 1)) return Status::InvalidArgument("loss must be in [0, 1)");
+  if (c.loss() > 0 && c.modem().empty())
+    return Status::InvalidArgument("--loss needs --modem (the frame channel has no loss model)");
   return Status::Ok();
 }
 
@@ -99,9 +108,11 @@ Result<MissionOutcome> RunMission(const config::DemoConfig& c) {
 
   // Mission time allowed: the pings, the data over the link at the configured rate, margin.
   const double ping_rate_hz = 10.0;
-  const double timeout_s = c.timeout_s() > 0 ? c.timeout_s()
-                                             : c.frames() / ping_rate_hz * 2 +
-                                                   c.frames() * 20000.0 / c.bitrate_bps() + 60;
+  double bitrate_bps = c.bitrate_bps();
+  if (!c.modem().empty()) bitrate_bps = link_sim::ModemPreset(c.modem())->bitrate_bps;
+  const double timeout_s =
+      c.timeout_s() > 0 ? c.timeout_s()
+                        : c.frames() / ping_rate_hz * 2 + c.frames() * 20000.0 / bitrate_bps + 60;
   const std::string warp = Fmt(c.warp());
   const std::string link_stats = (out / "logs" / "link_stats.json").string();
   const std::string topside_stats = (out / "logs" / "topside_stats.json").string();
@@ -112,6 +123,10 @@ Result<MissionOutcome> RunMission(const config::DemoConfig& c) {
       "--subsea-port", "0",  "--topside-port", "0",       "--bitrate-bps", Fmt(c.bitrate_bps()),
       "--warp",        warp, "--stats-json",   link_stats};
   if (c.has_delay_ms()) link_args.insert(link_args.end(), {"--delay-ms", Fmt(c.delay_ms())});
+  if (!c.modem().empty()) {
+    link_args.insert(link_args.end(), {"--modem", c.modem(), "--seed", std::to_string(c.seed())});
+    if (c.loss() > 0) link_args.insert(link_args.end(), {"--loss", Fmt(c.loss())});
+  }
   auto link =
       ChildProcess::Start(bin + "/fls-link-sim", link_args, (logs / "fls-link-sim.out").string(),
                           (logs / "fls-link-sim.log").string());
