@@ -1,6 +1,7 @@
 #include "fls/link_sim/transport_run.h"
 
 #include <algorithm>
+#include <cmath>
 #include <map>
 #include <numeric>
 #include <optional>
@@ -42,6 +43,15 @@ void Receive(Station& at, Seconds now, const std::vector<uint8_t>& bytes) {
 }
 
 }  // namespace
+
+double Percentile(std::vector<double> values, double p) {
+  if (values.empty()) return std::nan("");
+  std::sort(values.begin(), values.end());
+  const double pos = std::clamp(p, 0.0, 1.0) * static_cast<double>(values.size() - 1);
+  const size_t lo = static_cast<size_t>(std::floor(pos));
+  const size_t hi = std::min(values.size() - 1, lo + 1);
+  return values[lo] + (pos - static_cast<double>(lo)) * (values[hi] - values[lo]);
+}
 
 TransportRunResult RunTransport(Medium& medium, const std::vector<TransportMessage>& messages,
                                 const TransportRunOptions& options) {
@@ -92,7 +102,7 @@ TransportRunResult RunTransport(Medium& medium, const std::vector<TransportMessa
           ++out.duplicates;
           continue;
         }
-        if (!o.expired) settle(it->second);
+        settle(it->second);
         o.delivered = true;
         o.expired = false;  // Late, but whole: the ACK was lost, not the message.
         o.delivered_s = d.at.count();

@@ -399,7 +399,7 @@ bool Vehicle::Ping(double now_s, Outbox* out) {
   return true;
 }
 
-void Vehicle::UpdateCorrection(const std::optional<NavSample>& nav, double now_s,
+void Vehicle::UpdateCorrection(const std::optional<NavSample>& nav,
                                const Eigen::Vector2d* shift_m) {
   const bool dgps = nav && nav->source == NavSource::kDgps;
   const double nav_sigma_m = nav ? nav->position_stddev_m : 0.0;
@@ -418,14 +418,14 @@ void Vehicle::UpdateCorrection(const std::optional<NavSample>& nav, double now_s
     offset_m_ += gain * *shift_m;
     if (jump_shift_) {
       holding_jump_ = true;
-      jump_seen_s_ = now_s;
+      jump_seen_s_ = frame_time_s_;
     }
   } else if (method_ == Method::kAuto && dgps) {
     // An absolute fix each ping: a correction made on earlier pings says nothing of this
     // one's error (dead reckoning, whose error persists, keeps it). A jump of the fix that
     // correlation caught lasts until the fix moves again.
     if (!holding_jump_ || nav_stepped_ ||
-        now_s - jump_seen_s_ >= config_.nav_filter().reacquire_s()) {
+        frame_time_s_ - jump_seen_s_ >= config_.nav_filter().reacquire_s()) {
       offset_m_.setZero();
       holding_jump_ = false;
     }
@@ -493,7 +493,7 @@ GridRaster Vehicle::Place(const SonarFrame& frame, const SonarPose2d& pose) {
   Eigen::Vector2d shift_m;
   dead_reckoning_ = frame.nav && frame.nav->source != NavSource::kDgps;
   const bool registered = Register(probe, &shift_m);
-  UpdateCorrection(frame.nav, frame.timestamp_s, registered ? &shift_m : nullptr);
+  UpdateCorrection(frame.nav, registered ? &shift_m : nullptr);
   if (!clip) {
     // The whole frame was projected to register: keep it when it stays, or moves by whole cells.
     const Eigen::Vector2d change_cells = (offset_m_ - used) / mosaic_.cell_m();

@@ -7,7 +7,6 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
-#include <map>
 #include <random>
 #include <thread>
 #include <vector>
@@ -25,6 +24,7 @@ namespace {
 
 using link_sim::End;
 using link_sim::Medium;
+using link_sim::Percentile;
 using link_sim::TransportMessage;
 
 struct CaseResult {
@@ -39,15 +39,6 @@ std::vector<uint8_t> RandomBytes(size_t n, std::mt19937& rng) {
   std::vector<uint8_t> v(n);
   for (auto& b : v) b = static_cast<uint8_t>(rng());
   return v;
-}
-
-double Percentile(std::vector<double> v, double p) {
-  if (v.empty()) return 0.0;
-  std::sort(v.begin(), v.end());
-  const double pos = p * static_cast<double>(v.size() - 1);
-  const size_t lo = static_cast<size_t>(std::floor(pos));
-  const size_t hi = std::min(v.size() - 1, lo + 1);
-  return v[lo] + (pos - static_cast<double>(lo)) * (v[hi] - v[lo]);
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -20,6 +20,7 @@ namespace fls::linkbudget {
 namespace {
 
 constexpr double kPingRateHz = 10.0;
+using link_sim::Percentile;
 
 // What the vehicle handed to the link, in order.
 struct Sent {
@@ -75,15 +76,6 @@ std::string Num(double v, int precision = 3) {
   char buf[48];
   std::snprintf(buf, sizeof(buf), "%.*f", precision, v);
   return buf;
-}
-
-double Percentile(std::vector<double> v, double p) {
-  if (v.empty()) return NAN;
-  std::sort(v.begin(), v.end());
-  const double pos = p * static_cast<double>(v.size() - 1);
-  const size_t lo = static_cast<size_t>(std::floor(pos));
-  const size_t hi = std::min(v.size() - 1, lo + 1);
-  return v[lo] + (pos - static_cast<double>(lo)) * (v[hi] - v[lo]);
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -53,6 +53,9 @@ struct TransportRunOptions {
   double until_s = 1e7;  // Give up at this mission time.
 };
 
+// The `p` quantile (0..1) of `values`, interpolated linearly between ranks; NaN when empty.
+double Percentile(std::vector<double> values, double p);
+
 // Runs `messages` across `medium` (packet size from its modem) until every one is confirmed or
 // expired, or until_s.
 TransportRunResult RunTransport(Medium& medium, const std::vector<TransportMessage>& messages,

@@ -157,8 +157,7 @@ class Vehicle {
   GridRaster Place(const SonarFrame& frame, const SonarPose2d& pose);
   // The accumulated correction after this ping: `shift_m` (null if correlation did not place
   // it) taken in by the method's rules for the navigation `nav` came from.
-  void UpdateCorrection(const std::optional<NavSample>& nav, double now_s,
-                        const Eigen::Vector2d* shift_m);
+  void UpdateCorrection(const std::optional<NavSample>& nav, const Eigen::Vector2d* shift_m);
   void HandleEnvelope(std::span<const uint8_t> bytes, double now_s, Outbox* out);
   void HandleCommand(const wire::Command& command, double now_s, Outbox* out);
   wire::CommandAck Decide(const wire::Command& command, double now_s, Outbox* out);
