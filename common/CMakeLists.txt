@@ -15,7 +15,7 @@ fls_library(fls_common
     src/image_codec.cc
     src/link/arq.cc src/link/fragmenter.cc src/link/packet.cc
     src/link_client.cc
-    src/link/priority_queue.cc src/link/queue_journal.cc
+    src/link/priority_queue.cc src/link/queue_journal.cc src/link/transport.cc
     src/log.cc
     src/mosaic_export.cc
     src/oculus_reader.cc

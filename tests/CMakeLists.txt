@@ -28,6 +28,7 @@ fls_test(link_sim_test SOURCES link_sim/channel_test.cc link_sim/relay_test.cc D
 fls_test(link_model_test SOURCES link_sim/medium_test.cc DEPS fls_link_sim)
 fls_test(modem_relay_test SOURCES link_sim/modem_relay_test.cc DEPS fls_link_sim)
 fls_test(transport_test SOURCES common/transport_test.cc DEPS fls_common fls_link_sim)
+fls_test(link_transport_test SOURCES common/link_transport_test.cc DEPS fls_common fls_link_sim)
 fls_test(subsea_test
   SOURCES subsea/nav_filter_test.cc subsea/projector_test.cc subsea/registration_test.cc
           subsea/partial_policy_test.cc subsea/static_sonar_test.cc subsea/vehicle_test.cc
@@ -47,3 +48,5 @@ fls_test(integration_test
   DEPS fls_common)
 add_dependencies(integration_test fls-demo fls-link-sim fls-subsea fls-topside fls-inspect fls-sim
                  fls-bench fls-linkbudget)
+fls_test(link_client_test SOURCES integration/link_client_test.cc DEPS fls_common fls_demo)
+add_dependencies(link_client_test fls-link-sim)

@@ -24,9 +24,9 @@ void FramedConnection::Start(Handlers handlers) {
   DoRead();
 }
 
-void FramedConnection::Send(std::span<const uint8_t> payload) {
+void FramedConnection::Send(std::span<const uint8_t> payload, uint8_t flags) {
   if (!open_) return;
-  std::vector<uint8_t> frame = EncodeFrame(payload);
+  std::vector<uint8_t> frame = EncodeFrame(payload, flags);
   queued_bytes_ += frame.size();
   write_queue_.push_back(std::move(frame));
   if (write_queue_.size() == 1) DoWrite();
@@ -47,7 +47,14 @@ void FramedConnection::DoRead() {
         stream_.Append(std::span<const uint8_t>(read_buffer_.data(), n));
         FrameStream::Event event;
         while (open_ && stream_.Next(&event)) {
-          if (event.ok) {
+          if (event.ok && event.flags != 0) {
+            if (handlers_.on_flagged) {
+              handlers_.on_flagged(event.flags, std::move(event.payload));
+            } else if (handlers_.on_bad_frame) {
+              handlers_.on_bad_frame("a frame with flags " + std::to_string(event.flags) +
+                                     " (the modem protocol) where none is expected");
+            }
+          } else if (event.ok) {
             if (handlers_.on_payload) handlers_.on_payload(std::move(event.payload));
           } else if (handlers_.on_bad_frame) {
             handlers_.on_bad_frame(event.error);

@@ -39,12 +39,12 @@ FrameDecode Bad(std::span<const uint8_t> bytes, std::string why) {
 
 }  // namespace
 
-std::vector<uint8_t> EncodeFrame(std::span<const uint8_t> payload) {
+std::vector<uint8_t> EncodeFrame(std::span<const uint8_t> payload, uint8_t flags) {
   std::vector<uint8_t> frame(kFrameHeaderBytes + payload.size());
   frame[0] = kMagic0;
   frame[1] = kMagic1;
   frame[2] = kFrameVersion;
-  frame[3] = 0;
+  frame[3] = flags;
   PutU32(&frame[4], static_cast<uint32_t>(payload.size()));
   PutU32(&frame[8], Crc32c(payload));
   PutU32(&frame[12], Crc32c(std::span<const uint8_t>(frame.data(), 12)));
@@ -83,6 +83,7 @@ FrameDecode DecodeFrame(std::span<const uint8_t> bytes, size_t max_payload_bytes
   FrameDecode d;
   d.kind = FrameDecode::Kind::kFrame;
   d.consumed = kFrameHeaderBytes + length;
+  d.flags = bytes[3];
   d.payload = payload;
   return d;
 }
@@ -104,6 +105,7 @@ bool FrameStream::Next(Event* event) {
       return false;
     case FrameDecode::Kind::kFrame:
       event->ok = true;
+      event->flags = d.flags;
       event->payload.assign(d.payload.begin(), d.payload.end());
       event->error.clear();
       ++frames_ok_;

@@ -1,5 +1,9 @@
 #include "fls/common/link_client.h"
 
+#include <algorithm>
+
+#include "fls/common/envelope.h"
+#include "fls/common/framing.h"
 #include "fls/common/log.h"
 
 namespace fls {
@@ -7,35 +11,102 @@ namespace fls {
 namespace asio = boost::asio;
 using asio::ip::tcp;
 
+link::MessageClass ClassOfKind(wire::MessageKind kind) {
+  switch (kind) {
+    case wire::KIND_COMMAND:
+      return link::MessageClass::kCommand;
+    case wire::KIND_COMMAND_ACK:
+      return link::MessageClass::kAck;
+    case wire::KIND_PARTIAL_SUMMARY:
+      return link::MessageClass::kDetection;
+    case wire::KIND_PARTIAL_MOSAIC:
+      return link::MessageClass::kPartialMosaic;
+    case wire::KIND_VEHICLE_STATUS:
+    default:
+      return link::MessageClass::kStatus;
+  }
+}
+
+namespace {
+
+// The class of an Envelope's bytes. A detail mosaic (the answer to a RequestDetail) is a
+// partial mosaic with `detail` set: it goes last, after the survey's own partials.
+link::MessageClass ClassOfEnvelope(std::span<const uint8_t> bytes) {
+  wire::Envelope e;
+  if (!e.ParseFromArray(bytes.data(), static_cast<int>(bytes.size()))) {
+    return link::MessageClass::kStatus;
+  }
+  if (e.kind() == wire::KIND_PARTIAL_MOSAIC) {
+    wire::PartialMosaic p;
+    if (p.ParseFromString(e.payload()) && p.detail()) return link::MessageClass::kDetailMosaic;
+  }
+  return ClassOfKind(e.kind());
+}
+
+}  // namespace
+
 LinkClient::LinkClient(asio::io_context& io, const Clock& clock, Options options)
-    : io_(io), clock_(clock), options_(std::move(options)), resolver_(io), timer_(io) {}
+    : io_(io),
+      clock_(clock),
+      options_(std::move(options)),
+      resolver_(io),
+      timer_(io),
+      transport_timer_(io) {}
 
 LinkClient::~LinkClient() { Stop(); }
 
-void LinkClient::Start(Handlers handlers) {
+Status LinkClient::Start(Handlers handlers) {
   handlers_ = std::move(handlers);
+  auto transport = link::Transport::Open(options_.transport, clock_.Now());
+  if (!transport.ok()) return transport.status();
+  transport_ = std::move(transport).value();
+  if (!transport_->replay_note().empty()) spdlog::warn("link: {}", transport_->replay_note());
+  if (transport_->stats().messages_restored > 0) {
+    spdlog::info("link: {} messages ({} bytes) restored from {}",
+                 transport_->stats().messages_restored, transport_->pending_bytes(),
+                 options_.transport.state_dir);
+  }
   Connect();
+  return Status::Ok();
 }
 
-void LinkClient::Send(std::vector<uint8_t> payload) {
-  if (connected()) {
-    connection_->Send(payload);
-    return;
-  }
-  pending_bytes_ += payload.size();
-  pending_.push_back(std::move(payload));
+Status LinkClient::Send(std::vector<uint8_t> envelope) {
+  if (!transport_) return Status::Unavailable("link: not started");
+  const link::MessageClass c = ClassOfEnvelope(envelope);
+  auto id = transport_->Send(clock_.Now(), c, std::move(envelope));
+  if (!id.ok()) return id.status();
+  Pump();
+  return Status::Ok();
+}
+
+void LinkClient::ReportPosition(double x_m, double y_m, double depth_m) {
+  wire::ModemPosition p;
+  p.set_x_m(x_m);
+  p.set_y_m(y_m);
+  p.set_depth_m(depth_m);
+  position_ = p;
+  if (!connected() || mode_.empty()) return;
+  wire::ModemControl control;
+  *control.mutable_position() = p;
+  SendControl(control);
 }
 
 void LinkClient::Stop() {
   stopped_ = true;
   timer_.cancel();
+  transport_timer_.cancel();
   resolver_.cancel();
   if (connection_) connection_->Close();
   connection_.reset();
 }
 
 size_t LinkClient::backlog_bytes() const {
-  return pending_bytes_ + (connected() ? connection_->queued_bytes() : 0);
+  return (transport_ ? transport_->pending_bytes() : 0) +
+         (connected() ? connection_->queued_bytes() : 0);
+}
+
+size_t LinkClient::pending_messages() const {
+  return transport_ ? transport_->pending_messages() : 0;
 }
 
 void LinkClient::Connect() {
@@ -64,22 +135,195 @@ void LinkClient::Connect() {
                 return;
               }
               warned_ = false;
-              connection_ =
-                  FramedConnection::Create(std::move(*socket), options_.max_payload_bytes);
-              connection_->Start(
-                  {handlers_.on_payload, handlers_.on_bad_frame, [this](const std::string& why) {
-                     if (handlers_.on_disconnected) handlers_.on_disconnected(why);
-                     ScheduleReconnect();
-                   }});
-              spdlog::info("link up: {}:{}", options_.host, options_.port);
-              while (!pending_.empty()) {
-                connection_->Send(pending_.front());
-                pending_.pop_front();
-              }
-              pending_bytes_ = 0;
-              if (handlers_.on_connected) handlers_.on_connected();
+              OnConnected(FramedConnection::Create(std::move(*socket), options_.max_payload_bytes));
             });
       });
+}
+
+void LinkClient::OnConnected(std::shared_ptr<FramedConnection> connection) {
+  connection_ = std::move(connection);
+  mode_.clear();
+  grants_ = 0;
+  const uint64_t serial = ++connection_serial_;
+  connection_->Start({[this](std::vector<uint8_t> payload) {
+                        // A whole message: the frame channel's way (or a legacy peer's).
+                        if (handlers_.on_payload) handlers_.on_payload(std::move(payload));
+                      },
+                      handlers_.on_bad_frame,
+                      [this, serial](const std::string& why) {
+                        if (serial != connection_serial_) return;
+                        mode_.clear();
+                        grants_ = 0;
+                        if (handlers_.on_disconnected) handlers_.on_disconnected(why);
+                        ScheduleReconnect();
+                      },
+                      [this](uint8_t flags, std::vector<uint8_t> payload) {
+                        OnFlagged(flags, std::move(payload));
+                      }});
+  spdlog::info("link up: {}:{}", options_.host, options_.port);
+  // A peer that does not speak first is a plain frame channel.
+  timer_.expires_after(clock_.ToWall(Seconds(options_.hello_timeout_s)));
+  timer_.async_wait([this, serial](boost::system::error_code ec) {
+    if (ec || stopped_ || serial != connection_serial_ || !mode_.empty() || !connected()) return;
+    spdlog::warn("link {}:{}: no modem hello within {} s: sending whole frames", options_.host,
+                 options_.port, options_.hello_timeout_s);
+    wire::ModemHello frames;
+    frames.set_mode("frames");
+    OnHello(frames);
+  });
+}
+
+void LinkClient::OnFlagged(uint8_t flags, std::vector<uint8_t> payload) {
+  if (flags == kFrameModemPacket) {
+    if (mode_ != "packets") {
+      if (handlers_.on_bad_frame) handlers_.on_bad_frame("a modem packet before the modem's hello");
+      return;
+    }
+    if (Status s = transport_->OnPacket(clock_.Now(), payload); !s.ok()) {
+      spdlog::debug("link: packet refused: {}", s.message());
+    }
+    Pump();
+    return;
+  }
+  if (flags == kFrameModemControl) {
+    wire::ModemControl control;
+    if (!control.ParseFromArray(payload.data(), static_cast<int>(payload.size()))) {
+      if (handlers_.on_bad_frame) {
+        handlers_.on_bad_frame("an unreadable modem control message (" +
+                               std::to_string(payload.size()) + " bytes)");
+      }
+      return;
+    }
+    if (control.has_hello()) OnHello(control.hello());
+    if (control.grant_packets() > 0 && mode_ == "packets") {
+      grants_ += control.grant_packets();
+      Pump();
+    }
+    return;
+  }
+  if (handlers_.on_bad_frame) {
+    handlers_.on_bad_frame("a frame with unknown flags " + std::to_string(flags));
+  }
+}
+
+void LinkClient::OnHello(const wire::ModemHello& hello) {
+  timer_.cancel();
+  const Seconds now = clock_.Now();
+  if (hello.has_bitrate_bps() && hello.bitrate_bps() > 0) bitrate_bps_ = hello.bitrate_bps();
+  if (hello.mode() == "packets") {
+    if (Status s = transport_->SetModem(now, hello.packet_bytes()); !s.ok()) {
+      spdlog::error(
+          "link {}:{}: the modem's {}-byte packets are unusable ({}); sending whole "
+          "frames",
+          options_.host, options_.port, hello.packet_bytes(), s.message());
+      (void)transport_->SetModem(now, 0);
+      mode_ = "frames";
+    } else {
+      mode_ = "packets";
+      spdlog::info("link: modem {} with {}-byte packets at {} bps{}", hello.preset(),
+                   hello.packet_bytes(), hello.bitrate_bps(),
+                   hello.full_duplex() ? "" : ", half duplex");
+    }
+  } else {
+    (void)transport_->SetModem(now, 0);
+    mode_ = "frames";
+  }
+  last_mode_ = mode_;
+  if (position_) ReportPosition(position_->x_m(), position_->y_m(), position_->depth_m());
+  if (handlers_.on_connected) handlers_.on_connected();
+  Pump();
+}
+
+void LinkClient::SendControl(const wire::ModemControl& control) {
+  const std::string bytes = control.SerializeAsString();
+  connection_->Send(std::span(reinterpret_cast<const uint8_t*>(bytes.data()), bytes.size()),
+                    kFrameModemControl);
+}
+
+void LinkClient::Pump() {
+  if (!transport_ || stopped_) return;
+  if (pumping_) {  // A handler below sent a message: go round once more.
+    pump_again_ = true;
+    return;
+  }
+  pumping_ = true;
+  do {
+    pump_again_ = false;
+    const Seconds now = clock_.Now();
+    if (mode_ == "frames" && connected()) {
+      for (auto& bytes : transport_->TakeForFrames(now)) connection_->Send(bytes);
+    }
+    while (mode_ == "packets" && connected() && grants_ > 0) {
+      auto packet = transport_->NextPacket(now);
+      if (!packet) break;
+      connection_->Send(*packet, kFrameModemPacket);
+      --grants_;
+    }
+    for (auto& message : transport_->TakeDelivered()) {
+      if (handlers_.on_payload) handlers_.on_payload(std::move(message.bytes));
+    }
+    for (const link::TransportEvent& e : transport_->TakeEvents(now)) {
+      if (e.kind == link::TransportEvent::Kind::kExpired) {
+        spdlog::warn("link: message {} ({}, {} bytes) expired after {:.0f} s unconfirmed", e.id,
+                     link::MessageClassName(e.message_class), e.bytes, e.age_s);
+      }
+      if (handlers_.on_event) handlers_.on_event(e);
+    }
+  } while (pump_again_);
+  pumping_ = false;
+  // Wake for the transport's next timer (a retransmission, a delayed ACK, a TTL).
+  transport_timer_.cancel();
+  const Seconds now = clock_.Now();
+  if (std::optional<Seconds> t = transport_->NextTimer(now)) {
+    // Due now but nothing can go (no slot granted, or the link down): the next grant or
+    // connection pumps again; meanwhile look again in a second, for TTLs running out.
+    Seconds wait = std::max(Seconds(0), *t - now);
+    if (*t <= now) wait = Seconds(1.0);
+    transport_timer_.expires_after(clock_.ToWall(wait));
+    transport_timer_.async_wait([this](boost::system::error_code ec) {
+      if (!ec) Pump();
+    });
+  }
+}
+
+nlohmann::json LinkClientJson(const LinkClient& link) {
+  nlohmann::json j{{"mode", link.last_mode()},
+                   {"pending_messages", link.pending_messages()},
+                   {"backlog_bytes", link.backlog_bytes()}};
+  const link::Transport* t = link.transport();
+  if (t == nullptr) return j;
+  const link::TransportStats& s = t->stats();
+  j["messages_queued"] = s.messages_queued;
+  j["messages_restored"] = s.messages_restored;
+  j["messages_confirmed"] = s.messages_confirmed;
+  j["messages_expired"] = s.messages_expired;
+  j["messages_framed"] = s.messages_framed;
+  j["messages_delivered"] = s.messages_delivered;
+  j["messages_duplicate"] = s.messages_duplicate;
+  j["packets_out"] = s.packets_out;
+  j["packets_in"] = s.packets_in;
+  j["packets_refused"] = s.packets_refused;
+  j["journal_errors"] = s.journal_errors;
+  if (const link::ArqSender* a = t->sender()) {
+    const link::ArqSenderStats& as = a->stats();
+    j["arq"] = {{"packet_bytes", t->packet_bytes()},
+                {"packets_sent", as.packets_sent},
+                {"fragments_retransmitted", as.fragments_retransmitted},
+                {"batches_sent", as.batches_sent},
+                {"timeouts", as.timeouts},
+                {"acks_received", as.acks_received},
+                {"rto_s", a->rto_s()},
+                {"srtt_s", a->srtt_s().value_or(0.0)}};
+  }
+  if (const link::ArqReceiver* r = t->receiver()) {
+    const link::ArqReceiverStats& rs = r->stats();
+    j["arq_receiver"] = {{"packets_received", rs.packets_received},
+                         {"packets_refused", rs.packets_refused},
+                         {"fragments_duplicate", rs.fragments_duplicate},
+                         {"messages_delivered", rs.messages_delivered},
+                         {"acks_sent", rs.acks_sent}};
+  }
+  return j;
 }
 
 void LinkClient::ScheduleReconnect() {

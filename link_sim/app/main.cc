@@ -30,10 +30,11 @@ int main(int argc, char** argv) {
       "picks a free port; the ports bound are printed on stdout. Stops on SIGINT/SIGTERM and\n"
       "then writes per-direction statistics to --stats-json.\n"
       "\n"
-      "With --modem PRESET, frames are cut into the preset's modem packets and cross one shared\n"
-      "medium (half duplex unless the preset or --full-duplex says otherwise) under the\n"
-      "impairments below; the receiver re-joins the packets that arrive and decodes frames, so a\n"
-      "lost or corrupted packet loses its frame (no ARQ). Presets: " +
+      "With --modem PRESET, one shared medium (half duplex unless the preset or --full-duplex\n"
+      "says otherwise) carries modem packets under the impairments below. fls-subsea and\n"
+      "fls-topside send their own packets (the reliable transport: ARQ, priorities, a journal),\n"
+      "one per slot the modem grants; a client that sends whole frames has them cut into\n"
+      "packets and re-joined, so a lost packet loses its frame. Presets: " +
           PresetList() +
           ".\n"
           "--bitrate-bps, --distance-m and --sound-speed-mps override the preset; --delay-ms does\n"
@@ -62,6 +63,8 @@ int main(int argc, char** argv) {
       ("reorder", po::value<double>(), "with --modem: probability a packet is held back --reorder-delay-s")
       ("reorder-delay-s", po::value<double>(), "with --modem: how long a reordered packet is held")
       ("seed", po::value<uint64_t>(), "with --modem: seed of every random outcome (default 1)")
+      ("live-distance", "with --modem: the range follows the positions the daemons report "
+       "(until both are known, --distance-m or the preset's)")
       ("stats-json", po::value<std::string>(), "write statistics here at exit")
       ("live-stats", po::value<double>(), "a line of live statistics on stderr every this many "
        "wall seconds when it is a terminal (default 1; 0: none)")
@@ -118,6 +121,7 @@ int main(int argc, char** argv) {
   if (vm.count("reorder")) imp()->set_reorder_probability(vm["reorder"].as<double>());
   if (vm.count("reorder-delay-s")) imp()->set_reorder_delay_s(vm["reorder-delay-s"].as<double>());
   if (vm.count("seed")) config.set_seed(vm["seed"].as<uint64_t>());
+  if (vm.count("live-distance")) config.set_live_distance(true);
   if (vm.count("warp")) config.set_warp(vm["warp"].as<double>());
   if (vm.count("stats-json")) config.set_stats_json(vm["stats-json"].as<std::string>());
   if (vm.count("live-stats")) config.set_live_stats_interval_s(vm["live-stats"].as<double>());

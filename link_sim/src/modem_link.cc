@@ -191,11 +191,38 @@ bool ModemLink::OfferFrame(Seconds now, End from, std::span<const uint8_t> paylo
   return true;
 }
 
-std::vector<std::vector<uint8_t>> ModemLink::TakeFrames(Seconds now, End at) {
+Status ModemLink::OfferPacket(Seconds now, End from, std::vector<uint8_t> packet) {
+  ChannelStats& stats = frames_[Index(from)];
+  ++stats.frames_offered;
+  stats.bytes_offered += packet.size();
+  sends_packets_[Index(from)] = true;
+  medium_.Advance(now);
+  if (medium_.queued(from) >= max_queued_packets_) {
+    ++stats.frames_dropped;
+    return Status::Unavailable("the modem's transmit queue is full (" +
+                               std::to_string(max_queued_packets_) + " packets)");
+  }
+  Result<uint64_t> sequence = medium_.Offer(now, from, std::move(packet));
+  if (!sequence.ok()) {
+    ++stats.frames_dropped;
+    return sequence.status();
+  }
+  return Status::Ok();
+}
+
+std::vector<ModemLink::Arrival> ModemLink::TakeFrames(Seconds now, End at) {
   ChannelStats& stats = frames_[Index(Other(at))];
   FrameStream& decoder = decoders_[Index(at)];
-  std::vector<std::vector<uint8_t>> out;
+  std::vector<Arrival> out;
   for (ArrivedPacket& packet : medium_.TakeArrived(now, at)) {
+    if (sends_packets_[Index(Other(at))]) {
+      ++stats.frames_delivered;
+      stats.bytes_delivered += packet.bytes.size();
+      stats.max_latency_s =
+          std::max(stats.max_latency_s, (packet.arrival - packet.offered).count());
+      out.push_back({kFrameModemPacket, std::move(packet.bytes)});
+      continue;
+    }
     decoder.Append(packet.bytes);
     FrameStream::Event event;
     while (decoder.Next(&event)) {
@@ -205,7 +232,7 @@ std::vector<std::vector<uint8_t>> ModemLink::TakeFrames(Seconds now, End at) {
         // The frame is complete with this packet, offered with the rest of the frame.
         stats.max_latency_s =
             std::max(stats.max_latency_s, (packet.arrival - packet.offered).count());
-        out.push_back(std::move(event.payload));
+        out.push_back({0, std::move(event.payload)});
       } else {
         ++stats.frames_bad;
         spdlog::debug("{} -> {}: bad frame from the modem: {}", EndName(Other(at)), EndName(at),

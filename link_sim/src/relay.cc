@@ -3,9 +3,11 @@
 #include <algorithm>
 #include <cassert>
 #include <cmath>
+#include <optional>
 
 #include "fls/common/framing.h"
 #include "fls/common/log.h"
+#include "fls/proto/wire.pb.h"
 
 namespace fls::link_sim {
 
@@ -24,11 +26,15 @@ struct Relay::Side {
   tcp::acceptor acceptor;
   asio::steady_timer timer;
   std::shared_ptr<FramedConnection> connection;
-  ChannelDirection inbound;                  // Frames on their way to this side.
-  std::deque<std::vector<uint8_t>> waiting;  // Arrived while this side had no connection.
+  ChannelDirection inbound;  // Frames on their way to this side.
+  // Arrived while this side had no connection: frame flags and payload.
+  std::deque<std::pair<uint8_t, std::vector<uint8_t>>> waiting;
   Side* peer = nullptr;
   End end = End::kSubsea;  // Which end of the medium this side is.
   uint64_t connections = 0;
+  uint32_t granted = 0;  // Packet slots granted to the daemon and not used yet.
+  std::optional<wire::ModemPosition> position;
+  uint64_t packets_refused = 0;  // Modem packets it sent that the modem could not take.
 };
 
 Status ValidateConfig(const config::LinkSimConfig& c) {
@@ -53,7 +59,7 @@ Status ValidateConfig(const config::LinkSimConfig& c) {
   if (c.max_queued_frames() < 1) return Status::InvalidArgument("max_queued_frames must be >= 1");
   if (!(c.warp() > 0.0)) return Status::InvalidArgument("warp must be > 0");
   if (c.modem().empty()) {
-    if (UsesModemFields(c)) {
+    if (UsesModemFields(c) || c.live_distance()) {
       return Status::InvalidArgument(
           "impairments, full_duplex and modem_* apply only with modem set (a preset named in "
           "--help, e.g. clean-5400)");
@@ -142,6 +148,7 @@ void Relay::Accept(Side& side) {
     ++side.connections;
     spdlog::info("{} side: connected from {}", side.name, side.connection->peer());
     auto* conn = side.connection.get();
+    side.granted = 0;
     side.connection->Start(
         {[this, &side](std::vector<uint8_t> payload) { OnPayload(side, std::move(payload)); },
          [this, &side](const std::string& what) {
@@ -150,15 +157,106 @@ void Relay::Accept(Side& side) {
          },
          [&side, conn](const std::string& why) {
            spdlog::info("{} side: disconnected: {}", side.name, why);
-           if (side.connection.get() == conn) side.connection.reset();
+           if (side.connection.get() == conn) {
+             side.connection.reset();
+             side.granted = 0;
+           }
+         },
+         [this, &side](uint8_t flags, std::vector<uint8_t> payload) {
+           OnFlagged(side, flags, std::move(payload));
          }});
+    SendHello(side);
     // Frames that arrived while this side was away.
     while (!side.waiting.empty() && side.connection) {
-      side.connection->Send(side.waiting.front());
+      side.connection->Send(side.waiting.front().second, side.waiting.front().first);
       side.waiting.pop_front();
     }
+    MaybeGrant(side);
     Accept(side);
   });
+}
+
+void Relay::SendHello(Side& side) {
+  wire::ModemControl control;
+  wire::ModemHello* hello = control.mutable_hello();
+  if (modem_) {
+    const ModemConfig& m = modem_->modem();
+    hello->set_mode("packets");
+    hello->set_packet_bytes(static_cast<uint32_t>(m.packet_bytes));
+    hello->set_bitrate_bps(m.bitrate_bps);
+    hello->set_full_duplex(m.full_duplex);
+    hello->set_preset(config_.modem());
+  } else {
+    hello->set_mode("frames");
+    hello->set_bitrate_bps(config_.bitrate_bps());
+    hello->set_full_duplex(true);
+  }
+  const std::string bytes = control.SerializeAsString();
+  side.connection->Send(std::span(reinterpret_cast<const uint8_t*>(bytes.data()), bytes.size()),
+                        kFrameModemControl);
+}
+
+void Relay::MaybeGrant(Side& side) {
+  // One packet slot at a time, and only once the previous packet has gone on air: what waits
+  // here cannot be overtaken, so a daemon's urgent message waits behind at most the packet on
+  // air and the one granted (as a real modem asks its host for data when it is ready).
+  if (!modem_ || !side.connection || !side.connection->open() || side.granted > 0) return;
+  modem_->medium().Advance(clock_.Now());
+  if (modem_->medium().queued(side.end) > 0) return;
+  side.granted = 1;
+  wire::ModemControl control;
+  control.set_grant_packets(1);
+  const std::string bytes = control.SerializeAsString();
+  side.connection->Send(std::span(reinterpret_cast<const uint8_t*>(bytes.data()), bytes.size()),
+                        kFrameModemControl);
+}
+
+void Relay::OnFlagged(Side& from, uint8_t flags, std::vector<uint8_t> payload) {
+  if (flags == kFrameModemPacket) {
+    if (!modem_) {
+      ++StatsTowards(*from.peer).frames_bad;
+      spdlog::warn("{} side: a modem packet on a frame channel (no --modem): refused", from.name);
+      return;
+    }
+    from.granted = from.granted > 0 ? from.granted - 1 : 0;
+    if (Status s = modem_->OfferPacket(clock_.Now(), from.end, std::move(payload)); !s.ok()) {
+      ++from.packets_refused;
+      spdlog::warn("{} side: modem packet refused: {}", from.name, s.message());
+    }
+    ScheduleModem();
+    MaybeGrant(from);
+    return;
+  }
+  if (flags == kFrameModemControl) {
+    wire::ModemControl control;
+    if (!control.ParseFromArray(payload.data(), static_cast<int>(payload.size()))) {
+      ++StatsTowards(*from.peer).frames_bad;
+      spdlog::warn("{} side: an unreadable modem control message ({} bytes)", from.name,
+                   payload.size());
+      return;
+    }
+    if (control.has_position()) {
+      const auto& p = control.position();
+      if (std::isfinite(p.x_m()) && std::isfinite(p.y_m()) && std::isfinite(p.depth_m())) {
+        from.position = p;
+        UpdateDistance();
+      }
+    }
+    return;
+  }
+  ++StatsTowards(*from.peer).frames_bad;
+  spdlog::warn("{} side: a frame with unknown flags {}: refused", from.name, flags);
+}
+
+void Relay::UpdateDistance() {
+  if (!modem_ || !config_.live_distance() || !subsea_->position || !topside_->position) return;
+  const auto& a = *subsea_->position;
+  const auto& b = *topside_->position;
+  const double d = std::sqrt((a.x_m() - b.x_m()) * (a.x_m() - b.x_m()) +
+                             (a.y_m() - b.y_m()) * (a.y_m() - b.y_m()) +
+                             (a.depth_m() - b.depth_m()) * (a.depth_m() - b.depth_m()));
+  modem_->medium().SetDistance(clock_.Now(), d);
+  ScheduleModem();
 }
 
 ChannelStats& Relay::StatsTowards(Side& to) {
@@ -201,11 +299,12 @@ void Relay::Deliver(Side& to) {
   ScheduleDelivery(to);
 }
 
-void Relay::DeliverPayload(Side& to, std::vector<uint8_t> payload, ChannelStats& stats) {
+void Relay::DeliverPayload(Side& to, std::vector<uint8_t> payload, ChannelStats& stats,
+                           uint8_t flags) {
   if (to.connection && to.connection->open()) {
-    to.connection->Send(payload);
+    to.connection->Send(payload, flags);
   } else if (to.waiting.size() < config_.max_queued_frames()) {
-    to.waiting.push_back(std::move(payload));
+    to.waiting.emplace_back(flags, std::move(payload));
   } else {
     ++stats.frames_dropped;
   }
@@ -227,10 +326,13 @@ void Relay::ScheduleModem() {
 void Relay::OnModemTimer() {
   const Seconds now = clock_.Now();
   for (Side* to : {topside_.get(), subsea_.get()}) {
-    for (auto& payload : modem_->TakeFrames(now, to->end)) {
-      DeliverPayload(*to, std::move(payload), modem_->mutable_frame_stats(Other(to->end)));
+    for (auto& arrival : modem_->TakeFrames(now, to->end)) {
+      DeliverPayload(*to, std::move(arrival.payload), modem_->mutable_frame_stats(Other(to->end)),
+                     arrival.flags);
     }
   }
+  MaybeGrant(*subsea_);
+  MaybeGrant(*topside_);
   ScheduleModem();
 }
 
@@ -262,11 +364,16 @@ nlohmann::json Relay::StatsJson() const {
     const ModemConfig& m = modem_->modem();
     stats["bitrate_bps"] = m.bitrate_bps;
     stats["delay_s"] = PropagationDelay(m, modem_->medium().distance_m()).count();
-    stats["modem"] = nlohmann::json{
-        {"preset", config_.modem()},    {"packet_bytes", m.packet_bytes},
-        {"preamble_s", m.preamble_s},   {"turnaround_s", m.turnaround_s},
-        {"full_duplex", m.full_duplex}, {"distance_m", modem_->medium().distance_m()},
-        {"seed", config_.seed()}};
+    stats["modem"] = nlohmann::json{{"preset", config_.modem()},
+                                    {"packet_bytes", m.packet_bytes},
+                                    {"preamble_s", m.preamble_s},
+                                    {"turnaround_s", m.turnaround_s},
+                                    {"full_duplex", m.full_duplex},
+                                    {"distance_m", modem_->medium().distance_m()},
+                                    {"live_distance", config_.live_distance()},
+                                    {"seed", config_.seed()},
+                                    {"subsea_packets_refused", subsea_->packets_refused},
+                                    {"topside_packets_refused", topside_->packets_refused}};
   }
   return stats;
 }

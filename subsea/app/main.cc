@@ -57,6 +57,7 @@ int main(int argc, char** argv) {
       ("warp", po::value<double>(), "run mission time this many times faster than the wall clock")
       ("stats-json", po::value<std::string>(), "write counters here at exit")
       ("truth-json", po::value<std::string>(), "write the simulator's ground truth here at exit")
+      ("state-dir", po::value<std::string>(), "keep the link's outgoing queue and received ids here, so a restart loses nothing queued (default: memory only)")
       ("log-level", po::value<std::string>()->default_value("info"), "trace|debug|info|warn|error|off");
   // clang-format on
   po::variables_map vm;
@@ -78,6 +79,7 @@ int main(int argc, char** argv) {
     config.mutable_link()->set_port(port);
   }
   if (vm.count("vehicle-id")) config.set_vehicle_id(vm["vehicle-id"].as<unsigned>());
+  if (vm.count("state-dir")) config.set_state_dir(vm["state-dir"].as<std::string>());
   if (vm.count("input")) config.set_input(vm["input"].as<std::string>());
   auto* sim = config.mutable_sim();
   if (vm.count("scenario")) sim->set_scenario(vm["scenario"].as<std::string>());

@@ -20,25 +20,43 @@ Status SubseaApp::Run() {
 
   asio::io_context io;
   WarpedClock clock(config_.warp());
-  LinkClient link(io, clock,
-                  {config_.link().host(), config_.link().port(),
-                   config_.link().reconnect_interval_s(), config_.link().max_frame_bytes()});
+  LinkClient::Options link_options{.host = config_.link().host(),
+                                   .port = config_.link().port(),
+                                   .reconnect_interval_s = config_.link().reconnect_interval_s(),
+                                   .max_payload_bytes = config_.link().max_frame_bytes(),
+                                   .hello_timeout_s = 5.0,
+                                   .transport = {}};
+  link_options.transport.state_dir = config_.state_dir();
+  LinkClient link(io, clock, link_options);
+  uint64_t send_errors = 0;
+  auto send = [&](std::vector<uint8_t> bytes) {
+    if (Status s = link.Send(std::move(bytes)); !s.ok()) {
+      ++send_errors;
+      spdlog::error("link: a message was not queued: {}", s.message());
+    }
+  };
   auto send_all = [&](Vehicle::Outbox& out) {
-    for (auto& bytes : out) link.Send(std::move(bytes));
+    for (auto& bytes : out) send(std::move(bytes));
     out.clear();
   };
   auto send_status = [&] {
-    link.Send(vehicle.MakeStatus(clock.Now().count(), link.backlog_bytes(),
-                                 static_cast<uint32_t>(link.pending_messages())));
+    const Eigen::Vector2d xy = vehicle.position();
+    link.ReportPosition(xy.x(), xy.y(), 0.0);
+    send(vehicle.MakeStatus(clock.Now().count(), link.backlog_bytes(),
+                            static_cast<uint32_t>(link.pending_messages())));
   };
-  link.Start({[&](std::vector<uint8_t> payload) {
-                Vehicle::Outbox out;
-                vehicle.HandleMessage(payload, clock.Now().count(), &out);
-                send_all(out);
-              },
-              [](const std::string& what) { spdlog::warn("link: bad frame: {}", what); },
-              [&] { send_status(); },
-              [](const std::string& why) { spdlog::warn("link down: {}", why); }});
+  if (config_.state_dir().empty()) {
+    spdlog::info("link: no state_dir: the outgoing queue is in memory only (a restart loses it)");
+  }
+  Status started = link.Start(
+      {[&](std::vector<uint8_t> payload) {
+         Vehicle::Outbox out;
+         vehicle.HandleMessage(payload, clock.Now().count(), &out);
+         send_all(out);
+       },
+       [](const std::string& what) { spdlog::warn("link: bad frame: {}", what); },
+       [&] { send_status(); }, [](const std::string& why) { spdlog::warn("link down: {}", why); }});
+  if (!started.ok()) return started;
 
   // Pings on a fixed schedule in mission time: ping k at k / rate.
   asio::steady_timer ping_timer(io);
@@ -98,6 +116,8 @@ Status SubseaApp::Run() {
   if (config_.stats_json().empty()) return Status::Ok();
   const VehicleCounters& c = vehicle.counters();
   return WriteJsonFile(config_.stats_json(), {{"vehicle_id", config_.vehicle_id()},
+                                              {"link", LinkClientJson(link)},
+                                              {"link_send_errors", send_errors},
                                               {"frames_processed", c.frames_processed},
                                               {"partial_mosaics_sent", c.partial_mosaics_sent},
                                               {"partial_bytes_sent", c.partial_bytes_sent},

@@ -59,6 +59,31 @@ TEST(Demo, RunsOverAModemMediumWhenAskedTo) {
   EXPECT_EQ(report["commands_acked"], report["commands_sent"]);
 }
 
+TEST(Demo, LosesNothingOverALossyAcousticModem) {
+  const std::string dir = test::TempDir("demo_modem_loss");
+  std::string out;
+  const int rc = test::RunCommand(test::BinDir() +
+                                      "/fls-demo --frames 40 --modem micromodem-rate5 --loss 0.15 "
+                                      "--seed 2 --warp 20 --out " +
+                                      dir,
+                                  &out);
+  ASSERT_EQ(rc, 0) << out;
+  std::ifstream in(dir + "/report.json");
+  ASSERT_TRUE(in) << "no report.json";
+  const auto report = nlohmann::json::parse(in);
+  const auto& medium = report["link"]["subsea_to_topside"]["medium"];
+  EXPECT_GT(medium["packets_lost"].get<int>(), 0);  // The losses were real ...
+  EXPECT_GT(report["partial_mosaics_sent"].get<int>(), 0);
+  EXPECT_EQ(report["partial_mosaics_received"],
+            report["partial_mosaics_sent"]);  // ... and repaired.
+  EXPECT_EQ(report["commands_acked"], report["commands_sent"]);
+  const auto& up = report["transport"]["subsea"];
+  EXPECT_EQ(up["mode"], "packets");
+  EXPECT_GT(up["arq"]["fragments_retransmitted"].get<int>(), 0);
+  EXPECT_EQ(report["transport"]["topside"]["messages_duplicate"], 0);
+  EXPECT_TRUE(std::filesystem::exists(dir + "/subsea_link_state/outgoing.journal"));
+}
+
 TEST(Demo, RefusesLossWithoutAModemAndAnUnknownModem) {
   std::string out;
   EXPECT_EQ(test::RunCommand(test::BinDir() + "/fls-demo --loss 0.1 --out /tmp/x", &out), 2);

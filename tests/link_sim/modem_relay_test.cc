@@ -13,6 +13,7 @@
 #include "fls/common/framing.h"
 #include "fls/link_sim/modem_link.h"
 #include "fls/link_sim/relay.h"
+#include "fls/proto/wire.pb.h"
 #include "fls/testing/test_support.h"
 
 namespace fls::link_sim {
@@ -26,6 +27,7 @@ constexpr double kModelToleranceS = 1e-9;
 
 std::vector<uint8_t> Bytes(const std::string& s) { return {s.begin(), s.end()}; }
 std::string Text(const std::vector<uint8_t>& b) { return {b.begin(), b.end()}; }
+std::string Text(const ModemLink::Arrival& a) { return Text(a.payload); }
 
 config::LinkSimConfig ModemConfigFor(const std::string& preset) {
   config::LinkSimConfig c;
@@ -253,6 +255,10 @@ class ModemRelayTest : public ::testing::Test {
       io_.restart();
     }
   }
+  void RunFor(int ms) {
+    io_.run_for(std::chrono::milliseconds(ms));
+    io_.restart();
+  }
   static void Send(FramedConnection& c, const std::string& s) {
     c.Send(std::span(reinterpret_cast<const uint8_t*>(s.data()), s.size()));
   }
@@ -383,6 +389,106 @@ TEST_F(ModemRelayTest, CorruptionShowsAsBadFramesAtTheReceiverThatRecovers) {
              "frame " + std::to_string(first_missing) + filler)
     ++first_missing;
   EXPECT_GT(std::stoi(at_topside.back().substr(6)), first_missing);
+}
+
+// A client of the daemon <-> modem protocol: it records the control messages and the modem
+// packets the relay sends it.
+struct ProtocolClient {
+  std::vector<wire::ModemControl> controls;
+  std::vector<std::vector<uint8_t>> packets;
+  std::shared_ptr<FramedConnection> conn;
+  uint32_t grants() const {
+    uint32_t n = 0;
+    for (const auto& c : controls) n += c.grant_packets();
+    return n;
+  }
+  void SendControl(const wire::ModemControl& c) {
+    const std::string b = c.SerializeAsString();
+    conn->Send(std::span(reinterpret_cast<const uint8_t*>(b.data()), b.size()), kFrameModemControl);
+  }
+};
+
+std::unique_ptr<ProtocolClient> ConnectProtocol(asio::io_context& io, unsigned port) {
+  auto client = std::make_unique<ProtocolClient>();
+  tcp::socket s(io);
+  s.connect({asio::ip::make_address("127.0.0.1"), static_cast<unsigned short>(port)});
+  client->conn = FramedConnection::Create(std::move(s), 1 << 20);
+  ProtocolClient* c = client.get();
+  client->conn->Start({nullptr, nullptr, nullptr, [c](uint8_t flags, std::vector<uint8_t> p) {
+                         if (flags == kFrameModemPacket) {
+                           c->packets.push_back(std::move(p));
+                         } else if (flags == kFrameModemControl) {
+                           wire::ModemControl m;
+                           EXPECT_TRUE(m.ParseFromArray(p.data(), static_cast<int>(p.size())));
+                           c->controls.push_back(m);
+                         }
+                       }});
+  return client;
+}
+
+TEST_F(ModemRelayTest, SaysHelloGrantsOneSlotAtATimeAndCarriesPacketsAsTheyAre) {
+  Relay relay(io_, clock_, ModemConfigFor("clean-5400"));
+  ASSERT_OK(relay.Start());
+  auto subsea = ConnectProtocol(io_, relay.subsea_port());
+  auto topside = ConnectProtocol(io_, relay.topside_port());
+  RunUntil([&] { return subsea->grants() == 1 && topside->grants() == 1; });
+  ASSERT_FALSE(subsea->controls.empty());
+  const auto& hello = subsea->controls.front().hello();
+  EXPECT_EQ(hello.mode(), "packets");
+  EXPECT_EQ(hello.packet_bytes(), 2048u);
+  EXPECT_EQ(hello.preset(), "clean-5400");
+  EXPECT_FALSE(hello.full_duplex());
+  // The first packet goes on air at once, so the next slot is granted at once; the relay
+  // grants no further slot while a packet waits in its queue.
+  const std::vector<uint8_t> p1(2048, 1), p2(100, 2);
+  subsea->conn->Send(p1, kFrameModemPacket);
+  RunUntil([&] { return subsea->grants() == 2; });
+  EXPECT_EQ(subsea->grants(), 2u);
+  subsea->conn->Send(p2, kFrameModemPacket);
+  RunUntil([&] { return topside->packets.size() == 2; });
+  ASSERT_EQ(topside->packets.size(), 2u);
+  EXPECT_EQ(topside->packets[0], p1);  // As they were sent: no frame header, no re-slicing.
+  EXPECT_EQ(topside->packets[1], p2);
+  // A packet larger than the modem's is refused and counted, and the link goes on.
+  subsea->conn->Send(std::vector<uint8_t>(3000, 3), kFrameModemPacket);
+  RunUntil([&] { return relay.StatsJson()["modem"]["subsea_packets_refused"] == 1; });
+  EXPECT_EQ(relay.StatsJson()["modem"]["subsea_packets_refused"], 1);
+}
+
+TEST_F(ModemRelayTest, TheRangeFollowsTheReportedPositionsWithLiveDistance) {
+  config::LinkSimConfig c = ModemConfigFor("clean-5400");
+  c.set_live_distance(true);
+  Relay relay(io_, clock_, c);
+  ASSERT_OK(relay.Start());
+  auto subsea = ConnectProtocol(io_, relay.subsea_port());
+  auto topside = ConnectProtocol(io_, relay.topside_port());
+  RunUntil([&] { return subsea->grants() == 1 && topside->grants() == 1; });
+  wire::ModemControl at;
+  at.mutable_position()->set_x_m(300);
+  at.mutable_position()->set_y_m(400);
+  at.mutable_position()->set_depth_m(0);
+  subsea->SendControl(at);
+  RunFor(200);  // One position alone changes nothing.
+  EXPECT_DOUBLE_EQ(relay.StatsJson()["modem"]["distance_m"].get<double>(), 1000.0);
+  wire::ModemControl vessel;
+  vessel.mutable_position()->set_x_m(0);
+  vessel.mutable_position()->set_y_m(0);
+  vessel.mutable_position()->set_depth_m(120);
+  topside->SendControl(vessel);
+  auto distance = [&] { return relay.StatsJson()["modem"]["distance_m"].get<double>(); };
+  RunUntil([&] { return distance() != 1000.0; });
+  EXPECT_NEAR(distance(), std::sqrt(300.0 * 300 + 400 * 400 + 120 * 120), 1e-9);
+  EXPECT_NEAR(relay.StatsJson()["delay_s"].get<double>(), distance() / 1500.0, 1e-9);
+  // Without --live-distance the same reports leave the range alone.
+  Relay fixed(io_, clock_, ModemConfigFor("clean-5400"));
+  ASSERT_OK(fixed.Start());
+  auto s2 = ConnectProtocol(io_, fixed.subsea_port());
+  auto t2 = ConnectProtocol(io_, fixed.topside_port());
+  RunUntil([&] { return s2->grants() == 1 && t2->grants() == 1; });
+  s2->SendControl(at);
+  t2->SendControl(vessel);
+  RunFor(200);
+  EXPECT_DOUBLE_EQ(fixed.StatsJson()["modem"]["distance_m"].get<double>(), 1000.0);
 }
 
 TEST(LinkSimConfig, WithoutAModemTheStatisticsAreTheFrameChannels) {

@@ -35,6 +35,7 @@ int main(int argc, char** argv) {
       ("max-runtime-s", po::value<double>(), "give up after this much mission time (exit 1)")
       ("warp", po::value<double>(), "run mission time this many times faster than the wall clock")
       ("stats-json", po::value<std::string>(), "write counters and command states here at exit")
+      ("state-dir", po::value<std::string>(), "keep the link's outgoing queue and received ids here (default OUT/link_state)")
       ("log-level", po::value<std::string>()->default_value("info"), "trace|debug|info|warn|error|off");
   // clang-format on
   po::variables_map vm;
@@ -67,6 +68,7 @@ int main(int argc, char** argv) {
   if (vm.count("max-runtime-s")) config.set_max_runtime_s(vm["max-runtime-s"].as<double>());
   if (vm.count("warp")) config.set_warp(vm["warp"].as<double>());
   if (vm.count("stats-json")) config.set_stats_json(vm["stats-json"].as<std::string>());
+  if (vm.count("state-dir")) config.set_state_dir(vm["state-dir"].as<std::string>());
   if (auto s = fls::topside::ValidateConfig(config); !s.ok()) {
     return fls::Fail(spec.program, "config: " + s.message(), fls::kExitUsage);
   }

@@ -22,9 +22,15 @@ Status TopsideApp::Run() {
 
   asio::io_context io;
   WarpedClock clock(config_.warp());
-  LinkClient link(io, clock,
-                  {config_.link().host(), config_.link().port(),
-                   config_.link().reconnect_interval_s(), config_.link().max_frame_bytes()});
+  LinkClient::Options link_options{.host = config_.link().host(),
+                                   .port = config_.link().port(),
+                                   .reconnect_interval_s = config_.link().reconnect_interval_s(),
+                                   .max_payload_bytes = config_.link().max_frame_bytes(),
+                                   .hello_timeout_s = 5.0,
+                                   .transport = {}};
+  link_options.transport.state_dir =
+      config_.state_dir().empty() ? config_.out_dir() + "/link_state" : config_.state_dir();
+  LinkClient link(io, clock, link_options);
   Status result;
   bool stopping = false;
   double last_export_s = -1e9;
@@ -47,25 +53,32 @@ Status TopsideApp::Run() {
     io.stop();
   };
   auto send_all = [&](Station::Outbox& out) {
-    for (auto& bytes : out) link.Send(std::move(bytes));
+    for (auto& bytes : out) {
+      if (Status s = link.Send(std::move(bytes)); !s.ok()) {
+        spdlog::error("link: a message was not queued: {}", s.message());
+      }
+    }
     out.clear();
   };
   auto check_complete = [&] {
     if (config_.exit_when_complete() && station.Complete()) stop("mission complete");
   };
-  link.Start({[&](std::vector<uint8_t> payload) {
-                Station::Outbox out;
-                const uint64_t before = station.counters().partial_mosaics_received;
-                station.HandleMessage(payload, clock.Now().count(), &out);
-                send_all(out);
-                if (station.counters().partial_mosaics_received != before &&
-                    clock.Now().count() - last_export_s >= config_.export_interval_s()) {
-                  export_now();
-                }
-                check_complete();
-              },
-              [](const std::string& what) { spdlog::warn("link: bad frame: {}", what); }, nullptr,
-              [](const std::string& why) { spdlog::warn("link down: {}", why); }});
+  link.ReportPosition(config_.vessel_x_m(), config_.vessel_y_m(), 0.0);
+  Status started =
+      link.Start({[&](std::vector<uint8_t> payload) {
+                    Station::Outbox out;
+                    const uint64_t before = station.counters().partial_mosaics_received;
+                    station.HandleMessage(payload, clock.Now().count(), &out);
+                    send_all(out);
+                    if (station.counters().partial_mosaics_received != before &&
+                        clock.Now().count() - last_export_s >= config_.export_interval_s()) {
+                      export_now();
+                    }
+                    check_complete();
+                  },
+                  [](const std::string& what) { spdlog::warn("link: bad frame: {}", what); },
+                  nullptr, [](const std::string& why) { spdlog::warn("link down: {}", why); }});
+  if (!started.ok()) return started;
 
   std::function<void()> tick = [&] {
     tick_timer.expires_after(clock.ToWall(Seconds(1.0)));
@@ -99,6 +112,7 @@ Status TopsideApp::Run() {
   if (!config_.stats_json().empty()) {
     nlohmann::json stats = station.StatsJson();
     stats["mission_time_s"] = clock.Now().count();
+    stats["link"] = LinkClientJson(link);
     if (Status s = WriteJsonFile(config_.stats_json(), stats); !s.ok() && result.ok()) result = s;
   }
   return result;

@@ -51,11 +51,15 @@ ArqSender::ArqSender(ArqSenderConfig config)
 }
 
 Status ArqSender::Send(Seconds now, uint64_t id, std::span<const uint8_t> bytes, double ttl_s,
-                       int rank) {
+                       int rank, double value) {
   ExpireMessages(now);
   if (!(ttl_s > 0) || !std::isfinite(ttl_s)) {
     return Status::InvalidArgument("message " + std::to_string(id) + ": ttl_s must be > 0 (got " +
                                    std::to_string(ttl_s) + ")");
+  }
+  if (!(value > 0) || !std::isfinite(value)) {
+    return Status::InvalidArgument("message " + std::to_string(id) + ": value must be > 0 (got " +
+                                   std::to_string(value) + ")");
   }
   if (messages_.contains(id)) {
     return Status::InvalidArgument("message " + std::to_string(id) +
@@ -71,24 +75,23 @@ Status ArqSender::Send(Seconds now, uint64_t id, std::span<const uint8_t> bytes,
   m.fragments = std::move(fragments).value();
   m.state.assign(m.fragments.size(), FragState::kPending);
   m.ever_sent.assign(m.fragments.size(), false);
+  m.accepted = now;
   m.deadline = now + Seconds(ttl_s);
   m.rank = rank;
+  m.value = value;
+  m.sequence = next_sequence_++;
   messages_.emplace(id, std::move(m));
-  // After every message of a lower or equal rank.
   auto rank_of = [this](uint64_t other) {
     const auto it = messages_.find(other);
     return it == messages_.end() ? std::numeric_limits<int>::min() : it->second.rank;
   };
-  auto at = order_.end();
-  while (at != order_.begin() && rank_of(*std::prev(at)) > rank) --at;
-  order_.insert(at, id);
   ++stats_.messages_accepted;
   // Outranks what the batch still has to hand out: rebuild the rest of the batch.
   const bool outranks = std::any_of(batch_queue_.begin(), batch_queue_.end(),
                                     [&](const FragRef& r) { return rank_of(r.id) > rank; });
   if (outranks) {
     batch_queue_.clear();  // Their fragments are still pending.
-    BuildBatch();
+    BuildBatch(now);
   }
   return Status::Ok();
 }
@@ -107,23 +110,36 @@ void ArqSender::ExpireMessages(Seconds now) {
       ++it;
     }
   }
-  while (!order_.empty() && !messages_.contains(order_.front())) order_.pop_front();
 }
 
-void ArqSender::BuildBatch() {
+void ArqSender::BuildBatch(Seconds now) {
   // A batch started (and not yet polled) keeps its size: what was handed out counts.
   const size_t capacity = std::max<size_t>(
       1, config_.batch_packets - std::min(config_.batch_packets, batch_sent_.size()));
-  for (auto it = order_.begin(); it != order_.end() && batch_queue_.size() < capacity;) {
-    auto m = messages_.find(*it);
-    if (m == messages_.end()) {
-      it = order_.erase(it);
-      continue;
+  // Messages with a fragment to send, best first: rank, then value × age / ttl, then age.
+  struct Candidate {
+    int rank;
+    double priority;
+    uint64_t sequence;
+    uint64_t id;
+  };
+  std::vector<Candidate> candidates;
+  for (const auto& [id, m] : messages_) {
+    if (std::find(m.state.begin(), m.state.end(), FragState::kPending) == m.state.end()) continue;
+    const double ttl_s = (m.deadline - m.accepted).count();
+    candidates.push_back({m.rank, m.value * (now - m.accepted).count() / ttl_s, m.sequence, id});
+  }
+  std::sort(candidates.begin(), candidates.end(), [](const Candidate& a, const Candidate& b) {
+    if (a.rank != b.rank) return a.rank < b.rank;
+    if (a.priority != b.priority) return a.priority > b.priority;
+    return a.sequence < b.sequence;
+  });
+  for (const Candidate& c : candidates) {
+    if (batch_queue_.size() >= capacity) break;
+    const Message& m = messages_.at(c.id);
+    for (uint32_t i = 0; i < m.state.size() && batch_queue_.size() < capacity; ++i) {
+      if (m.state[i] == FragState::kPending) batch_queue_.push_back({c.id, i});
     }
-    for (uint32_t i = 0; i < m->second.state.size() && batch_queue_.size() < capacity; ++i) {
-      if (m->second.state[i] == FragState::kPending) batch_queue_.push_back({*it, i});
-    }
-    ++it;
   }
 }
 
@@ -151,7 +167,7 @@ std::optional<std::vector<uint8_t>> ArqSender::NextPacket(Seconds now) {
       batch_sent_.pop_back();
     }
   }
-  if (batch_queue_.empty()) BuildBatch();
+  if (batch_queue_.empty()) BuildBatch(now);
   if (batch_queue_.empty()) return std::nullopt;
 
   const FragRef ref = batch_queue_.front();
@@ -231,8 +247,15 @@ Status ArqSender::OnPacket(Seconds now, std::span<const uint8_t> bytes) {
     }
     if (e.received.size() != it->second.state.size()) continue;  // Not this message's shape.
     for (uint32_t i = 0; i < e.received.size(); ++i) {
-      if (e.received[i]) MarkAcked(now, e.message_id, i);
-      if (!messages_.contains(e.message_id)) break;
+      if (e.received[i]) {
+        MarkAcked(now, e.message_id, i);
+        if (!messages_.contains(e.message_id)) break;
+      } else if (it->second.state[i] == FragState::kAcked) {
+        // The receiver no longer has it (it restarted, or its partial expired): send it again.
+        it->second.state[i] = FragState::kPending;
+        --it->second.acked;
+        ++stats_.fragments_unacked;
+      }
     }
   }
   if (awaiting_ && !ack->more) {

@@ -30,7 +30,7 @@ int main(int argc, char** argv) {
       ("warp", po::value<double>(), "run mission time this many times faster than the wall clock (default 1)")
       ("timeout-s", po::value<double>(), "give up after this much mission time (default: from frames and bit rate)")
       ("modem", po::value<std::string>(), "run the link as modem packets over a shared half-duplex medium: micromodem-rate1|micromodem-rate5|fsk-80bps|optical|clean-5400 (its bit rate replaces --bitrate-bps)")
-      ("loss", po::value<double>(), "with --modem: i.i.d. packet loss probability (lost partials make the demo exit 1)")
+      ("loss", po::value<double>(), "with --modem: i.i.d. packet loss probability in [0, 1); the daemons' transport repairs it")
       ("config", po::value<std::string>(), "config file, protobuf text format (fls.config.DemoConfig)")
       ("print-config", "print the effective config and exit");
   // clang-format on

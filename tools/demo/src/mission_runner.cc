@@ -106,18 +106,30 @@ Result<MissionOutcome> RunMission(const config::DemoConfig& c) {
   const std::string commands_path = (out / "commands.pb.txt").string();
   if (Status s = WriteFileAtomic(commands_path, commands.value()); !s.ok()) return s;
 
-  // Mission time allowed: the pings, the data over the link at the configured rate, margin.
+  // Mission time allowed: the pings, the data over the link at the configured rate (with loss,
+  // each packet needs 1 / (1 - loss) tries and the ARQ waits out lost polls), margin.
   const double ping_rate_hz = 10.0;
   double bitrate_bps = c.bitrate_bps();
   if (!c.modem().empty()) bitrate_bps = link_sim::ModemPreset(c.modem())->bitrate_bps;
-  const double timeout_s =
-      c.timeout_s() > 0 ? c.timeout_s()
-                        : c.frames() / ping_rate_hz * 2 + c.frames() * 20000.0 / bitrate_bps + 60;
+  const double delivered = (1.0 - c.loss()) * (1.0 - c.loss());
+  const double timeout_s = c.timeout_s() > 0 ? c.timeout_s()
+                                             : c.frames() / ping_rate_hz * 2 +
+                                                   c.frames() * 20000.0 / bitrate_bps / delivered +
+                                                   (c.loss() > 0 ? 120 : 60);
   const std::string warp = Fmt(c.warp());
   const std::string link_stats = (out / "logs" / "link_stats.json").string();
   const std::string topside_stats = (out / "logs" / "topside_stats.json").string();
   const std::string subsea_stats = (out / "logs" / "subsea_stats.json").string();
   for (const auto& f : {link_stats, topside_stats, subsea_stats}) fs::remove(f);
+  // A new mission: the daemons' link state (queues, received ids) of an earlier run in this
+  // directory must not replay into it.
+  const fs::path topside_state = out / "link_state";
+  const fs::path subsea_state = out / "subsea_link_state";
+  for (const auto& d : {topside_state, subsea_state}) {
+    std::error_code ec;
+    fs::remove_all(d, ec);
+    if (ec) return Status::IoError(d.string() + ": cannot remove: " + ec.message());
+  }
 
   std::vector<std::string> link_args = {
       "--subsea-port", "0",  "--topside-port", "0",       "--bitrate-bps", Fmt(c.bitrate_bps()),
@@ -142,15 +154,20 @@ Result<MissionOutcome> RunMission(const config::DemoConfig& c) {
       bin + "/fls-topside",
       {"--link", "127.0.0.1:" + std::to_string(topside_port), "--out", out.string(),
        "--commands-file", commands_path, "--exit-when-complete", "--max-runtime-s", Fmt(timeout_s),
-       "--warp", warp, "--stats-json", topside_stats},
+       "--warp", warp, "--stats-json", topside_stats, "--state-dir", topside_state.string()},
       (logs / "fls-topside.out").string(), (logs / "fls-topside.log").string());
   if (!topside.ok()) return topside.status();
   auto subsea = ChildProcess::Start(
-      bin + "/fls-subsea",
-      {"--link", "127.0.0.1:" + std::to_string(subsea_port), "--frames", std::to_string(c.frames()),
-       "--seed", std::to_string(c.seed()), "--scenario", c.scenario(), "--cell-m", Fmt(kDemoCellM),
-       "--ping-rate-hz", Fmt(ping_rate_hz), "--warp", warp, "--stats-json", subsea_stats,
-       "--truth-json", (out / "truth.json").string()},
+      bin + "/fls-subsea", {"--link",         "127.0.0.1:" + std::to_string(subsea_port),
+                            "--frames",       std::to_string(c.frames()),
+                            "--seed",         std::to_string(c.seed()),
+                            "--scenario",     c.scenario(),
+                            "--cell-m",       Fmt(kDemoCellM),
+                            "--ping-rate-hz", Fmt(ping_rate_hz),
+                            "--warp",         warp,
+                            "--stats-json",   subsea_stats,
+                            "--truth-json",   (out / "truth.json").string(),
+                            "--state-dir",    subsea_state.string()},
       (logs / "fls-subsea.out").string(), (logs / "fls-subsea.log").string());
   if (!subsea.ok()) return subsea.status();
 
@@ -218,6 +235,9 @@ Result<MissionOutcome> RunMission(const config::DemoConfig& c) {
   r["warp"] = c.warp();
   r["frames_requested"] = c.frames();
   r["link"] = L;
+  // Each daemon's end of the reliable transport (LinkClientJson; docs/link.md).
+  r["transport"] = {{"subsea", S.value("link", nlohmann::json::object())},
+                    {"topside", T.value("link", nlohmann::json::object())}};
   r["global_mosaic"] = T.value("mosaic", nlohmann::json::object());
   // The ATR against the simulator's truth: a mine-like target is found when a detection the
   // vessel received lies within kFoundM of it.

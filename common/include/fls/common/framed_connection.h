@@ -20,13 +20,16 @@ class FramedConnection : public std::enable_shared_from_this<FramedConnection> {
  public:
   using PayloadHandler = std::function<void(std::vector<uint8_t> payload)>;
   using ErrorHandler = std::function<void(const std::string& what)>;
+  using FlaggedHandler = std::function<void(uint8_t flags, std::vector<uint8_t> payload)>;
 
   // Handlers run on the socket's executor. `on_closed` runs once, when the peer goes or on
   // Close(); no handler runs after it.
   struct Handlers {
-    PayloadHandler on_payload;
+    PayloadHandler on_payload;  // Frames with flags 0.
     ErrorHandler on_bad_frame;
     ErrorHandler on_closed;
+    // Frames with non-zero flags (the modem protocol); without it they are bad frames.
+    FlaggedHandler on_flagged = nullptr;
   };
 
   static std::shared_ptr<FramedConnection> Create(boost::asio::ip::tcp::socket socket,
@@ -35,8 +38,8 @@ class FramedConnection : public std::enable_shared_from_this<FramedConnection> {
   FramedConnection& operator=(const FramedConnection&) = delete;
 
   void Start(Handlers handlers);
-  // Frames `payload` and queues it for writing. Ignored once closed.
-  void Send(std::span<const uint8_t> payload);
+  // Frames `payload` (with `flags`) and queues it for writing. Ignored once closed.
+  void Send(std::span<const uint8_t> payload, uint8_t flags = 0);
   void Close();
 
   bool open() const { return open_; }

@@ -4,7 +4,8 @@
 //   0  u8   'F'            magic
 //   1  u8   'L'
 //   2  u8   version        kFrameVersion
-//   3  u8   flags          0 (reserved)
+//   3  u8   flags          0: an application payload (an Envelope); kFrameModemPacket,
+//                          kFrameModemControl: the daemon <-> modem protocol (link_client.h)
 //   4  u32  payload bytes  at most the receiver's limit
 //   8  u32  CRC-32C of the payload
 //   12 u32  CRC-32C of header bytes 0..11
@@ -24,9 +25,14 @@ namespace fls {
 
 inline constexpr uint8_t kFrameVersion = 1;
 inline constexpr size_t kFrameHeaderBytes = 16;
+// Frame flags. A modem packet: the payload is one packet of the reliable transport, carried by
+// the modem as it is (common/link/packet.h). Modem control: a wire.ModemControl (hello, grants,
+// positions) between a daemon and its modem, never sent over the water.
+inline constexpr uint8_t kFrameModemPacket = 0x01;
+inline constexpr uint8_t kFrameModemControl = 0x02;
 
 // The frame for `payload`.
-std::vector<uint8_t> EncodeFrame(std::span<const uint8_t> payload);
+std::vector<uint8_t> EncodeFrame(std::span<const uint8_t> payload, uint8_t flags = 0);
 
 // What DecodeFrame found at the start of a byte buffer.
 struct FrameDecode {
@@ -37,6 +43,7 @@ struct FrameDecode {
   };
   Kind kind = Kind::kNeedMore;
   size_t consumed = 0;
+  uint8_t flags = 0;  // kFrame: the header's flags byte.
   std::span<const uint8_t> payload;
   std::string error;
 };
@@ -56,6 +63,7 @@ class FrameStream {
   // resynchronises by itself). Returns false when more bytes are needed.
   struct Event {
     bool ok = false;
+    uint8_t flags = 0;             // When ok.
     std::vector<uint8_t> payload;  // When ok.
     std::string error;             // When !ok: what and at which stream offset.
   };

@@ -1,19 +1,35 @@
 // A daemon's end of the link: connects to HOST:PORT (the fls-link-sim relay or a modem
-// gateway), reconnects after a loss, and keeps what was sent while down until the link is back.
+// gateway), reconnects after a loss, and runs the reliable transport (link/transport.h) over it.
+//
+// The modem speaks first on every connection (wire.ModemHello, docs/link.md):
+//   "packets"  a modem with packets of packet_bytes: messages go through the transport's ARQ,
+//              one packet per slot the modem grants (wire.ModemControl.grant_packets), so what
+//              the daemon sends next is chosen at the last moment (a command overtakes a
+//              mosaic); incoming packets are reassembled, acknowledged and deduplicated.
+//   "frames"   a channel that loses nothing: each message goes whole, best first.
+// A peer that says nothing within hello_timeout_s is taken as "frames". Messages sent while the
+// link is down, or before the hello, wait in the transport (on disk with a state directory).
 #pragma once
 
 #include <cstdint>
-#include <deque>
 #include <functional>
 #include <memory>
+#include <nlohmann/json.hpp>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include "fls/common/asio.h"
 #include "fls/common/clock.h"
 #include "fls/common/framed_connection.h"
+#include "fls/common/link/transport.h"
+#include "fls/common/status.h"
+#include "fls/proto/wire.pb.h"
 
 namespace fls {
+
+// The transport class of an Envelope of `kind`.
+link::MessageClass ClassOfKind(wire::MessageKind kind);
 
 class LinkClient {
  public:
@@ -22,12 +38,16 @@ class LinkClient {
     unsigned port = 0;
     double reconnect_interval_s = 1.0;  // Mission time.
     size_t max_payload_bytes = 4u << 20;
+    double hello_timeout_s = 5.0;  // Mission time.
+    link::TransportOptions transport;
   };
   struct Handlers {
-    FramedConnection::PayloadHandler on_payload;
+    FramedConnection::PayloadHandler on_payload;  // Each incoming message, once.
     FramedConnection::ErrorHandler on_bad_frame;
-    std::function<void()> on_connected;
+    std::function<void()> on_connected;  // After the hello (or its timeout).
     FramedConnection::ErrorHandler on_disconnected;
+    // A message confirmed by the far end or given up at its TTL (optional).
+    std::function<void(const link::TransportEvent&)> on_event = nullptr;
   };
 
   // `io` and `clock` must outlive this client.
@@ -36,31 +56,58 @@ class LinkClient {
   LinkClient(const LinkClient&) = delete;
   LinkClient& operator=(const LinkClient&) = delete;
 
-  void Start(Handlers handlers);
-  // Queues `payload`; it is written as soon as the link is up, in order.
-  void Send(std::vector<uint8_t> payload);
+  // Opens the transport (its state directory: an error names the file) and starts connecting.
+  Status Start(Handlers handlers);
+  // Queues an Envelope; its class comes from its kind (unparseable bytes go as status). Errors:
+  // the transport's (queue full, journal write failed, too large for the modem).
+  Status Send(std::vector<uint8_t> envelope);
+  // Tells the modem where this end is (for a live range); sent again on every connection.
+  void ReportPosition(double x_m, double y_m, double depth_m);
   void Stop();
 
   bool connected() const { return connection_ && connection_->open(); }
-  // Bytes queued here or in the socket's write queue, not yet written.
+  // "packets", "frames", or "" before the hello.
+  const std::string& mode() const { return mode_; }
+  // The mode of the latest connection that had one (kept after it closed), for statistics.
+  const std::string& last_mode() const { return last_mode_; }
+  // Bytes of the messages not yet confirmed (or framed), and the socket's unwritten bytes.
   size_t backlog_bytes() const;
-  size_t pending_messages() const { return pending_.size(); }
+  size_t pending_messages() const;
+  const link::Transport* transport() const { return transport_.get(); }
+  std::optional<double> modem_bitrate_bps() const { return bitrate_bps_; }
 
  private:
   void Connect();
   void ScheduleReconnect();
+  void OnConnected(std::shared_ptr<FramedConnection> connection);
+  void OnFlagged(uint8_t flags, std::vector<uint8_t> payload);
+  void OnHello(const wire::ModemHello& hello);
+  void Pump();  // Delivers, reports events, fills granted slots, rearms the timer.
+  void SendControl(const wire::ModemControl& control);
 
   boost::asio::io_context& io_;
   const Clock& clock_;
   Options options_;
   Handlers handlers_;
   boost::asio::ip::tcp::resolver resolver_;
-  boost::asio::steady_timer timer_;
+  boost::asio::steady_timer timer_;            // Reconnect and hello timeout.
+  boost::asio::steady_timer transport_timer_;  // The transport's NextTimer.
   std::shared_ptr<FramedConnection> connection_;
-  std::deque<std::vector<uint8_t>> pending_;  // Sent while down.
-  size_t pending_bytes_ = 0;
+  std::unique_ptr<link::Transport> transport_;
+  std::string mode_;
+  std::string last_mode_;
+  uint32_t grants_ = 0;
+  std::optional<double> bitrate_bps_;
+  std::optional<wire::ModemPosition> position_;
+  bool pumping_ = false;
+  bool pump_again_ = false;
   bool stopped_ = false;
   bool warned_ = false;
+  uint64_t connection_serial_ = 0;
 };
+
+// The client's link figures for a daemon's --stats-json: "mode", "pending_messages",
+// "backlog_bytes", and the transport's and ARQ's counters (docs/link.md).
+nlohmann::json LinkClientJson(const LinkClient& link);
 
 }  // namespace fls

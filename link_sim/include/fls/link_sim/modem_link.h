@@ -8,6 +8,10 @@
 // reordered ones as they come) and decodes frames from the result. The decoder resynchronises on
 // the next frame magic, so a lost or corrupted packet costs the frame it belongs to (and, when it
 // held a frame's tail, often the next frame too), as on a real modem without ARQ.
+//
+// A daemon that runs the reliable transport (common/link/transport.h) sends its own packets
+// instead (OfferPacket): each crosses the medium as it is and arrives as it is (lost, corrupted,
+// duplicated or late as the medium decides), for the far end's ARQ to sort out.
 #pragma once
 
 #include <array>
@@ -55,9 +59,18 @@ class ModemLink {
   // Frames `payload` and queues its packets for `from` to send at mission time `now`. False
   // (and counted as frames_dropped) if the transmit queue cannot take the whole frame.
   bool OfferFrame(Seconds now, End from, std::span<const uint8_t> payload);
+  // Queues one modem packet of `from`'s transport as it is. InvalidArgument (empty, or larger
+  // than the preset's packet_bytes) or Unavailable (the transmit queue is full); both are
+  // counted as frames_dropped.
+  Status OfferPacket(Seconds now, End from, std::vector<uint8_t> packet);
 
-  // Payloads of the frames decoded at `at` by `now`, in order; bad ones are counted.
-  std::vector<std::vector<uint8_t>> TakeFrames(Seconds now, End at);
+  // What arrived at `at` by `now`, in order: payloads of decoded frames (flags 0; bad frames
+  // are counted), and packets as they are (kFrameModemPacket) from an end that sends packets.
+  struct Arrival {
+    uint8_t flags = 0;
+    std::vector<uint8_t> payload;
+  };
+  std::vector<Arrival> TakeFrames(Seconds now, End at);
 
   // The next time TakeFrames may yield something or the medium changes; nullopt when idle.
   std::optional<Seconds> NextEvent() const { return medium_.NextEvent(); }
@@ -80,6 +93,7 @@ class ModemLink {
   size_t max_queued_packets_;
   std::array<ChannelStats, 2> frames_;   // By sending end.
   std::array<FrameStream, 2> decoders_;  // By receiving end.
+  std::array<bool, 2> sends_packets_{};  // By sending end: it has offered its own packets.
 };
 
 }  // namespace fls::link_sim

@@ -50,7 +50,13 @@ class Relay {
   void ScheduleDelivery(Side& to);
   void Deliver(Side& to);
   // To `to`'s connection, or held while it has none; `stats` counts a drop.
-  void DeliverPayload(Side& to, std::vector<uint8_t> payload, ChannelStats& stats);
+  void DeliverPayload(Side& to, std::vector<uint8_t> payload, ChannelStats& stats,
+                      uint8_t flags = 0);
+  // The daemon <-> modem protocol (wire.ModemControl; docs/link.md).
+  void SendHello(Side& side);
+  void MaybeGrant(Side& side);
+  void OnFlagged(Side& from, uint8_t flags, std::vector<uint8_t> payload);
+  void UpdateDistance();
   // The statistics of the frames that travel towards `to`.
   ChannelStats& StatsTowards(Side& to);
   // Modem mode: the timer that drives the medium.

@@ -2,9 +2,9 @@
 // ends of a Medium, in virtual time: what fls-bench link and fls-linkbudget measure. Pure logic:
 // no sockets, clocks or threads; the same seed gives the same run.
 //
-// Each end has the ARQ sender of what it originates and the receiver of what the far end
-// originates, sharing one modem: it hands the modem a packet only when the modem's queue is
-// empty (as a modem driver asking for data would), alternating its ACKs and its data when both
+// Each end is the daemons' own link::Transport (memory only; a message's rank picks its class),
+// sharing one modem: it hands the modem a packet only when the modem's queue is empty, as
+// fls-link-sim grants a daemon one packet slot at a time, alternating ACKs and data when both
 // are ready.
 #pragma once
 
@@ -17,7 +17,7 @@ namespace fls::link_sim {
 
 struct TransportMessage {
   End from = End::kSubsea;
-  uint64_t id = 0;  // Unique per sending end.
+  uint64_t id = 0;  // The caller's; the transport numbers messages itself.
   double at_s = 0;  // Mission time it is offered.
   double ttl_s = 0;
   std::vector<uint8_t> bytes;

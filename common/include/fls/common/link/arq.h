@@ -76,6 +76,7 @@ struct ArqSenderStats {
   uint64_t messages_expired = 0;
   uint64_t packets_sent = 0;
   uint64_t fragments_retransmitted = 0;
+  uint64_t fragments_unacked = 0;  // Acknowledged, then missing from a later ACK's bitmap.
   uint64_t batches_sent = 0;
   uint64_t timeouts = 0;
   uint64_t acks_received = 0;
@@ -93,16 +94,21 @@ class ArqSender {
   // within `ttl_s` (> 0) of `now`. InvalidArgument for a reused id, a bad TTL or a message too
   // large for MaxFragmentCount; Unavailable when max_messages are pending.
   //
-  // `rank` orders messages: a lower rank is sent first, equal ranks in acceptance order (the
-  // daemons use kRankCommand .. kRankDetail). A message that outranks the fragments of the
-  // batch being handed out takes their place at once, so it waits behind at most the packet
-  // already on the modem (and an ACK already due).
-  Status Send(Seconds now, uint64_t id, std::span<const uint8_t> bytes, double ttl_s, int rank = 0);
+  // `rank` orders messages: a lower rank is sent first (the daemons use kRankCommand ..
+  // kRankDetail). Within a rank the priority is goby3's value × age / ttl (`value` > 0), so it
+  // grows with age and a short-lived message climbs faster; with equal values and TTLs that is
+  // acceptance order, and ties go to the message accepted first. A message that outranks the
+  // fragments of the batch being handed out takes their place at once, so it waits behind at
+  // most the packet already on the modem (and an ACK already due).
+  Status Send(Seconds now, uint64_t id, std::span<const uint8_t> bytes, double ttl_s, int rank = 0,
+              double value = 1.0);
 
   // The next packet to put on the modem, or nullopt when waiting for an ACK or idle.
   std::optional<std::vector<uint8_t>> NextPacket(Seconds now);
 
-  // A packet from the far end: ACKs are applied; anything else is refused with the reason.
+  // A packet from the far end: ACKs are applied; anything else is refused with the reason. An
+  // ACK whose bitmap lacks a fragment an earlier ACK had listed (the receiver restarted, or its
+  // partial expired) makes that fragment pending again, so the message can still complete.
   Status OnPacket(Seconds now, std::span<const uint8_t> bytes);
 
   // When NextPacket should next be called without other input: `now` if a packet is ready,
@@ -126,8 +132,11 @@ class ArqSender {
     std::vector<FragState> state;
     std::vector<bool> ever_sent;
     uint32_t acked = 0;
+    Seconds accepted{0};
     Seconds deadline{0};
     int rank = 0;
+    double value = 1.0;
+    uint64_t sequence = 0;  // Acceptance order.
   };
   struct FragRef {
     uint64_t id;
@@ -141,15 +150,15 @@ class ArqSender {
   };
 
   void ExpireMessages(Seconds now);
-  void BuildBatch();
+  void BuildBatch(Seconds now);
   void MarkAcked(Seconds now, uint64_t id, uint32_t index);
   void Confirm(Seconds now, std::map<uint64_t, Message>::iterator it);
   void AddRttSample(double rtt_s);
   void EndBatch();  // In-flight fragments of the batch back to pending.
 
   ArqSenderConfig config_;
-  std::map<uint64_t, Message> messages_;  // By id; sent in acceptance order via order_.
-  std::deque<uint64_t> order_;
+  std::map<uint64_t, Message> messages_;  // By id.
+  uint64_t next_sequence_ = 0;
   std::deque<FragRef> batch_queue_;  // This batch, not yet handed out.
   std::vector<FragRef> batch_sent_;  // This batch, handed out.
   std::optional<Awaiting> awaiting_;

@@ -1,0 +1,323 @@
+#include "fls/common/link/transport.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <system_error>
+#include <utility>
+#include <variant>
+
+namespace fls::link {
+
+int ArqRank(MessageClass c) {
+  switch (c) {
+    case MessageClass::kCommand:
+      return kRankCommand;
+    case MessageClass::kAck:
+      return kRankAck;
+    case MessageClass::kDetection:
+    case MessageClass::kStatus:
+      return kRankStatus;
+    case MessageClass::kPartialMosaic:
+      return kRankPartialMosaic;
+    case MessageClass::kDetailMosaic:
+      return kRankDetailMosaic;
+  }
+  return kRankDetailMosaic;
+}
+
+namespace {
+
+const ClassPolicy& PolicyOf(const TransportOptions& o, MessageClass c) {
+  return o.policies[static_cast<size_t>(c)];
+}
+
+}  // namespace
+
+Transport::Transport(TransportOptions options) : options_(std::move(options)) {}
+Transport::~Transport() = default;
+
+Result<std::unique_ptr<Transport>> Transport::Open(TransportOptions options, Seconds now) {
+  for (size_t i = 0; i < kMessageClassCount; ++i) {
+    const ClassPolicy& p = options.policies[i];
+    if (!(p.value > 0) || !(p.ttl_s > 0)) {
+      return Status::InvalidArgument("transport: the " +
+                                     std::string(MessageClassName(static_cast<MessageClass>(i))) +
+                                     " class needs value > 0 and ttl_s > 0");
+    }
+  }
+  if (options.max_messages < 1) return Status::InvalidArgument("transport: max_messages >= 1");
+  auto t = std::unique_ptr<Transport>(new Transport(std::move(options)));
+  // Ids start at the wall clock's milliseconds, so that they still increase when a sender lost
+  // its journal (or never had one) while the far end remembers its ids; the journal keeps them
+  // increasing should the clock step back.
+  const auto ms = std::chrono::duration_cast<std::chrono::milliseconds>(
+                      std::chrono::system_clock::now().time_since_epoch())
+                      .count();
+  t->next_id_ = static_cast<uint64_t>(std::max<int64_t>(1, ms));
+  const std::string& dir = t->options_.state_dir;
+  if (dir.empty()) return t;
+  std::error_code ec;
+  std::filesystem::create_directories(dir, ec);
+  if (ec) return Status::IoError("state directory " + dir + ": " + ec.message());
+  auto journal = QueueJournal::Open(dir + "/outgoing.journal", t->options_.journal);
+  if (!journal.ok()) return journal.status();
+  t->journal_ = std::move(journal).value();
+  auto received = ReceivedIds::Open(dir + "/received.ids",
+                                    ReceivedIdsOptions{.window = t->options_.received_ids_window,
+                                                       .journal = t->options_.journal});
+  if (!received.ok()) return received.status();
+  t->received_ = std::move(received).value();
+
+  const QueueReplay& replay = t->journal_->replay();
+  if (replay.tail.kind != ReplayTail::Kind::kClean) t->replay_note_ = replay.tail.message;
+  if (t->received_->replay_tail().kind != ReplayTail::Kind::kClean) {
+    if (!t->replay_note_.empty()) t->replay_note_ += "; ";
+    t->replay_note_ += t->received_->replay_tail().message;
+  }
+  t->journal_offset_s_ = replay.last_at_s - now.count();
+  t->next_id_ = std::max(t->next_id_, replay.max_id + 1);
+  for (const JournaledMessage& j : t->journal_->Pending()) {
+    const MessageClass c = j.message.message_class;
+    const double ttl_s = j.message.ttl_s.value_or(PolicyOf(t->options_, c).ttl_s);
+    Pending p{.message_class = c,
+              .bytes = j.message.bytes,
+              .queued_at = Seconds(j.pushed_at_s - t->journal_offset_s_),
+              .ttl_s = ttl_s,
+              .order = t->next_order_++};
+    t->pending_bytes_ += p.bytes.size();
+    t->pending_.emplace(j.message.id, std::move(p));
+    ++t->stats_.messages_restored;
+  }
+  t->ExpireWithoutArq(now);
+  return t;
+}
+
+Result<uint64_t> Transport::Send(Seconds now, MessageClass message_class,
+                                 std::vector<uint8_t> bytes, std::optional<double> ttl_s) {
+  if (bytes.empty()) return Status::InvalidArgument("transport: an empty message");
+  const double ttl = ttl_s.value_or(PolicyOf(options_, message_class).ttl_s);
+  if (!(ttl > 0) || !std::isfinite(ttl)) {
+    return Status::InvalidArgument("transport: ttl_s must be > 0 (got " + std::to_string(ttl) +
+                                   ")");
+  }
+  if (pending_.size() >= options_.max_messages) {
+    return Status::Unavailable("transport: " + std::to_string(pending_.size()) +
+                               " messages pending (max_messages)");
+  }
+  const uint64_t id = next_id_;
+  if (sender_ != nullptr) {
+    // Refuse what the modem cannot carry before anything is journaled.
+    if (bytes.size() > static_cast<size_t>(MaxFragmentCount(packet_bytes_)) * packet_bytes_) {
+      return Status::InvalidArgument("transport: " + std::to_string(bytes.size()) +
+                                     "-byte message is too large for " +
+                                     std::to_string(packet_bytes_) + "-byte modem packets");
+    }
+  }
+  if (journal_) {
+    OutgoingMessage record{.id = id, .message_class = message_class, .bytes = bytes, .ttl_s = ttl};
+    if (Status s = journal_->RecordPush(JournalTime(now), record); !s.ok()) {
+      ++stats_.journal_errors;
+      return s;
+    }
+  }
+  ++next_id_;
+  Pending p{.message_class = message_class,
+            .bytes = std::move(bytes),
+            .queued_at = now,
+            .ttl_s = ttl,
+            .order = next_order_++};
+  pending_bytes_ += p.bytes.size();
+  auto [it, inserted] = pending_.emplace(id, std::move(p));
+  (void)inserted;
+  ++stats_.messages_queued;
+  if (sender_ != nullptr) {
+    if (Status s = HandToArq(now, id, it->second); !s.ok()) {
+      Finish(now, id, TransportEvent::Kind::kExpired);
+      return s;
+    }
+  }
+  return id;
+}
+
+Status Transport::HandToArq(Seconds now, uint64_t id, const Pending& p) {
+  const double remaining_s = p.ttl_s - (now - p.queued_at).count();
+  if (!(remaining_s > 0)) return Status::Unavailable("transport: its TTL has passed");
+  return sender_->Send(now, id, p.bytes, remaining_s, ArqRank(p.message_class),
+                       PolicyOf(options_, p.message_class).value);
+}
+
+Status Transport::SetModem(Seconds now, size_t packet_bytes) {
+  if (packet_bytes == 0) {  // Frame mode.
+    sender_.reset();
+    receiver_.reset();
+    packet_bytes_ = 0;
+    return Status::Ok();
+  }
+  if (sender_ != nullptr && packet_bytes == packet_bytes_) return Status::Ok();
+  const ArqSenderConfig sc{.packet_bytes = packet_bytes,
+                           .batch_packets = options_.batch_packets,
+                           .initial_rto_s = 30.0,
+                           .min_rto_s = 4.0,
+                           .max_rto_s = 600.0,
+                           .clock_granularity_s = 0.1,
+                           .max_backoff = 4.0,
+                           .max_messages = options_.max_messages};
+  const ArqReceiverConfig rc{.packet_bytes = packet_bytes,
+                             .ack_delay_s = options_.ack_delay_s,
+                             .dedup_window = options_.received_ids_window,
+                             .reassembly = ReassemblerConfig{}};
+  if (Status s = ValidateArqSenderConfig(sc); !s.ok()) return s;
+  if (Status s = ValidateArqReceiverConfig(rc); !s.ok()) return s;
+  sender_ = std::make_unique<ArqSender>(sc);
+  receiver_ = std::make_unique<ArqReceiver>(rc);
+  packet_bytes_ = packet_bytes;
+  ack_turn_ = true;
+  ExpireWithoutArq(now);
+  std::vector<uint64_t> refused;
+  for (const auto& [id, p] : pending_) {
+    if (!HandToArq(now, id, p).ok()) refused.push_back(id);
+  }
+  for (uint64_t id : refused) Finish(now, id, TransportEvent::Kind::kExpired);
+  return Status::Ok();
+}
+
+Status Transport::OnPacket(Seconds now, std::span<const uint8_t> bytes) {
+  ++stats_.packets_in;
+  if (sender_ == nullptr) {
+    ++stats_.packets_refused;
+    return Status::Unavailable("transport: a packet before the modem's hello");
+  }
+  auto decoded = DecodePacket(bytes);
+  if (!decoded.ok()) {
+    ++stats_.packets_refused;
+    return decoded.status();
+  }
+  if (std::holds_alternative<AckPacket>(*decoded)) return sender_->OnPacket(now, bytes);
+  Status s = receiver_->OnPacket(now, bytes);
+  for (DeliveredMessage& d : receiver_->TakeDelivered()) {
+    if (received_) {
+      Result<ReceivedIds::Verdict> v = received_->Accept(0, d.id);
+      if (!v.ok()) {
+        // Not recorded, so not acted on: deliver anyway rather than lose it, and say so.
+        ++stats_.journal_errors;
+      } else if (*v != ReceivedIds::Verdict::kNew) {
+        ++stats_.messages_duplicate;
+        continue;
+      }
+    }
+    ++stats_.messages_delivered;
+    delivered_.push_back(std::move(d));
+  }
+  return s;
+}
+
+std::optional<std::vector<uint8_t>> Transport::NextPacket(Seconds now) {
+  if (sender_ == nullptr) return std::nullopt;
+  std::optional<std::vector<uint8_t>> p;
+  if (ack_turn_) {
+    p = receiver_->NextPacket(now);
+    if (!p) p = sender_->NextPacket(now);
+  } else {
+    p = sender_->NextPacket(now);
+    if (!p) p = receiver_->NextPacket(now);
+  }
+  if (p) {
+    ack_turn_ = !ack_turn_;
+    ++stats_.packets_out;
+  }
+  return p;
+}
+
+std::optional<Seconds> Transport::NextTimer(Seconds now) const {
+  std::optional<Seconds> t;
+  auto take = [&t](std::optional<Seconds> s) {
+    if (s && (!t || *s < *t)) t = s;
+  };
+  if (sender_ != nullptr) {
+    take(sender_->NextTimer(now));
+    take(receiver_->NextTimer());
+  } else {
+    for (const auto& [id, p] : pending_) take(p.queued_at + Seconds(p.ttl_s));
+  }
+  return t;
+}
+
+std::vector<DeliveredMessage> Transport::TakeDelivered() { return std::exchange(delivered_, {}); }
+
+std::vector<TransportEvent> Transport::TakeEvents(Seconds now) {
+  if (sender_ != nullptr) {
+    for (const ArqEvent& e : sender_->TakeEvents()) {
+      Finish(now, e.message_id,
+             e.kind == ArqEvent::Kind::kConfirmed ? TransportEvent::Kind::kConfirmed
+                                                  : TransportEvent::Kind::kExpired);
+    }
+  } else {
+    ExpireWithoutArq(now);
+  }
+  return std::exchange(events_, {});
+}
+
+std::vector<std::vector<uint8_t>> Transport::TakeForFrames(Seconds now) {
+  ExpireWithoutArq(now);
+  std::vector<std::pair<uint64_t, const Pending*>> order;
+  for (const auto& [id, p] : pending_) order.emplace_back(id, &p);
+  auto key = [&](const Pending& p) {
+    const double priority =
+        PolicyOf(options_, p.message_class).value * (now - p.queued_at).count() / p.ttl_s;
+    return std::tuple(ArqRank(p.message_class), -priority, p.order);
+  };
+  std::sort(order.begin(), order.end(),
+            [&](const auto& a, const auto& b) { return key(*a.second) < key(*b.second); });
+  std::vector<std::vector<uint8_t>> out;
+  out.reserve(order.size());
+  for (const auto& [id, p] : order) {
+    out.push_back(p->bytes);
+    ++stats_.messages_framed;
+  }
+  std::vector<uint64_t> ids;
+  for (const auto& [id, p] : order) ids.push_back(id);
+  for (uint64_t id : ids) {
+    auto it = pending_.find(id);
+    if (journal_ && !journal_->RecordDone(JournalTime(now), id).ok()) ++stats_.journal_errors;
+    pending_bytes_ -= it->second.bytes.size();
+    pending_.erase(it);
+  }
+  return out;
+}
+
+void Transport::Finish(Seconds now, uint64_t id, TransportEvent::Kind kind) {
+  auto it = pending_.find(id);
+  if (it == pending_.end()) return;
+  const Pending& p = it->second;
+  events_.push_back(TransportEvent{.kind = kind,
+                                   .id = id,
+                                   .message_class = p.message_class,
+                                   .bytes = p.bytes.size(),
+                                   .age_s = (now - p.queued_at).count()});
+  if (journal_) {
+    const Status s = kind == TransportEvent::Kind::kConfirmed
+                         ? journal_->RecordDone(JournalTime(now), id)
+                         : journal_->RecordExpired(JournalTime(now), id);
+    if (!s.ok()) ++stats_.journal_errors;
+  }
+  if (kind == TransportEvent::Kind::kConfirmed) {
+    ++stats_.messages_confirmed;
+  } else {
+    ++stats_.messages_expired;
+  }
+  pending_bytes_ -= p.bytes.size();
+  pending_.erase(it);
+}
+
+void Transport::ExpireWithoutArq(Seconds now) {
+  if (sender_ != nullptr) return;  // The ARQ expires its own.
+  std::vector<uint64_t> expired;
+  for (const auto& [id, p] : pending_) {
+    if (p.queued_at + Seconds(p.ttl_s) <= now) expired.push_back(id);
+  }
+  for (uint64_t id : expired) Finish(now, id, TransportEvent::Kind::kExpired);
+}
+
+}  // namespace fls::link

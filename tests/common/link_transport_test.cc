@@ -1,0 +1,368 @@
+// link::Transport, the daemons' end of the reliable link (issue 6, items 5-8): two ends over the
+// simulated acoustic medium in virtual time, with losses, restarts from the state directory, and
+// the priority rules. Every expectation is checked against what was sent.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <map>
+#include <memory>
+#include <random>
+#include <vector>
+
+#include "fls/common/link/packet.h"
+#include "fls/common/link/transport.h"
+#include "fls/link_sim/medium.h"
+#include "fls/testing/test_support.h"
+
+namespace fls::link {
+namespace {
+
+using link_sim::End;
+using link_sim::ImpairmentConfig;
+using link_sim::Medium;
+
+std::vector<uint8_t> Bytes(size_t n, uint32_t seed) {
+  std::mt19937 rng(seed);
+  std::vector<uint8_t> out(n);
+  for (auto& b : out) b = static_cast<uint8_t>(rng());
+  return out;
+}
+
+TransportOptions Options(const std::string& state_dir = "") {
+  TransportOptions o;
+  o.state_dir = state_dir;
+  return o;
+}
+
+// Two transports over one Medium, driven in virtual time as fls-link-sim drives the daemons:
+// an end hands the modem a packet only when the modem's queue is empty. An end that is down
+// (nullptr) loses what arrives for it.
+class TwoEnds {
+ public:
+  explicit TwoEnds(ImpairmentConfig impairments = {}, uint64_t seed = 1)
+      : medium_(std::move(Medium::Create(*link_sim::ModemPreset("clean-5400"), impairments, seed))
+                    .value()) {}
+
+  void Open(End e, TransportOptions options) {
+    auto t = Transport::Open(std::move(options), now_);
+    ASSERT_TRUE(t.ok()) << t.status().ToString();
+    end(e) = std::move(t).value();
+    ASSERT_TRUE(end(e)->SetModem(now_, medium_.modem().packet_bytes).ok());
+  }
+  void Crash(End e) { end(e).reset(); }  // No clean shutdown: what is on disk is what is left.
+
+  std::unique_ptr<Transport>& end(End e) { return ends_[static_cast<size_t>(e)]; }
+  std::vector<DeliveredMessage>& got(End e) { return got_[static_cast<size_t>(e)]; }
+  std::vector<TransportEvent>& events(End e) { return events_[static_cast<size_t>(e)]; }
+  Seconds now() const { return now_; }
+
+  // Runs until `done` or `limit_s` of mission time from now; true if `done`.
+  bool RunUntil(const std::function<bool()>& done, double limit_s) {
+    const Seconds limit = now_ + Seconds(limit_s);
+    while (now_ <= limit) {
+      for (End e : {End::kSubsea, End::kTopside}) {
+        auto arrived = medium_.TakeArrived(now_, e);
+        if (!end(e)) continue;
+        for (auto& p : arrived) (void)end(e)->OnPacket(now_, p.bytes);
+        for (auto& d : end(e)->TakeDelivered()) got(e).push_back(std::move(d));
+        for (auto& ev : end(e)->TakeEvents(now_)) events(e).push_back(ev);
+      }
+      if (done()) return true;
+      std::optional<Seconds> wake = medium_.NextEvent();
+      auto take = [&wake](std::optional<Seconds> t) {
+        if (t && (!wake || *t < *wake)) wake = t;
+      };
+      for (End e : {End::kSubsea, End::kTopside}) {
+        if (!end(e) || medium_.queued(e) != 0) continue;
+        if (auto p = end(e)->NextPacket(now_)) {
+          (void)medium_.Offer(now_, e, std::move(*p));
+          take(now_);
+        }
+        take(end(e)->NextTimer(now_));
+      }
+      wake = wake ? std::max(*wake, now_) : limit + Seconds(1);
+      // Time must move on, or a timer due now with nothing to send would spin.
+      if (*wake == now_ && medium_.queued(End::kSubsea) + medium_.queued(End::kTopside) == 0) {
+        wake = now_ + Seconds(0.01);
+      }
+      now_ = *wake;
+    }
+    return done();
+  }
+
+  // Moves time on (the daemon being down, say) with the medium still running.
+  void Wait(double s) {
+    now_ += Seconds(s);
+    for (End e : {End::kSubsea, End::kTopside}) (void)medium_.TakeArrived(now_, e);
+  }
+
+ private:
+  Medium medium_;
+  std::array<std::unique_ptr<Transport>, 2> ends_;
+  std::array<std::vector<DeliveredMessage>, 2> got_;
+  std::array<std::vector<TransportEvent>, 2> events_;
+  Seconds now_{0};
+};
+
+std::map<uint64_t, std::vector<uint8_t>> ById(const std::vector<DeliveredMessage>& got) {
+  std::map<uint64_t, std::vector<uint8_t>> out;
+  for (const auto& d : got) out[d.id] = d.bytes;
+  return out;
+}
+
+TEST(Transport, DeliversEveryMessageExactlyOnceThroughLossCorruptionDuplicatesAndReordering) {
+  ImpairmentConfig imp;
+  imp.loss = link_sim::IidLoss{.loss_probability = 0.2};
+  imp.corruption_probability = 0.05;
+  imp.duplicate_probability = 0.05;
+  imp.reorder_probability = 0.05;
+  imp.reorder_delay_s = 4.0;
+  TwoEnds link(imp, 7);
+  link.Open(End::kSubsea, Options());
+  link.Open(End::kTopside, Options());
+  std::map<uint64_t, std::vector<uint8_t>> up, down;
+  for (uint32_t i = 0; i < 6; ++i) {
+    auto bytes = Bytes(i % 2 == 0 ? 30000 : 150, i);
+    auto id = link.end(End::kSubsea)
+                  ->Send(link.now(),
+                         i % 2 == 0 ? MessageClass::kPartialMosaic : MessageClass::kStatus, bytes);
+    ASSERT_TRUE(id.ok());
+    up[*id] = bytes;
+  }
+  for (uint32_t i = 0; i < 3; ++i) {
+    auto bytes = Bytes(40, 100 + i);
+    auto id = link.end(End::kTopside)->Send(link.now(), MessageClass::kCommand, bytes);
+    ASSERT_TRUE(id.ok());
+    down[*id] = bytes;
+  }
+  ASSERT_TRUE(link.RunUntil(
+      [&] {
+        return link.end(End::kSubsea)->pending_messages() == 0 &&
+               link.end(End::kTopside)->pending_messages() == 0;
+      },
+      3600));
+  EXPECT_EQ(link.got(End::kTopside).size(), up.size());  // Each once.
+  EXPECT_EQ(ById(link.got(End::kTopside)), up);
+  EXPECT_EQ(link.got(End::kSubsea).size(), down.size());
+  EXPECT_EQ(ById(link.got(End::kSubsea)), down);
+  for (End e : {End::kSubsea, End::kTopside}) {
+    for (const auto& ev : link.events(e)) EXPECT_EQ(ev.kind, TransportEvent::Kind::kConfirmed);
+  }
+  // The corrupted packets were refused by their checksum, not delivered.
+  EXPECT_GT(link.end(End::kTopside)->receiver()->stats().packets_refused +
+                link.end(End::kSubsea)->stats().packets_refused,
+            0u);
+}
+
+TEST(Transport, ASenderKilledMidTransferResendsWhatWasQueuedAfterItsRestart) {
+  const std::string dir = test::TempDir("transport_sender_restart");
+  const std::string& state = dir;
+  TwoEnds link;
+  link.Open(End::kSubsea, Options(state));
+  link.Open(End::kTopside, Options());
+  std::map<uint64_t, std::vector<uint8_t>> sent;
+  for (uint32_t i = 0; i < 3; ++i) {
+    auto bytes = Bytes(40000, i);  // ~20 packets each: about 80 s of link time.
+    auto id = link.end(End::kSubsea)->Send(link.now(), MessageClass::kPartialMosaic, bytes);
+    ASSERT_TRUE(id.ok());
+    sent[*id] = bytes;
+  }
+  // The first mosaic is in; the second is on its way.
+  ASSERT_TRUE(link.RunUntil([&] { return link.got(End::kTopside).size() == 1; }, 600));
+  link.RunUntil([] { return false; }, 20);
+  ASSERT_EQ(link.got(End::kTopside).size(), 1u);
+  link.Crash(End::kSubsea);
+  link.Wait(30);
+
+  link.Open(End::kSubsea, Options(state));
+  EXPECT_EQ(link.end(End::kSubsea)->stats().messages_restored, 2u);
+  auto later = link.end(End::kSubsea)->Send(link.now(), MessageClass::kStatus, Bytes(100, 9));
+  ASSERT_TRUE(later.ok());
+  EXPECT_GT(*later, sent.rbegin()->first);  // New ids continue above every one used.
+  sent[*later] = Bytes(100, 9);
+  ASSERT_TRUE(link.RunUntil([&] { return link.end(End::kSubsea)->pending_messages() == 0; }, 1200));
+  EXPECT_EQ(link.got(End::kTopside).size(), sent.size());  // None twice.
+  EXPECT_EQ(ById(link.got(End::kTopside)), sent);
+
+  // Everything confirmed: a third start has nothing to send.
+  link.Crash(End::kSubsea);
+  link.Open(End::kSubsea, Options(state));
+  EXPECT_EQ(link.end(End::kSubsea)->stats().messages_restored, 0u);
+}
+
+TEST(Transport, AReceiverRestartedAfterDeliveringDoesNotDeliverTheResendAgain) {
+  const std::string dir = test::TempDir("transport_receiver_restart");
+  TwoEnds link;
+  link.Open(End::kSubsea, Options());
+  link.Open(End::kTopside, Options(dir));
+  const auto bytes = Bytes(3000, 1);
+  ASSERT_TRUE(link.end(End::kSubsea)->Send(link.now(), MessageClass::kPartialMosaic, bytes).ok());
+  // Delivered; the receiver dies before its ACK goes out.
+  ASSERT_TRUE(link.RunUntil([&] { return link.got(End::kTopside).size() == 1; }, 120));
+  link.Crash(End::kTopside);
+  link.Wait(1);
+  link.Open(End::kTopside, Options(dir));
+  // The sender's timeout resends it; the new receiver acknowledges it and drops it as seen.
+  ASSERT_TRUE(link.RunUntil([&] { return link.end(End::kSubsea)->pending_messages() == 0; }, 600));
+  EXPECT_EQ(link.got(End::kTopside).size(), 1u);
+  EXPECT_EQ(link.end(End::kTopside)->stats().messages_duplicate, 1u);
+  ASSERT_EQ(link.events(End::kSubsea).size(), 1u);
+  EXPECT_EQ(link.events(End::kSubsea)[0].kind, TransportEvent::Kind::kConfirmed);
+}
+
+TEST(Transport, AReceiverRestartMidMessageStillCompletesIt) {
+  TwoEnds link;
+  link.Open(End::kSubsea, Options());
+  link.Open(End::kTopside, Options());
+  const auto bytes = Bytes(60000, 3);  // ~30 packets: several batches.
+  ASSERT_TRUE(link.end(End::kSubsea)->Send(link.now(), MessageClass::kPartialMosaic, bytes).ok());
+  // After the first batch's ACK, the receiver loses what it had reassembled.
+  ASSERT_TRUE(link.RunUntil(
+      [&] { return link.end(End::kSubsea)->sender()->stats().acks_received >= 1; }, 120));
+  link.Crash(End::kTopside);
+  link.Open(End::kTopside, Options());
+  ASSERT_TRUE(link.RunUntil([&] { return link.got(End::kTopside).size() == 1; }, 1200));
+  EXPECT_EQ(link.got(End::kTopside)[0].bytes, bytes);
+  EXPECT_GT(link.end(End::kSubsea)->sender()->stats().fragments_unacked, 0u);
+}
+
+TEST(Transport, WhatIsLeftOfATtlAfterARestartLeavesOutTheTimeDown) {
+  const std::string dir = test::TempDir("transport_ttl");
+  const std::string& state = dir;
+  {
+    auto t = Transport::Open(Options(state), Seconds(0));
+    ASSERT_TRUE(t.ok());
+    ASSERT_TRUE((*t)->Send(Seconds(0), MessageClass::kStatus, Bytes(50, 1), 100.0).ok());
+    // Another record at 40 s: the journal's clock stands at 40 s when the process dies.
+    ASSERT_TRUE((*t)->Send(Seconds(40), MessageClass::kStatus, Bytes(50, 2), 1000.0).ok());
+  }
+  // A new process, whose clock starts again at 0, an hour later.
+  auto t = Transport::Open(Options(state), Seconds(0));
+  ASSERT_TRUE(t.ok());
+  EXPECT_EQ((*t)->pending_messages(), 2u);
+  EXPECT_TRUE((*t)->TakeEvents(Seconds(59.9)).empty());
+  const auto events = (*t)->TakeEvents(Seconds(60.0));
+  ASSERT_EQ(events.size(), 1u);
+  EXPECT_EQ(events[0].kind, TransportEvent::Kind::kExpired);
+  EXPECT_NEAR(events[0].age_s, 100.0, 1e-9);
+  EXPECT_EQ((*t)->pending_messages(), 1u);
+}
+
+TEST(Transport, FrameModeHandsOutTheBestMessageFirstAndForgetsThem) {
+  const std::string dir = test::TempDir("transport_frames");
+  auto t = Transport::Open(Options(dir), Seconds(0));
+  ASSERT_TRUE(t.ok());
+  Transport& tr = **t;
+  ASSERT_TRUE(tr.Send(Seconds(0), MessageClass::kPartialMosaic, {3}).ok());
+  ASSERT_TRUE(tr.Send(Seconds(0), MessageClass::kStatus, {2}).ok());
+  ASSERT_TRUE(tr.Send(Seconds(1), MessageClass::kCommand, {1}).ok());
+  ASSERT_TRUE(tr.SetModem(Seconds(1), 0).ok());
+  const auto out = tr.TakeForFrames(Seconds(1));
+  ASSERT_EQ(out.size(), 3u);
+  EXPECT_EQ(out[0], std::vector<uint8_t>{1});
+  EXPECT_EQ(out[1], std::vector<uint8_t>{2});
+  EXPECT_EQ(out[2], std::vector<uint8_t>{3});
+  EXPECT_EQ(tr.pending_messages(), 0u);
+  t->reset();
+  auto again = Transport::Open(Options(dir), Seconds(0));
+  ASSERT_TRUE(again.ok());
+  EXPECT_EQ((*again)->pending_messages(), 0u);
+}
+
+TEST(Transport, RefusesWhatItCannotCarryAndNamesTheStateFileItCannotUse) {
+  const std::string dir = test::TempDir("transport_errors");
+  auto t = Transport::Open(Options(), Seconds(0));
+  ASSERT_TRUE(t.ok());
+  EXPECT_EQ((*t)->Send(Seconds(0), MessageClass::kStatus, {}).status().code(),
+            Status::Code::kInvalidArgument);
+  EXPECT_EQ((*t)->Send(Seconds(0), MessageClass::kStatus, {1}, -1.0).status().code(),
+            Status::Code::kInvalidArgument);
+  ASSERT_TRUE((*t)->SetModem(Seconds(0), 32).ok());  // An 80 bps FSK modem.
+  auto big = (*t)->Send(Seconds(0), MessageClass::kPartialMosaic, Bytes(100000, 1));
+  ASSERT_FALSE(big.ok());
+  EXPECT_NE(big.status().message().find("32-byte"), std::string::npos) << big.status().message();
+  EXPECT_EQ((*t)->pending_messages(), 0u);
+
+  const std::string file = dir + "/not_a_dir";
+  std::ofstream(file) << "x";
+  auto bad = Transport::Open(Options(file), Seconds(0));
+  ASSERT_FALSE(bad.ok());
+  EXPECT_NE(bad.status().message().find("not_a_dir"), std::string::npos) << bad.status().message();
+}
+
+// ---------------------------------------------------------------------------------------------
+// The ARQ sender's order and repair rules that the transport relies on.
+
+ArqSenderConfig Sender() {
+  return ArqSenderConfig{.packet_bytes = 2048,
+                         .batch_packets = 1,
+                         .initial_rto_s = 30.0,
+                         .min_rto_s = 4.0,
+                         .max_rto_s = 600.0,
+                         .clock_granularity_s = 0.1,
+                         .max_backoff = 4.0,
+                         .max_messages = 16};
+}
+
+uint64_t IdOf(const std::vector<uint8_t>& packet) {
+  auto p = DecodePacket(packet);
+  EXPECT_TRUE(p.ok());
+  return std::get<DataPacket>(*p).message_id;
+}
+
+TEST(ArqSender, WithinARankAgeOverTtlTimesValueDecidesWhoGoesFirst) {
+  ArqSender sender(Sender());
+  // Same rank: an old message with a long TTL, then a young one with a short TTL.
+  ASSERT_TRUE(sender.Send(Seconds(0), 1, Bytes(100, 1), 1000.0, kRankStatus).ok());
+  ASSERT_TRUE(sender.Send(Seconds(10), 2, Bytes(100, 2), 20.0, kRankStatus).ok());
+  // At 20 s: 1 has 20/1000 = 0.02, 2 has 10/20 = 0.5: the young, short-lived one first.
+  EXPECT_EQ(IdOf(*sender.NextPacket(Seconds(20))), 2u);
+  // A higher value climbs faster at equal TTLs.
+  ArqSender valued(Sender());
+  ASSERT_TRUE(valued.Send(Seconds(0), 1, Bytes(100, 1), 100.0, kRankStatus, 1.0).ok());
+  ASSERT_TRUE(valued.Send(Seconds(5), 2, Bytes(100, 2), 100.0, kRankStatus, 5.0).ok());
+  EXPECT_EQ(IdOf(*valued.NextPacket(Seconds(10))), 2u);  // 0.1 against 0.25.
+  // Equal value and TTL: acceptance order. A better rank beats any priority.
+  ArqSender fifo(Sender());
+  ASSERT_TRUE(fifo.Send(Seconds(0), 1, Bytes(100, 1), 100.0, kRankPartialMosaic).ok());
+  ASSERT_TRUE(fifo.Send(Seconds(1), 2, Bytes(100, 2), 100.0, kRankPartialMosaic).ok());
+  ASSERT_TRUE(fifo.Send(Seconds(2), 3, Bytes(100, 3), 1e6, kRankCommand).ok());
+  EXPECT_EQ(IdOf(*fifo.NextPacket(Seconds(50))), 3u);
+  EXPECT_EQ(fifo.Send(Seconds(0), 4, Bytes(1, 1), 10.0, kRankStatus, 0.0).code(),
+            Status::Code::kInvalidArgument);
+}
+
+TEST(ArqSender, AFragmentALaterAckNoLongerListsIsSentAgain) {
+  ArqSenderConfig config = Sender();
+  config.batch_packets = 2;
+  ArqSender sender(config);
+  ASSERT_TRUE(sender.Send(Seconds(0), 7, Bytes(3000, 1), 600.0).ok());  // 2 fragments.
+  ASSERT_TRUE(sender.NextPacket(Seconds(0)).has_value());
+  auto poll = sender.NextPacket(Seconds(0));
+  ASSERT_TRUE(poll.has_value());
+  const uint32_t poll_id = std::get<DataPacket>(*DecodePacket(*poll)).poll_id;
+  // The receiver had fragment 0 ...
+  auto ack = [&](uint32_t echo, std::vector<bool> received) {
+    return EncodePacket(
+        AckPacket{.echo_poll_id = echo,
+                  .hold_ms = 0,
+                  .more = false,
+                  .entries = {AckEntry{.message_id = 7, .complete = false, .received = received}}});
+  };
+  ASSERT_TRUE(sender.OnPacket(Seconds(3), ack(poll_id, {true, false})).ok());
+  auto resend = sender.NextPacket(Seconds(3));
+  ASSERT_TRUE(resend.has_value());
+  EXPECT_EQ(std::get<DataPacket>(*DecodePacket(*resend)).fragment_index, 1u);
+  const uint32_t poll2 = std::get<DataPacket>(*DecodePacket(*resend)).poll_id;
+  // ... then restarted: it has only fragment 1, and fragment 0 goes again.
+  ASSERT_TRUE(sender.OnPacket(Seconds(6), ack(poll2, {false, true})).ok());
+  EXPECT_EQ(sender.stats().fragments_unacked, 1u);
+  auto again = sender.NextPacket(Seconds(6));
+  ASSERT_TRUE(again.has_value());
+  EXPECT_EQ(std::get<DataPacket>(*DecodePacket(*again)).fragment_index, 0u);
+}
+
+}  // namespace
+}  // namespace fls::link
