@@ -46,6 +46,7 @@ TransportRunResult RunTransport(Medium& medium, const std::vector<TransportMessa
   link::TransportOptions to;
   to.batch_packets = options.batch_packets;
   to.ack_delay_s = options.ack_delay_s;
+  to.fec_group = options.fec_group;
   to.received_ids_window = 1 << 16;
   std::array<std::unique_ptr<link::Transport>, 2> ends;
   std::array<uint64_t, 2> backlog_bytes{};
@@ -140,6 +141,12 @@ TransportRunResult RunTransport(Medium& medium, const std::vector<TransportMessa
     if (!wake) break;
     now = std::max(now, *wake);
   }
+  for (const auto& e : ends) {
+    out.repair_packets += e->sender()->stats().repair_packets_sent;
+    out.fragments_retransmitted += e->sender()->stats().fragments_retransmitted;
+    out.fragments_repaired += e->receiver()->stats().fragments_repaired;
+  }
+  for (End e : {End::kSubsea, End::kTopside}) out.packets_on_air += medium.stats(e).packets_sent;
   return out;
 }
 

@@ -27,6 +27,7 @@ Status SubseaApp::Run() {
                                    .hello_timeout_s = 5.0,
                                    .transport = {}};
   link_options.transport.state_dir = config_.state_dir();
+  link_options.transport.fec_group = config_.link().fec_group();
   LinkClient link(io, clock, link_options);
   uint64_t send_errors = 0;
   auto send = [&](std::vector<uint8_t> bytes) {

@@ -103,6 +103,7 @@ Status ValidateConfig(const config::SubseaConfig& c) {
   if (c.vehicle_id() < 1 || c.vehicle_id() > 65535) return bad("vehicle_id must be 1..65535");
   if (c.link().port() < 1 || c.link().port() > 65535) return bad("link.port must be 1..65535");
   if (!(c.link().reconnect_interval_s() > 0)) return bad("link.reconnect_interval_s must be > 0");
+  if (c.link().fec_group() > 64) return bad("link.fec_group must be 0..64");
   if (auto o = geo::LocalFrame::Create({c.origin_lat_deg(), c.origin_lon_deg()}); !o.ok()) {
     return bad("origin_lat_deg/origin_lon_deg: " + o.status().message());
   }

@@ -11,6 +11,7 @@
 #include <random>
 #include <vector>
 
+#include "fls/common/crc32c.h"
 #include "fls/common/link/packet.h"
 #include "fls/common/link/transport.h"
 #include "fls/link_sim/medium.h"
@@ -303,7 +304,9 @@ ArqSenderConfig Sender() {
                          .max_rto_s = 600.0,
                          .clock_granularity_s = 0.1,
                          .max_backoff = 4.0,
-                         .max_messages = 16};
+                         .max_messages = 16,
+                         .fec_group = 0,
+                         .fec_min_rank = kRankPartialMosaic};
 }
 
 uint64_t IdOf(const std::vector<uint8_t>& packet) {
@@ -362,6 +365,115 @@ TEST(ArqSender, AFragmentALaterAckNoLongerListsIsSentAgain) {
   auto again = sender.NextPacket(Seconds(6));
   ASSERT_TRUE(again.has_value());
   EXPECT_EQ(std::get<DataPacket>(*DecodePacket(*again)).fragment_index, 0u);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Erasure coding (issue 6, item 10): repair packets rebuild a lost fragment without a resend.
+
+TEST(RepairPacket, RoundTripsAndRefusesAGroupOutsideItsMessage) {
+  const RepairPacket r{.message_id = 1795000000000,
+                       .first_index = 8,
+                       .group_size = 3,
+                       .fragment_count = 11,
+                       .last_bytes = 17,
+                       .poll_id = 5,
+                       .payload = Bytes(2000, 4)};
+  auto decoded = DecodePacket(EncodePacket(r));
+  ASSERT_TRUE(decoded.ok()) << decoded.status().ToString();
+  const auto& got = std::get<RepairPacket>(*decoded);
+  EXPECT_EQ(got.message_id, r.message_id);
+  EXPECT_EQ(got.first_index, 8u);
+  EXPECT_EQ(got.group_size, 3u);
+  EXPECT_EQ(got.fragment_count, 11u);
+  EXPECT_EQ(got.last_bytes, 17u);
+  EXPECT_EQ(got.poll_id, 5u);
+  EXPECT_EQ(got.payload, r.payload);
+  // A repair's header is at most kRepairExtraBytes longer than its group's last data packet.
+  const DataPacket last{.message_id = r.message_id,
+                        .fragment_index = 10,
+                        .fragment_count = 11,
+                        .poll_id = 5,
+                        .payload = r.payload};
+  EXPECT_LE(EncodePacket(r).size(), EncodePacket(last).size() + kRepairExtraBytes);
+  // A group [9, 12) of an 11-fragment message, built by hand (EncodePacket asserts validity).
+  std::vector<uint8_t> body = {static_cast<uint8_t>(kPacketVersion << 6 | 2 << 4), 1, 9, 3, 11, 0};
+  const uint32_t crc = Crc32c(body);
+  for (int i = 0; i < 4; ++i) body.push_back(static_cast<uint8_t>(crc >> (8 * i)));
+  auto refused = DecodePacket(body);
+  ASSERT_FALSE(refused.ok());
+  EXPECT_NE(refused.status().message().find("not within"), std::string::npos)
+      << refused.status().message();
+}
+
+TEST(ArqFec, ALostFragmentIsRebuiltFromTheRepairWithoutAResend) {
+  ArqSenderConfig config = Sender();
+  config.batch_packets = 8;
+  config.fec_group = 4;
+  ArqSender sender(config);
+  ArqReceiver receiver(ArqReceiverConfig{.packet_bytes = 2048,
+                                         .ack_delay_s = 8.0,
+                                         .dedup_window = 64,
+                                         .reassembly = ReassemblerConfig{}});
+  // 5 fragments (groups [0, 4) and [4, 5)), the last one short.
+  const auto message = Bytes(4 * 2030 + 100, 11);
+  ASSERT_TRUE(sender.Send(Seconds(0), 1, message, 600.0, kRankPartialMosaic).ok());
+  std::vector<std::vector<uint8_t>> batch;
+  while (auto p = sender.NextPacket(Seconds(0))) batch.push_back(*p);
+  ASSERT_EQ(batch.size(), 7u);  // 4 data, a repair, 1 data, its repair (polling).
+  EXPECT_EQ(sender.stats().repair_packets_sent, 2u);
+  for (const auto& p : batch) EXPECT_LE(p.size(), 2048u);
+  // Fragment 2 and the short last fragment (rebuilt from a group of one) are lost.
+  for (size_t i = 0; i < batch.size(); ++i) {
+    auto d = DecodePacket(batch[i]);
+    ASSERT_TRUE(d.ok());
+    if (const auto* data = std::get_if<DataPacket>(&*d)) {
+      if (data->fragment_index == 2 || data->fragment_index == 4) continue;
+    }
+    ASSERT_TRUE(receiver.OnPacket(Seconds(1), batch[i]).ok());
+  }
+  const auto delivered = receiver.TakeDelivered();
+  ASSERT_EQ(delivered.size(), 1u);
+  EXPECT_EQ(delivered[0].bytes, message);  // Byte for byte, the short fragment's length too.
+  EXPECT_EQ(receiver.stats().fragments_repaired, 2u);
+  auto ack = receiver.NextPacket(Seconds(1));
+  ASSERT_TRUE(ack.has_value());
+  ASSERT_TRUE(sender.OnPacket(Seconds(2), *ack).ok());
+  EXPECT_EQ(sender.pending_messages(), 0u);
+  EXPECT_EQ(sender.stats().fragments_retransmitted, 0u);
+}
+
+TEST(ArqFec, CommandsGetNoRepairsAndTwoLossesInAGroupFallBackToTheArq) {
+  TransportOptions o = Options();
+  o.fec_group = 4;
+  ImpairmentConfig imp;
+  imp.loss = link_sim::IidLoss{.loss_probability = 0.3};
+  TwoEnds link(imp, 5);
+  link.Open(End::kSubsea, o);
+  link.Open(End::kTopside, o);
+  std::map<uint64_t, std::vector<uint8_t>> up, down;
+  for (uint32_t i = 0; i < 4; ++i) {
+    auto bytes = Bytes(20000 + 777 * i, 20 + i);
+    auto id = link.end(End::kSubsea)->Send(link.now(), MessageClass::kPartialMosaic, bytes);
+    ASSERT_TRUE(id.ok());
+    up[*id] = bytes;
+  }
+  auto cmd = Bytes(3000, 99);  // Two fragments, but a command: no repairs.
+  auto id = link.end(End::kTopside)->Send(link.now(), MessageClass::kCommand, cmd);
+  ASSERT_TRUE(id.ok());
+  down[*id] = cmd;
+  ASSERT_TRUE(link.RunUntil(
+      [&] {
+        return link.end(End::kSubsea)->pending_messages() == 0 &&
+               link.end(End::kTopside)->pending_messages() == 0;
+      },
+      7200));
+  EXPECT_EQ(ById(link.got(End::kTopside)), up);
+  EXPECT_EQ(link.got(End::kTopside).size(), up.size());
+  EXPECT_EQ(ById(link.got(End::kSubsea)), down);
+  EXPECT_EQ(link.end(End::kTopside)->sender()->stats().repair_packets_sent, 0u);
+  EXPECT_GT(link.end(End::kSubsea)->sender()->stats().repair_packets_sent, 0u);
+  EXPECT_GT(link.end(End::kTopside)->receiver()->stats().fragments_repaired, 0u);
+  EXPECT_GT(link.end(End::kSubsea)->sender()->stats().fragments_retransmitted, 0u);
 }
 
 }  // namespace

@@ -455,7 +455,9 @@ ArqSenderConfig SenderConfig() {
                          .max_rto_s = 600.0,
                          .clock_granularity_s = 0.1,
                          .max_backoff = 4.0,
-                         .max_messages = 256};
+                         .max_messages = 256,
+                         .fec_group = 0,
+                         .fec_min_rank = kRankPartialMosaic};
 }
 
 ArqReceiverConfig ReceiverConfig() {
@@ -671,7 +673,9 @@ TEST(ArqSender, RefusesReusedIdsBadTtlsAndOversizedMessages) {
                                                        .max_rto_s = 600.0,
                                                        .clock_granularity_s = 0.1,
                                                        .max_backoff = 4.0,
-                                                       .max_messages = 2})
+                                                       .max_messages = 2,
+                                                       .fec_group = 0,
+                                                       .fec_min_rank = kRankPartialMosaic})
                    .ok());
   EXPECT_TRUE(ValidateArqSenderConfig(SenderConfig()).ok());
   EXPECT_TRUE(ValidateArqReceiverConfig(ReceiverConfig()).ok());

@@ -37,6 +37,15 @@ TEST(BenchLink, ReportsTheContractCasesAndMeetsTheTransportFloors) {
     EXPECT_EQ(c["delivered"], c["sent"]) << name;
     EXPECT_EQ(c["duplicates"].get<int>(), 0) << name;
   }
+  // The erasure-coding comparison: the same cases with repair packets, which really repair.
+  for (const char* name : {"clean_fec", "loss10_fec", "burst30_fec", "loss30_fec"}) {
+    ASSERT_TRUE(cases.contains(name)) << name;
+    EXPECT_EQ(cases[name]["fec_group"], 8) << name;
+    EXPECT_GT(cases[name]["repair_packets"].get<int>(), 0) << name;
+  }
+  EXPECT_EQ(cases["clean_fec"]["fragments_repaired"], 0);
+  EXPECT_GT(cases["loss30_fec"]["fragments_repaired"].get<int>(), 0);
+  EXPECT_EQ(cases["loss30"]["repair_packets"], 0);
 }
 
 // Lines of a CSV file, header included.

@@ -26,6 +26,7 @@ Status ValidateConfig(const config::TopsideConfig& c) {
   if (c.out_dir().empty()) return bad("out_dir is required (--out DIR)");
   if (c.link().port() < 1 || c.link().port() > 65535) return bad("link.port must be 1..65535");
   if (!(c.link().reconnect_interval_s() > 0)) return bad("link.reconnect_interval_s must be > 0");
+  if (c.link().fec_group() > 64) return bad("link.fec_group must be 0..64");
   if (!(c.cell_m() >= 0 && c.cell_m() < 100)) return bad("cell_m must be in [0, 100)");
   if (!(c.command_retry_s() > 0)) return bad("command_retry_s must be > 0");
   if (!(c.max_runtime_s() >= 0)) return bad("max_runtime_s must be >= 0");

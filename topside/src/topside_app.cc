@@ -30,6 +30,7 @@ Status TopsideApp::Run() {
                                    .transport = {}};
   link_options.transport.state_dir =
       config_.state_dir().empty() ? config_.out_dir() + "/link_state" : config_.state_dir();
+  link_options.transport.fec_group = config_.link().fec_group();
   LinkClient link(io, clock, link_options);
   Status result;
   bool stopping = false;

@@ -21,7 +21,8 @@ Status ValidateArqSenderConfig(const ArqSenderConfig& c) {
   if (!(c.clock_granularity_s >= 0)) return bad("clock_granularity_s must be >= 0");
   if (!(c.max_backoff >= 1)) return bad("max_backoff must be >= 1");
   if (c.max_messages < 1) return bad("max_messages must be >= 1");
-  auto probe = FragmentMessage(0, {}, c.packet_bytes);
+  if (c.fec_group > kMaxFragmentCount) return bad("fec_group must be <= 4096");
+  auto probe = FragmentMessage(0, {}, c.packet_bytes - (c.fec_group > 0 ? kRepairExtraBytes : 0));
   if (!probe.ok()) return bad("packet_bytes: " + probe.status().message());
   return Status::Ok();
 }
@@ -69,10 +70,15 @@ Status ArqSender::Send(Seconds now, uint64_t id, std::span<const uint8_t> bytes,
     return Status::Unavailable(std::to_string(messages_.size()) +
                                " messages pending (max_messages): try again later");
   }
-  auto fragments = FragmentMessage(id, bytes, config_.packet_bytes);
+  const bool fec = config_.fec_group > 0 && rank >= config_.fec_min_rank;
+  auto fragments = FragmentMessage(id, bytes, config_.packet_bytes - (fec ? kRepairExtraBytes : 0));
   if (!fragments.ok()) return fragments.status();
   Message m;
   m.fragments = std::move(fragments).value();
+  m.fec = fec;
+  if (fec) {
+    m.repair_sent.assign((m.fragments.size() + config_.fec_group - 1) / config_.fec_group, false);
+  }
   m.state.assign(m.fragments.size(), FragState::kPending);
   m.ever_sent.assign(m.fragments.size(), false);
   m.accepted = now;
@@ -155,7 +161,13 @@ std::optional<std::vector<uint8_t>> ArqSender::NextPacket(Seconds now) {
   }
   auto live = [this](const FragRef& r) {
     const auto m = messages_.find(r.id);
-    return m != messages_.end() && m->second.state[r.index] != FragState::kAcked;
+    if (m == messages_.end()) return false;
+    if (!r.repair) return m->second.state[r.index] != FragState::kAcked;
+    const size_t end = std::min(m->second.state.size(), r.index + config_.fec_group);
+    for (size_t i = r.index; i < end; ++i) {
+      if (m->second.state[i] != FragState::kAcked) return true;
+    }
+    return false;
   };
   std::erase_if(batch_queue_, [&](const FragRef& r) { return !live(r); });
   if (batch_queue_.empty() && !batch_sent_.empty()) {
@@ -173,16 +185,31 @@ std::optional<std::vector<uint8_t>> ArqSender::NextPacket(Seconds now) {
   const FragRef ref = batch_queue_.front();
   batch_queue_.pop_front();
   Message& m = messages_.at(ref.id);
-  DataPacket packet = m.fragments[ref.index];
-  if (m.ever_sent[ref.index]) ++stats_.fragments_retransmitted;
-  m.ever_sent[ref.index] = true;
-  m.state[ref.index] = FragState::kInFlight;
+  Packet packet;
+  if (ref.repair) {
+    packet = MakeRepair(m, ref.id, ref.index);
+    ++stats_.repair_packets_sent;
+  } else {
+    packet = m.fragments[ref.index];
+    if (m.ever_sent[ref.index]) ++stats_.fragments_retransmitted;
+    m.ever_sent[ref.index] = true;
+    m.state[ref.index] = FragState::kInFlight;
+    if (auto repair = RepairDue(ref.id, m, ref.index)) {
+      m.repair_sent[repair->index / config_.fec_group] = true;
+      batch_queue_.push_front(*repair);  // Right behind its group.
+    }
+  }
   ++stats_.packets_sent;
   batch_sent_.push_back(ref);
   if (batch_queue_.empty()) {
-    packet.poll_id = next_poll_id_;
+    const uint32_t poll_id = next_poll_id_;
+    std::visit(
+        [poll_id](auto& p) {
+          if constexpr (!std::is_same_v<std::decay_t<decltype(p)>, AckPacket>) p.poll_id = poll_id;
+        },
+        packet);
     next_poll_id_ = next_poll_id_ % kMaxPollId + 1;
-    awaiting_ = Awaiting{.poll_id = packet.poll_id,
+    awaiting_ = Awaiting{.poll_id = poll_id,
                          .sent_at = now,
                          .deadline = now + Seconds(rto_s_),
                          .batch = std::move(batch_sent_)};
@@ -192,9 +219,43 @@ std::optional<std::vector<uint8_t>> ArqSender::NextPacket(Seconds now) {
   return EncodePacket(packet);
 }
 
+std::optional<ArqSender::FragRef> ArqSender::RepairDue(uint64_t id, const Message& m,
+                                                       uint32_t index) const {
+  if (!m.fec) return std::nullopt;
+  const size_t group = index / config_.fec_group;
+  if (m.repair_sent[group]) return std::nullopt;
+  const uint32_t first = static_cast<uint32_t>(group * config_.fec_group);
+  const size_t end = std::min(m.fragments.size(), first + config_.fec_group);
+  for (size_t i = first; i < end; ++i) {
+    if (!m.ever_sent[i]) return std::nullopt;
+  }
+  return FragRef{.id = id, .index = first, .repair = true};
+}
+
+RepairPacket ArqSender::MakeRepair(const Message& m, uint64_t id, uint32_t first) const {
+  const size_t end = std::min(m.fragments.size(), first + config_.fec_group);
+  RepairPacket r{.message_id = id,
+                 .first_index = first,
+                 .group_size = static_cast<uint32_t>(end - first),
+                 .fragment_count = static_cast<uint32_t>(m.fragments.size()),
+                 .last_bytes = 0,
+                 .poll_id = 0,
+                 .payload = {}};
+  for (size_t i = first; i < end; ++i) {
+    const std::vector<uint8_t>& p = m.fragments[i].payload;
+    if (p.size() > r.payload.size()) r.payload.resize(p.size(), 0);
+    for (size_t k = 0; k < p.size(); ++k) r.payload[k] ^= p[k];
+  }
+  if (end == m.fragments.size()) {
+    r.last_bytes = static_cast<uint32_t>(m.fragments.back().payload.size());
+  }
+  return r;
+}
+
 void ArqSender::EndBatch() {
   assert(awaiting_);
   for (const FragRef& r : awaiting_->batch) {
+    if (r.repair) continue;
     auto m = messages_.find(r.id);
     if (m != messages_.end() && m->second.state[r.index] == FragState::kInFlight) {
       m->second.state[r.index] = FragState::kPending;
@@ -324,10 +385,34 @@ void ArqReceiver::Touch(uint64_t id) {
 Status ArqReceiver::OnPacket(Seconds now, std::span<const uint8_t> bytes) {
   ++stats_.packets_received;
   reassembler_.Expire(now);
+  if (repairs_.size() > config_.reassembly.max_messages) {
+    // Repairs of messages that are no longer partial (expired): forget them.
+    std::erase_if(repairs_, [this](const auto& e) { return !reassembler_.Received(e.first); });
+  }
   auto decoded = DecodePacket(bytes);
   if (!decoded.ok()) {
     ++stats_.packets_refused;
     return decoded.status();
+  }
+  if (auto* repair = std::get_if<RepairPacket>(&decoded.value())) {
+    ++stats_.repairs_received;
+    const uint64_t id = repair->message_id;
+    const uint32_t poll_id = repair->poll_id;
+    if (WasDelivered(id)) {
+      ++stats_.messages_duplicate;
+    } else {
+      // Bounded: repairs are kept only for as many messages as may be partial at once.
+      auto& held = repairs_[id];
+      if (repairs_.size() <= 2 * config_.reassembly.max_messages &&
+          held.size() < kMaxFragmentCount) {
+        held.push_back(std::move(*repair));
+      }
+      if (held.empty()) repairs_.erase(id);
+      TryRepair(now, id);
+    }
+    Touch(id);
+    HandlePoll(now, poll_id);
+    return Status::Ok();
   }
   auto* data = std::get_if<DataPacket>(&decoded.value());
   if (data == nullptr) {
@@ -342,16 +427,7 @@ Status ArqReceiver::OnPacket(Seconds now, std::span<const uint8_t> bytes) {
     auto outcome = reassembler_.Add(now, *data);
     switch (outcome.kind) {
       case Reassembler::Outcome::Kind::kCompleted:
-        delivered_.push_back(DeliveredMessage{
-            .id = data->message_id, .at = now, .bytes = std::move(outcome.message)});
-        ++stats_.messages_delivered;
-        delivered_order_.push_back(data->message_id);
-        delivered_set_.insert(data->message_id);
-        while (delivered_order_.size() > config_.dedup_window) {
-          delivered_set_.erase(delivered_order_.front());
-          delivered_order_.pop_front();
-        }
-        Touch(data->message_id);
+        Complete(now, data->message_id, std::move(outcome.message));
         break;
       case Reassembler::Outcome::Kind::kDuplicate:
         ++stats_.fragments_duplicate;
@@ -359,6 +435,7 @@ Status ArqReceiver::OnPacket(Seconds now, std::span<const uint8_t> bytes) {
         break;
       case Reassembler::Outcome::Kind::kAccepted:
         Touch(data->message_id);
+        if (repairs_.contains(data->message_id)) TryRepair(now, data->message_id);
         break;
       case Reassembler::Outcome::Kind::kRefused:
         if (reassembler_.Received(data->message_id) != nullptr) Touch(data->message_id);
@@ -366,15 +443,91 @@ Status ArqReceiver::OnPacket(Seconds now, std::span<const uint8_t> bytes) {
         break;
     }
   }
-  if (data->poll_id != 0) {
+  HandlePoll(now, data->poll_id);
+  return result;
+}
+
+void ArqReceiver::HandlePoll(Seconds now, uint32_t poll_id) {
+  if (poll_id != 0) {
     ++stats_.polls_received;
-    echo_poll_ = data->poll_id;
+    echo_poll_ = poll_id;
     poll_at_ = now;
     ack_due_ = now;
   } else if (echo_poll_ == 0) {
     ack_due_ = now + Seconds(config_.ack_delay_s);
   }
-  return result;
+}
+
+void ArqReceiver::Complete(Seconds now, uint64_t id, std::vector<uint8_t> message) {
+  delivered_.push_back(DeliveredMessage{.id = id, .at = now, .bytes = std::move(message)});
+  ++stats_.messages_delivered;
+  delivered_order_.push_back(id);
+  delivered_set_.insert(id);
+  while (delivered_order_.size() > config_.dedup_window) {
+    delivered_set_.erase(delivered_order_.front());
+    delivered_order_.pop_front();
+  }
+  repairs_.erase(id);
+  Touch(id);
+}
+
+void ArqReceiver::TryRepair(Seconds now, uint64_t id) {
+  auto it = repairs_.find(id);
+  if (it == repairs_.end()) return;
+  for (size_t k = 0; k < it->second.size();) {
+    const std::vector<bool>* map = reassembler_.Received(id);
+    if (map == nullptr) return;  // Nothing held yet (or it completed): keep the repairs.
+    const RepairPacket& r = it->second[k];
+    if (r.fragment_count != map->size()) {  // Not this message's shape: useless.
+      it->second.erase(it->second.begin() + static_cast<std::ptrdiff_t>(k));
+      continue;
+    }
+    uint32_t missing = 0, lost = 0;
+    for (uint32_t i = r.first_index; i < r.first_index + r.group_size; ++i) {
+      if (!(*map)[i]) {
+        ++missing;
+        lost = i;
+      }
+    }
+    if (missing > 1) {
+      ++k;
+      continue;
+    }
+    if (missing == 1) {
+      std::vector<uint8_t> payload = r.payload;
+      for (uint32_t i = r.first_index; i < r.first_index + r.group_size; ++i) {
+        if (i == lost) continue;
+        const std::vector<uint8_t>* f = reassembler_.Fragment(id, i);
+        // Every fragment but the message's last is as long as the repair (the sender cuts them
+        // equal): anything else is a repair of other fragments (say, of a sender restarted
+        // with another fec_group), and rebuilding from it would corrupt the message.
+        const bool full = i + 1 < r.fragment_count;
+        if (f == nullptr || f->size() > payload.size() || (full && f->size() != payload.size())) {
+          payload.clear();
+          break;
+        }
+        for (size_t b = 0; b < f->size(); ++b) payload[b] ^= (*f)[b];
+      }
+      if (!payload.empty() || r.payload.empty()) {
+        payload.resize(lost + 1 == r.fragment_count ? r.last_bytes : r.payload.size());
+        auto outcome = reassembler_.Add(now, DataPacket{.message_id = id,
+                                                        .fragment_index = lost,
+                                                        .fragment_count = r.fragment_count,
+                                                        .poll_id = 0,
+                                                        .payload = std::move(payload)});
+        if (outcome.kind == Reassembler::Outcome::Kind::kCompleted ||
+            outcome.kind == Reassembler::Outcome::Kind::kAccepted) {
+          ++stats_.fragments_repaired;
+        }
+        if (outcome.kind == Reassembler::Outcome::Kind::kCompleted) {
+          Complete(now, id, std::move(outcome.message));  // Erases the repairs.
+          return;
+        }
+      }
+    }
+    it->second.erase(it->second.begin() + static_cast<std::ptrdiff_t>(k));
+  }
+  if (it->second.empty()) repairs_.erase(it);
 }
 
 std::optional<std::vector<uint8_t>> ArqReceiver::NextPacket(Seconds now) {

@@ -167,4 +167,12 @@ const std::vector<bool>* Reassembler::Received(uint64_t id) const {
   return it == partials_.end() ? nullptr : &it->second.received;
 }
 
+const std::vector<uint8_t>* Reassembler::Fragment(uint64_t id, uint32_t index) const {
+  const auto it = partials_.find(id);
+  if (it == partials_.end() || index >= it->second.received.size() || !it->second.received[index]) {
+    return nullptr;
+  }
+  return &it->second.fragments[index];
+}
+
 }  // namespace fls::link

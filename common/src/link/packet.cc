@@ -11,6 +11,7 @@ namespace {
 
 constexpr uint8_t kKindData = 0;
 constexpr uint8_t kKindAck = 1;
+constexpr uint8_t kKindRepair = 2;
 constexpr uint8_t kFlagBit = 0x01;
 constexpr uint8_t kReservedBits = 0x0e;
 
@@ -115,6 +116,19 @@ std::vector<uint8_t> EncodePacket(const Packet& packet) {
     PutVarint(&out, d->fragment_count);
     if (d->poll_id != 0) PutVarint(&out, d->poll_id);
     out.insert(out.end(), d->payload.begin(), d->payload.end());
+  } else if (const auto* f = std::get_if<RepairPacket>(&packet)) {
+    assert(f->group_size >= 1 && f->fragment_count <= kMaxFragmentCount);
+    assert(f->first_index + f->group_size <= f->fragment_count);
+    assert(f->poll_id <= kMaxPollId);
+    out.push_back(static_cast<uint8_t>(kPacketVersion << 6 | kKindRepair << 4 |
+                                       (f->poll_id != 0 ? kFlagBit : 0)));
+    PutVarint(&out, f->message_id);
+    PutVarint(&out, f->first_index);
+    PutVarint(&out, f->group_size);
+    PutVarint(&out, f->fragment_count);
+    PutVarint(&out, f->last_bytes);
+    if (f->poll_id != 0) PutVarint(&out, f->poll_id);
+    out.insert(out.end(), f->payload.begin(), f->payload.end());
   } else {
     const auto& a = std::get<AckPacket>(packet);
     out.push_back(
@@ -194,6 +208,44 @@ Result<Packet> DecodePacket(std::span<const uint8_t> bytes) {
                              .fragment_count = static_cast<uint32_t>(*count),
                              .poll_id = static_cast<uint32_t>(poll),
                              .payload = {payload.begin(), payload.end()}});
+  }
+  if (kind == kKindRepair) {
+    const auto id = r.Varint("message_id", UINT64_MAX);
+    const auto first = r.Varint("first_index", kMaxFragmentCount - 1);
+    const auto size = r.Varint("group_size", kMaxFragmentCount);
+    const auto count = r.Varint("fragment_count", kMaxFragmentCount);
+    const auto last = r.Varint("last_bytes", UINT32_MAX);
+    if (!id || !first || !size || !count || !last) return fail();
+    if (*size == 0) return Status::Corruption("link packet: repair group_size is 0");
+    if (*first + *size > *count) {
+      return Status::Corruption("link packet: repair group [" + std::to_string(*first) + ", " +
+                                std::to_string(*first + *size) + ") is not within " +
+                                std::to_string(*count) + " fragments");
+    }
+    if (*first + *size < *count && *last != 0) {
+      return Status::Corruption(
+          "link packet: repair last_bytes set for a group without the "
+          "message's last fragment");
+    }
+    uint64_t poll = 0;
+    if (flag) {
+      const auto p = r.Varint("poll_id", kMaxPollId);
+      if (!p) return fail();
+      if (*p == 0) return Status::Corruption("link packet: poll flag set with poll_id 0");
+      poll = *p;
+    }
+    const auto payload = r.Take(r.remaining());
+    if (*first + *size == *count && *last > payload.size()) {
+      return Status::Corruption("link packet: repair last_bytes " + std::to_string(*last) +
+                                " exceeds its " + std::to_string(payload.size()) + "-byte payload");
+    }
+    return Packet(RepairPacket{.message_id = *id,
+                               .first_index = static_cast<uint32_t>(*first),
+                               .group_size = static_cast<uint32_t>(*size),
+                               .fragment_count = static_cast<uint32_t>(*count),
+                               .last_bytes = static_cast<uint32_t>(*last),
+                               .poll_id = static_cast<uint32_t>(poll),
+                               .payload = {payload.begin(), payload.end()}});
   }
   if (kind != kKindAck) {
     return Status::Corruption("link packet: byte 0: unknown kind " + std::to_string(kind));

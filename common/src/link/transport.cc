@@ -163,7 +163,9 @@ Status Transport::SetModem(Seconds now, size_t packet_bytes) {
                            .max_rto_s = 600.0,
                            .clock_granularity_s = 0.1,
                            .max_backoff = 4.0,
-                           .max_messages = options_.max_messages};
+                           .max_messages = options_.max_messages,
+                           .fec_group = options_.fec_group,
+                           .fec_min_rank = kRankPartialMosaic};
   const ArqReceiverConfig rc{.packet_bytes = packet_bytes,
                              .ack_delay_s = options_.ack_delay_s,
                              .dedup_window = options_.received_ids_window,

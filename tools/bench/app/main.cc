@@ -19,7 +19,9 @@ int main(int argc, char** argv) {
       "        packets) in virtual time: cases clean, loss10 (10 % i.i.d.), burst30 (30 % in\n"
       "        Gilbert-Elliott bursts): efficiency, messages delivered, command latency (p95)\n"
       "        while 5 x 200 KB mosaics are in transfer; then fls-link-sim as a process on\n"
-      "        loopback: throttle fidelity (--throttle-bps) and the relay's ceiling\n"
+      "        loopback: throttle fidelity (--throttle-bps) and the relay's ceiling. Also loss30\n"
+      "        (30 % i.i.d.) and each case again with erasure coding (NAME_fec: a repair packet\n"
+      "        per --fec-group mosaic fragments) against ARQ alone\n"
       "  mosaic  projection + NCC registration + tile mosaic of 512 x 1024 pings (130 deg, 50 m,\n"
       "          0.1 m cells, one thread) against OpenCV's whole-image path (warpAffine +\n"
       "          accumulate, no registration), same frames\n"
@@ -54,6 +56,8 @@ int main(int argc, char** argv) {
       ("throttle-bps", po::value<double>()->default_value(100000),
        "link: fls-link-sim's configured rate in the throttle run")
       ("no-processes", "link: skip the runs of fls-link-sim as a process")
+      ("fec-group", po::value<unsigned>()->default_value(8), "link: the *_fec cases' repair "
+       "packet per this many mosaic fragments (1..64)")
       ("seeds", po::value<int>()->default_value(10), "atr: missions, seeds --seed onwards")
       ("picture", po::value<std::string>(), "atr: write a raw frame and its partial mosaic "
        "(10 frames) with the detections drawn to this PNG")
@@ -169,6 +173,10 @@ int main(int argc, char** argv) {
     o.throttle_bps = vm["throttle-bps"].as<double>();
     if (!(o.throttle_bps >= 1000 && o.throttle_bps <= 1e9)) {
       return fls::Fail(spec.program, "--throttle-bps must be in [1000, 1e9]", fls::kExitUsage);
+    }
+    o.fec_group = vm["fec-group"].as<unsigned>();
+    if (o.fec_group < 1 || o.fec_group > 64) {
+      return fls::Fail(spec.program, "--fec-group must be in [1, 64]", fls::kExitUsage);
     }
     if (vm.count("no-processes") == 0) o.bin_dir = fls::ExecutableDir();
     result = fls::bench::RunLinkBench(o);

@@ -150,16 +150,25 @@ Result<nlohmann::json> RunLinkBench(const LinkBenchOptions& o) {
     const char* loss_name;
     double loss_rate;  // The long-run fraction of packets lost.
     link_sim::LossModel loss;
+    size_t fec_group = 0;  // Erasure coding (issue 6, item 10): 0 = ARQ alone.
   };
   // Gilbert-Elliott: bursts of 3 packets on average, 30 % of packets lost in the long run.
   const link_sim::GilbertElliottLoss burst{.p_good_to_bad = 0.3 / 0.7 / 3.0,
                                            .p_bad_to_good = 1.0 / 3.0,
                                            .loss_good = 0.0,
                                            .loss_bad = 1.0};
+  const size_t g = o.fec_group;
   const Case cases[] = {
-      {"clean", "none", 0.0, link_sim::NoLoss{}},
-      {"loss10", "iid", 0.10, link_sim::IidLoss{.loss_probability = 0.10}},
-      {"burst30", "gilbert-elliott", link_sim::StationaryLossRate(burst), burst},
+      {"clean", "none", 0.0, link_sim::NoLoss{}, 0},
+      {"loss10", "iid", 0.10, link_sim::IidLoss{.loss_probability = 0.10}, 0},
+      {"burst30", "gilbert-elliott", link_sim::StationaryLossRate(burst), burst, 0},
+      // The same with a repair packet per fec_group mosaic fragments, and i.i.d. 30 % loss
+      // both ways: does erasure coding beat ARQ alone at high loss?
+      {"loss30", "iid", 0.30, link_sim::IidLoss{.loss_probability = 0.30}, 0},
+      {"clean_fec", "none", 0.0, link_sim::NoLoss{}, g},
+      {"loss10_fec", "iid", 0.10, link_sim::IidLoss{.loss_probability = 0.10}, g},
+      {"burst30_fec", "gilbert-elliott", link_sim::StationaryLossRate(burst), burst, g},
+      {"loss30_fec", "iid", 0.30, link_sim::IidLoss{.loss_probability = 0.30}, g},
   };
   std::printf(
       "link: %.0f bps, %zu B packets, %s duplex, %.0f m; %d mosaics of %zu B from the "
@@ -193,7 +202,9 @@ Result<nlohmann::json> RunLinkBench(const LinkBenchOptions& o) {
       messages.push_back({End::kSubsea, 100000 + id++, t + 5.0, 600.0,
                           RandomBytes(o.status_bytes, rng), link::kRankStatus});
     }
-    const link_sim::TransportRunResult run = link_sim::RunTransport(*medium, messages);
+    link_sim::TransportRunOptions run_options;
+    run_options.fec_group = c.fec_group;
+    const link_sim::TransportRunResult run = link_sim::RunTransport(*medium, messages, run_options);
     CaseResult r;
     r.sent = messages.size();
     r.duplicates = run.duplicates;
@@ -237,7 +248,12 @@ Result<nlohmann::json> RunLinkBench(const LinkBenchOptions& o) {
                             {"command_latency_s_p50", Percentile(r.command_latency_s, 0.5)},
                             {"command_latency_s_p95", p95},
                             {"command_latency_s_max", Percentile(r.command_latency_s, 1.0)},
-                            {"status_latency_s_p95", Percentile(r.status_latency_s, 0.95)}});
+                            {"status_latency_s_p95", Percentile(r.status_latency_s, 0.95)},
+                            {"fec_group", c.fec_group},
+                            {"packets_on_air", run.packets_on_air},
+                            {"repair_packets", run.repair_packets},
+                            {"fragments_repaired", run.fragments_repaired},
+                            {"fragments_retransmitted", run.fragments_retransmitted}});
   }
   out["command_latency_bound_s"] = propagation_s + 2 * packet_s + 0.5;
   std::printf("  command latency bound (propagation + 2 packet times + 0.5 s): %.2f s\n",

@@ -42,6 +42,10 @@ struct TransportRunResult {
   std::vector<TransportOutcome> outcomes;  // One per message, in the order given.
   uint64_t duplicates = 0;                 // Deliveries of a message already delivered.
   uint64_t app_bytes = 0;                  // Delivered, both ways.
+  uint64_t packets_on_air = 0;             // Both ways (data, repairs, ACKs; retries included).
+  uint64_t repair_packets = 0;             // Repair packets sent (FEC).
+  uint64_t fragments_repaired = 0;         // Lost fragments rebuilt from them.
+  uint64_t fragments_retransmitted = 0;
   double first_offer_s = 0, last_delivery_s = 0;
   std::vector<BacklogSample> backlog;  // Every `sample_every_s` (when > 0).
 };
@@ -49,6 +53,7 @@ struct TransportRunResult {
 struct TransportRunOptions {
   size_t batch_packets = 8;  // ARQ: packets per batch (one ACK each).
   double ack_delay_s = 8.0;  // ARQ: unsolicited ACK after this much silence.
+  size_t fec_group = 0;      // ARQ: a repair packet per this many mosaic fragments (0: none).
   double sample_every_s = 0;
   double until_s = 1e7;  // Give up at this mission time.
 };

@@ -52,6 +52,12 @@ struct ArqSenderConfig {
   double clock_granularity_s = 0.1;  // G of RFC 6298.
   double max_backoff = 4.0;          // >= 1: timeouts double the RTO up to this times the estimate.
   size_t max_messages = 256;         // Messages accepted and not yet confirmed or expired.
+  // Erasure coding (issue 6, item 10): after the first transmission of every `fec_group`
+  // fragments (and of a message's last, shorter group) of a message of rank >= fec_min_rank, a
+  // repair packet (their XOR) from which the receiver rebuilds any one of them that is lost.
+  // 0: none. Fragments are then cut kRepairExtraBytes shorter, so repairs fit the modem.
+  size_t fec_group = 0;
+  int fec_min_rank = kRankPartialMosaic;
 };
 
 // OK, or InvalidArgument naming the field.
@@ -82,6 +88,7 @@ struct ArqSenderStats {
   uint64_t acks_received = 0;
   uint64_t packets_refused = 0;  // Not a good ACK.
   uint64_t rtt_samples = 0;
+  uint64_t repair_packets_sent = 0;
 };
 
 class ArqSender {
@@ -132,6 +139,8 @@ class ArqSender {
     std::vector<FragState> state;
     std::vector<bool> ever_sent;
     uint32_t acked = 0;
+    bool fec = false;               // Repair packets for this message.
+    std::vector<bool> repair_sent;  // Per group of fec_group fragments.
     Seconds accepted{0};
     Seconds deadline{0};
     int rank = 0;
@@ -140,7 +149,8 @@ class ArqSender {
   };
   struct FragRef {
     uint64_t id;
-    uint32_t index;
+    uint32_t index;       // A repair: the group's first fragment.
+    bool repair = false;  // The repair packet of the group that starts at `index`.
   };
   struct Awaiting {
     uint32_t poll_id;
@@ -155,6 +165,9 @@ class ArqSender {
   void Confirm(Seconds now, std::map<uint64_t, Message>::iterator it);
   void AddRttSample(double rtt_s);
   void EndBatch();  // In-flight fragments of the batch back to pending.
+  // After fragment `index` of `m` went out: the group's repair, if it is due now.
+  std::optional<FragRef> RepairDue(uint64_t id, const Message& m, uint32_t index) const;
+  RepairPacket MakeRepair(const Message& m, uint64_t id, uint32_t first) const;
 
   ArqSenderConfig config_;
   std::map<uint64_t, Message> messages_;  // By id.
@@ -193,6 +206,8 @@ struct ArqReceiverStats {
   uint64_t fragments_duplicate = 0;
   uint64_t messages_delivered = 0;
   uint64_t messages_duplicate = 0;  // Fragments of already delivered messages.
+  uint64_t repairs_received = 0;
+  uint64_t fragments_repaired = 0;  // Rebuilt from a repair packet.
   uint64_t acks_sent = 0;
   uint64_t polls_received = 0;
 };
@@ -218,6 +233,10 @@ class ArqReceiver {
 
  private:
   void Touch(uint64_t id);
+  void HandlePoll(Seconds now, uint32_t poll_id);
+  // Rebuilds what the repair packets held for `id` can; true if it completed the message.
+  void TryRepair(Seconds now, uint64_t id);
+  void Complete(Seconds now, uint64_t id, std::vector<uint8_t> message);
   bool WasDelivered(uint64_t id) const { return delivered_set_.contains(id); }
 
   ArqReceiverConfig config_;
@@ -230,6 +249,7 @@ class ArqReceiver {
   uint32_t echo_poll_ = 0;
   Seconds poll_at_{0};
   std::vector<DeliveredMessage> delivered_;
+  std::map<uint64_t, std::vector<RepairPacket>> repairs_;  // By message, while it is partial.
   ArqReceiverStats stats_;
 };
 

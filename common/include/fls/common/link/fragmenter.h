@@ -75,6 +75,8 @@ class Reassembler {
   // Which fragments of partial message `id` are held; nullptr if none (unknown, complete or
   // expired). Valid until the next non-const call.
   const std::vector<bool>* Received(uint64_t id) const;
+  // The payload of fragment `index` of partial message `id`; nullptr if not held.
+  const std::vector<uint8_t>* Fragment(uint64_t id, uint32_t index) const;
 
   size_t messages_in_progress() const { return partials_.size(); }
   size_t bytes_held() const { return bytes_held_; }

@@ -2,9 +2,9 @@
 // in DCCL's spirit, varint fields, and a CRC-32C per packet. Pure functions over bytes.
 //
 // Layout (varints are unsigned LEB128, minimal length; a longer encoding is refused):
-//   byte 0        bits 7-6 version (kPacketVersion), bits 5-4 kind (0 data, 1 ack),
-//                 bit 0 a flag (data: poll = "answer with an ACK now"; ack: more = "another
-//                 ACK for the same poll follows"), bits 3-1 zero.
+//   byte 0        bits 7-6 version (kPacketVersion), bits 5-4 kind (0 data, 1 ack, 2 repair),
+//                 bit 0 a flag (data and repair: poll = "answer with an ACK now"; ack: more =
+//                 "another ACK for the same poll follows"), bits 3-1 zero.
 //   data:         varint message_id, varint fragment_index, varint fragment_count,
 //                 [varint poll_id, 1..kMaxPollId, only when poll], payload bytes.
 //   ack:          varint echo_poll_id (0: not an answer to a poll), varint hold_ms (how long
@@ -12,6 +12,12 @@
 //                 entry: varint message_id, varint n; n = 0 means "message complete", else n is
 //                 the fragment count followed by ceil(n / 8) bitmap bytes, fragment i at bit
 //                 i % 8 of byte i / 8, padding bits zero.
+//   repair:       varint message_id, varint first_index, varint group_size, varint
+//                 fragment_count, varint last_bytes, [varint poll_id, only when poll], payload:
+//                 the XOR of fragments [first_index, first_index + group_size), each padded
+//                 with zeros to the longest; last_bytes is the payload length of the message's
+//                 last fragment when the group holds it (else 0), so that fragment can be
+//                 rebuilt to its length. One lost fragment of the group is rebuilt from it.
 //   last 4 bytes  CRC-32C of every byte before it, little-endian.
 // A data packet of a message with id < 16,384 and fewer than 128 fragments has 1 + 2 + 1 + 1
 // header bytes, 1 more on the poll packet, and the 4-byte CRC: 9 to 10 bytes in all.
@@ -60,7 +66,21 @@ struct AckPacket {
   std::vector<AckEntry> entries;
 };
 
-using Packet = std::variant<DataPacket, AckPacket>;
+// An erasure-coded repair packet: the XOR of a group of a message's fragments (issue 6, item 10).
+struct RepairPacket {
+  uint64_t message_id = 0;
+  uint32_t first_index = 0;     // The group is [first_index, first_index + group_size).
+  uint32_t group_size = 1;      // >= 1, and the group within fragment_count.
+  uint32_t fragment_count = 1;  // The message's.
+  uint32_t last_bytes = 0;      // Payload bytes of fragment fragment_count - 1 if in the group.
+  uint32_t poll_id = 0;
+  std::vector<uint8_t> payload;
+};
+// A repair packet's header is at most this many bytes longer than the data packet of the
+// group's last fragment, so fragments cut this much shorter leave room for it.
+inline constexpr size_t kRepairExtraBytes = 3;
+
+using Packet = std::variant<DataPacket, AckPacket, RepairPacket>;
 
 // Bytes of an unsigned LEB128 varint of `value` (1 to 10).
 size_t VarintBytes(uint64_t value);

@@ -56,6 +56,7 @@ struct TransportOptions {
   double ack_delay_s = 8.0;           // The receiver's ACK after a silence.
   size_t max_messages = 4096;         // Pending outgoing messages; beyond, Send is Unavailable.
   size_t received_ids_window = 4096;  // Received ids remembered per peer.
+  size_t fec_group = 0;  // ARQ: a repair packet per this many fragments of a mosaic (0: none).
 };
 
 struct TransportEvent {

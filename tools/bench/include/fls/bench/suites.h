@@ -123,6 +123,7 @@ struct LinkBenchOptions {
   double throttle_bps = 100000;  // The throttle run's configured rate,
   int throttle_frames = 60;      // over this many 1,024-byte frames.
   int relay_frames = 2000;       // The ceiling run: 60 kB frames through a 100 Gbps channel.
+  size_t fec_group = 8;          // The *_fec cases: a repair packet per this many fragments.
 };
 
 // The transport (common/link ARQ) over the shared half-duplex medium of fls-link-sim in virtual
