@@ -4,8 +4,15 @@
 #include <cassert>
 #include <cmath>
 #include <sstream>
+#include <utility>
 
 namespace fls::link_sim {
+
+namespace {
+// Lost sequences kept for TakeLost between two calls (a caller that never takes them costs
+// at most this much memory).
+constexpr size_t kMaxLostKept = 1 << 16;
+}  // namespace
 namespace {
 
 // Purposes of the random streams: each (purpose, direction, packet) has its own.
@@ -231,6 +238,8 @@ Result<uint64_t> Medium::Offer(Seconds now, End from, std::vector<uint8_t> bytes
   return sequence;
 }
 
+std::vector<uint64_t> Medium::TakeLost(End from) { return std::exchange(dir(from).lost, {}); }
+
 std::vector<ArrivedPacket> Medium::TakeArrived(Seconds now, End at) {
   Advance(now);
   Direction& d = dir(Other(at));
@@ -371,10 +380,12 @@ void Medium::Transmit(End from, Seconds start) {
   });
   if (in_outage) {
     ++st.packets_lost_outage;
+    if (d.lost.size() < kMaxLostKept) d.lost.push_back(w.sequence);
     return;
   }
   if (lost) {
     ++st.packets_lost;
+    if (d.lost.size() < kMaxLostKept) d.lost.push_back(w.sequence);
     return;
   }
 

@@ -4,7 +4,11 @@
 #include <cassert>
 #include <cmath>
 #include <sstream>
+#include <type_traits>
+#include <variant>
 
+#include "fls/common/link/arq.h"
+#include "fls/common/link/packet.h"
 #include "fls/common/log.h"
 
 namespace fls::link_sim {
@@ -191,6 +195,44 @@ bool ModemLink::OfferFrame(Seconds now, End from, std::span<const uint8_t> paylo
   return true;
 }
 
+const char* ModemLink::ClassName(size_t index) {
+  static constexpr const char* kNames[kClassCount] = {
+      "command", "ack", "status", "partial_mosaic", "detail_mosaic", "arq_ack", "other"};
+  return index < kClassCount ? kNames[index] : "other";
+}
+
+namespace {
+
+// The class index of a transport packet, from its readable header.
+uint8_t ClassOfPacket(std::span<const uint8_t> bytes) {
+  constexpr uint8_t kArqAck = 5, kOther = 6;
+  auto decoded = link::DecodePacket(bytes);
+  if (!decoded.ok()) return kOther;
+  if (std::holds_alternative<link::AckPacket>(*decoded)) return kArqAck;
+  const uint8_t rank = std::visit(
+      [](const auto& p) -> uint8_t {
+        if constexpr (std::is_same_v<std::decay_t<decltype(p)>, link::AckPacket>) {
+          return 0;
+        } else {
+          return p.rank;
+        }
+      },
+      *decoded);
+  return rank <= link::kRankDetailMosaic ? rank : kOther;
+}
+
+}  // namespace
+
+void ModemLink::SettleLost(End from) {
+  auto& by_seq = class_of_sequence_[Index(from)];
+  for (uint64_t seq : medium_.TakeLost(from)) {
+    const auto it = by_seq.find(seq);
+    if (it == by_seq.end()) continue;
+    ++classes_[Index(from)][it->second].packets_lost;
+    by_seq.erase(it);
+  }
+}
+
 Status ModemLink::OfferPacket(Seconds now, End from, std::vector<uint8_t> packet) {
   ChannelStats& stats = frames_[Index(from)];
   ++stats.frames_offered;
@@ -202,11 +244,16 @@ Status ModemLink::OfferPacket(Seconds now, End from, std::vector<uint8_t> packet
     return Status::Unavailable("the modem's transmit queue is full (" +
                                std::to_string(max_queued_packets_) + " packets)");
   }
+  const uint8_t c = ClassOfPacket(packet);
+  ClassStats& cs = classes_[Index(from)][c];
+  ++cs.packets_offered;
+  cs.bytes_offered += packet.size();
   Result<uint64_t> sequence = medium_.Offer(now, from, std::move(packet));
   if (!sequence.ok()) {
     ++stats.frames_dropped;
     return sequence.status();
   }
+  class_of_sequence_[Index(from)][*sequence] = c;
   return Status::Ok();
 }
 
@@ -214,8 +261,23 @@ std::vector<ModemLink::Arrival> ModemLink::TakeFrames(Seconds now, End at) {
   ChannelStats& stats = frames_[Index(Other(at))];
   FrameStream& decoder = decoders_[Index(at)];
   std::vector<Arrival> out;
-  for (ArrivedPacket& packet : medium_.TakeArrived(now, at)) {
-    if (sends_packets_[Index(Other(at))]) {
+  const End from = Other(at);
+  auto arrived = medium_.TakeArrived(now, at);
+  SettleLost(from);
+  for (ArrivedPacket& packet : arrived) {
+    if (sends_packets_[Index(from)]) {
+      auto& by_seq = class_of_sequence_[Index(from)];
+      if (const auto it = by_seq.find(packet.sequence); it != by_seq.end() && !packet.duplicate) {
+        ClassStats& cs = classes_[Index(from)][it->second];
+        if (packet.corrupted) {
+          ++cs.packets_corrupted;
+        } else {
+          ++cs.packets_delivered;
+          cs.bytes_delivered += packet.bytes.size();
+          cs.latency_s.push_back((packet.arrival - packet.offered).count());
+        }
+        by_seq.erase(it);
+      }
       ++stats.frames_delivered;
       stats.bytes_delivered += packet.bytes.size();
       stats.max_latency_s =
@@ -249,6 +311,26 @@ ChannelStats ModemLink::frame_stats(End from) const {
   return s;
 }
 
+nlohmann::json ModemLink::ClassesJson(End from) {
+  SettleLost(from);
+  nlohmann::json out = nlohmann::json::object();
+  for (size_t c = 0; c < kClassCount; ++c) {
+    const ClassStats& s = classes_[Index(from)][c];
+    if (s.packets_offered == 0) continue;
+    const LatencySummary l = SummariseLatency(s.latency_s);
+    out[ClassName(c)] = {{"packets_offered", s.packets_offered},
+                         {"bytes_offered", s.bytes_offered},
+                         {"packets_lost", s.packets_lost},
+                         {"packets_corrupted", s.packets_corrupted},
+                         {"packets_delivered", s.packets_delivered},
+                         {"bytes_delivered", s.bytes_delivered},
+                         {"latency_p50_s", l.p50_s},
+                         {"latency_p95_s", l.p95_s},
+                         {"latency_max_s", l.max_s}};
+  }
+  return out;
+}
+
 nlohmann::json ModemLink::MediumJson(Seconds now, End from) {
   const DirectionReport r = medium_.Report(now, from);
   const DirectionStats& s = r.stats;
@@ -272,6 +354,7 @@ nlohmann::json ModemLink::MediumJson(Seconds now, End from) {
       {"latency_p50_s", r.latency.p50_s},
       {"latency_p95_s", r.latency.p95_s},
       {"latency_max_s", r.latency.max_s},
+      {"classes", ClassesJson(from)},
   };
 }
 

@@ -388,6 +388,13 @@ TEST(RepairPacket, RoundTripsAndRefusesAGroupOutsideItsMessage) {
   EXPECT_EQ(got.last_bytes, 17u);
   EXPECT_EQ(got.poll_id, 5u);
   EXPECT_EQ(got.payload, r.payload);
+  // The rank rides in byte 0's spare bits of data and repair packets, for the modem to read.
+  RepairPacket ranked = r;
+  ranked.rank = kRankDetailMosaic;
+  EXPECT_EQ(EncodePacket(ranked).size(), EncodePacket(r).size());
+  auto ranked_back = DecodePacket(EncodePacket(ranked));
+  ASSERT_TRUE(ranked_back.ok());
+  EXPECT_EQ(std::get<RepairPacket>(*ranked_back).rank, kRankDetailMosaic);
   // A repair's header is at most kRepairExtraBytes longer than its group's last data packet.
   const DataPacket last{.message_id = r.message_id,
                         .fragment_index = 10,

@@ -147,8 +147,9 @@ TEST(Packet, RefusesMalformedFieldsEvenWithAGoodChecksum) {
   const std::vector<Case> cases = {
       {"version 0", {0x00, 1, 0, 1}},
       {"version 2", {0x80, 1, 0, 1}},
-      {"kind 2", {0x60, 1, 0, 1}},
-      {"reserved bit", {0x42, 1, 0, 1}},
+      {"kind 3", {0x70, 1, 0, 1}},
+      {"repair without its fields", {0x60, 1, 0, 1}},
+      {"reserved bit of an ack", {0x52, 0, 0, 0}},
       {"count 0", {0x40, 1, 0, 0}},
       {"index = count", {0x40, 1, 2, 2}},
       {"count too large", {0x40, 1, 0, 0x81, 0x40}},  // 8193.

@@ -3,6 +3,7 @@
 #include <google/protobuf/text_format.h>
 #include <gtest/gtest.h>
 
+#include <map>
 #include <string>
 #include <vector>
 
@@ -11,6 +12,8 @@
 #include "fls/common/config_util.h"
 #include "fls/common/framed_connection.h"
 #include "fls/common/framing.h"
+#include "fls/common/link/arq.h"
+#include "fls/common/link/packet.h"
 #include "fls/link_sim/modem_link.h"
 #include "fls/link_sim/relay.h"
 #include "fls/proto/wire.pb.h"
@@ -93,6 +96,65 @@ TEST(ModemLink, HalfDuplexDirectionsShareOneMedium) {
   ASSERT_EQ(frames.size(), 1u);
   EXPECT_EQ(Text(frames[0]), down);
   EXPECT_NEAR(link.frame_stats(End::kTopside).max_latency_s, down_s, kModelToleranceS);
+}
+
+TEST(ModemLink, CountsTheDaemonsPacketsPerMessageClassFromTheirHeaders) {
+  config::LinkSimConfig c = ModemConfigFor("clean-5400");
+  c.mutable_impairments()->set_loss_probability(0.3);
+  c.mutable_impairments()->set_corruption_probability(0.1);
+  ModemLink link = MakeLink(c);
+  // What a vehicle's transport sends: mosaic fragments, status, an ACK of the vessel's data.
+  auto data = [](uint8_t rank, size_t n) {
+    return link::EncodePacket(link::DataPacket{.message_id = 7,
+                                               .fragment_index = 0,
+                                               .fragment_count = 1,
+                                               .poll_id = 0,
+                                               .payload = std::vector<uint8_t>(n, 1),
+                                               .rank = rank});
+  };
+  const auto ack = link::EncodePacket(
+      link::AckPacket{.echo_poll_id = 0, .hold_ms = 0, .more = false, .entries = {}});
+  std::map<std::string, int> offered = {{"partial_mosaic", 0}, {"status", 0}, {"arq_ack", 0}};
+  Seconds t(0);
+  for (int i = 0; i < 60; ++i) {
+    const int kind = i % 3;
+    auto p = kind == 0   ? data(link::kRankPartialMosaic, 2000)
+             : kind == 1 ? data(link::kRankStatus, 100)
+                         : ack;
+    ++offered[kind == 0 ? "partial_mosaic" : kind == 1 ? "status" : "arq_ack"];
+    ASSERT_OK(link.OfferPacket(t, End::kSubsea, p));
+    // One at a time, as the relay grants slots.
+    while (auto next = link.NextEvent()) {
+      t = std::max(t, *next);
+      (void)link.TakeFrames(t, End::kTopside);
+      if (link.medium().queued(End::kSubsea) == 0 && link.medium().in_flight(End::kSubsea) == 0)
+        break;
+    }
+  }
+  const auto j = link.MediumJson(t, End::kSubsea);
+  const auto& classes = j["classes"];
+  int lost = 0, corrupted = 0, delivered = 0;
+  for (const auto& [name, n] : offered) {
+    ASSERT_TRUE(classes.contains(name)) << name;
+    const auto& k = classes[name];
+    EXPECT_EQ(k["packets_offered"].get<int>(), n) << name;
+    EXPECT_EQ(k["packets_lost"].get<int>() + k["packets_corrupted"].get<int>() +
+                  k["packets_delivered"].get<int>(),
+              n)
+        << name;
+    lost += k["packets_lost"].get<int>();
+    corrupted += k["packets_corrupted"].get<int>();
+    delivered += k["packets_delivered"].get<int>();
+  }
+  // The classes add up to the direction's own counts.
+  EXPECT_EQ(lost, j["packets_lost"].get<int>());
+  EXPECT_EQ(corrupted, j["packets_corrupted"].get<int>());
+  EXPECT_EQ(delivered + corrupted, j["packets_delivered"].get<int>());
+  EXPECT_GT(lost, 0);
+  EXPECT_EQ(classes["status"]["bytes_delivered"].get<int>(),
+            classes["status"]["packets_delivered"].get<int>() *
+                static_cast<int>(data(link::kRankStatus, 100).size()));
+  EXPECT_FALSE(classes.contains("command"));
 }
 
 TEST(ModemLink, FullDuplexDirectionsDoNotWait) {

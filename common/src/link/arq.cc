@@ -75,6 +75,8 @@ Status ArqSender::Send(Seconds now, uint64_t id, std::span<const uint8_t> bytes,
   if (!fragments.ok()) return fragments.status();
   Message m;
   m.fragments = std::move(fragments).value();
+  const uint8_t packet_rank = static_cast<uint8_t>(std::clamp<int>(rank, 0, kMaxPacketRank));
+  for (DataPacket& f : m.fragments) f.rank = packet_rank;
   m.fec = fec;
   if (fec) {
     m.repair_sent.assign((m.fragments.size() + config_.fec_group - 1) / config_.fec_group, false);
@@ -240,7 +242,8 @@ RepairPacket ArqSender::MakeRepair(const Message& m, uint64_t id, uint32_t first
                  .fragment_count = static_cast<uint32_t>(m.fragments.size()),
                  .last_bytes = 0,
                  .poll_id = 0,
-                 .payload = {}};
+                 .payload = {},
+                 .rank = m.fragments.front().rank};
   for (size_t i = first; i < end; ++i) {
     const std::vector<uint8_t>& p = m.fragments[i].payload;
     if (p.size() > r.payload.size()) r.payload.resize(p.size(), 0);

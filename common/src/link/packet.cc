@@ -13,7 +13,8 @@ constexpr uint8_t kKindData = 0;
 constexpr uint8_t kKindAck = 1;
 constexpr uint8_t kKindRepair = 2;
 constexpr uint8_t kFlagBit = 0x01;
-constexpr uint8_t kReservedBits = 0x0e;
+constexpr uint8_t kReservedBits = 0x0e;  // ACKs; data and repair packets carry the rank there.
+constexpr int kRankShift = 1;
 
 void PutVarint(std::vector<uint8_t>* out, uint64_t value) {
   while (value >= 0x80) {
@@ -109,8 +110,9 @@ std::vector<uint8_t> EncodePacket(const Packet& packet) {
     assert(d->fragment_index < d->fragment_count);
     assert(d->poll_id <= kMaxPollId);
     out.reserve(DataOverheadBytes(*d) + d->payload.size());
+    assert(d->rank <= kMaxPacketRank);
     out.push_back(static_cast<uint8_t>(kPacketVersion << 6 | kKindData << 4 |
-                                       (d->poll_id != 0 ? kFlagBit : 0)));
+                                       d->rank << kRankShift | (d->poll_id != 0 ? kFlagBit : 0)));
     PutVarint(&out, d->message_id);
     PutVarint(&out, d->fragment_index);
     PutVarint(&out, d->fragment_count);
@@ -120,8 +122,9 @@ std::vector<uint8_t> EncodePacket(const Packet& packet) {
     assert(f->group_size >= 1 && f->fragment_count <= kMaxFragmentCount);
     assert(f->first_index + f->group_size <= f->fragment_count);
     assert(f->poll_id <= kMaxPollId);
+    assert(f->rank <= kMaxPacketRank);
     out.push_back(static_cast<uint8_t>(kPacketVersion << 6 | kKindRepair << 4 |
-                                       (f->poll_id != 0 ? kFlagBit : 0)));
+                                       f->rank << kRankShift | (f->poll_id != 0 ? kFlagBit : 0)));
     PutVarint(&out, f->message_id);
     PutVarint(&out, f->first_index);
     PutVarint(&out, f->group_size);
@@ -177,10 +180,11 @@ Result<Packet> DecodePacket(std::span<const uint8_t> bytes) {
     return Status::Corruption("link packet: byte 0: version " + std::to_string(b0 >> 6) +
                               " is not " + std::to_string(kPacketVersion));
   }
-  if ((b0 & kReservedBits) != 0) {
+  const uint8_t kind = (b0 >> 4) & 0x3;
+  const uint8_t rank = static_cast<uint8_t>((b0 & kReservedBits) >> kRankShift);
+  if (kind == kKindAck && rank != 0) {
     return Status::Corruption("link packet: byte 0: reserved bits set");
   }
-  const uint8_t kind = (b0 >> 4) & 0x3;
   const bool flag = (b0 & kFlagBit) != 0;
   Reader r(body, 1);
   auto fail = [&r]() -> Result<Packet> { return r.Error(); };
@@ -207,7 +211,8 @@ Result<Packet> DecodePacket(std::span<const uint8_t> bytes) {
                              .fragment_index = static_cast<uint32_t>(*index),
                              .fragment_count = static_cast<uint32_t>(*count),
                              .poll_id = static_cast<uint32_t>(poll),
-                             .payload = {payload.begin(), payload.end()}});
+                             .payload = {payload.begin(), payload.end()},
+                             .rank = rank});
   }
   if (kind == kKindRepair) {
     const auto id = r.Varint("message_id", UINT64_MAX);
@@ -245,7 +250,8 @@ Result<Packet> DecodePacket(std::span<const uint8_t> bytes) {
                                .fragment_count = static_cast<uint32_t>(*count),
                                .last_bytes = static_cast<uint32_t>(*last),
                                .poll_id = static_cast<uint32_t>(poll),
-                               .payload = {payload.begin(), payload.end()}});
+                               .payload = {payload.begin(), payload.end()},
+                               .rank = rank});
   }
   if (kind != kKindAck) {
     return Status::Corruption("link packet: byte 0: unknown kind " + std::to_string(kind));

@@ -166,6 +166,9 @@ class Medium {
   // Packets that have fully arrived at `at` by `now`, in arrival order (ties in send order).
   std::vector<ArrivedPacket> TakeArrived(Seconds now, End at);
 
+  // Sequence numbers of the packets `from` sent that were lost (loss model or outage) since
+  // the last call, in transmission order.
+  std::vector<uint64_t> TakeLost(End from);
   // Puts on air everything due by `now`. Offer, TakeArrived, SetDistance and Report call it.
   void Advance(Seconds now);
 
@@ -204,6 +207,7 @@ class Medium {
     Seconds last_tx_end{0};  // End of this end's latest transmission (for utilisation).
     Seconds last_air{0};
     DirectionStats stats;
+    std::vector<uint64_t> lost;  // Sequences lost, not yet taken (TakeLost).
   };
 
   Medium(const ModemConfig& modem, const ImpairmentConfig& from_subsea,

@@ -16,6 +16,7 @@
 
 #include <array>
 #include <cstdint>
+#include <map>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <optional>
@@ -85,6 +86,25 @@ class ModemLink {
   const ModemConfig& modem() const { return medium_.modem(); }
   Medium& medium() { return medium_; }
 
+  // Per message class, of the packets the daemons' transports send (the class is their rank,
+  // in each packet's readable header byte; ARQ acknowledgements are "arq_ack", anything the
+  // modem cannot read "other").
+  struct ClassStats {
+    uint64_t packets_offered = 0;
+    uint64_t bytes_offered = 0;
+    uint64_t packets_lost = 0;       // By the loss model or an outage.
+    uint64_t packets_corrupted = 0;  // Arrived with flipped bits.
+    uint64_t packets_delivered = 0;  // Arrived intact (first copies).
+    uint64_t bytes_delivered = 0;
+    std::vector<double> latency_s;  // Offer to arrival of each intact packet.
+  };
+  static constexpr size_t kClassCount = 7;
+  // "command", "ack", "status", "partial_mosaic", "detail_mosaic", "arq_ack", "other".
+  static const char* ClassName(size_t index);
+  const ClassStats& class_stats(End from, size_t index) const {
+    return classes_[Index(from)][index];
+  }
+
  private:
   ModemLink(Medium medium, size_t max_frame_bytes, size_t max_queued_packets);
   static size_t Index(End e) { return static_cast<size_t>(e); }
@@ -94,6 +114,10 @@ class ModemLink {
   std::array<ChannelStats, 2> frames_;   // By sending end.
   std::array<FrameStream, 2> decoders_;  // By receiving end.
   std::array<bool, 2> sends_packets_{};  // By sending end: it has offered its own packets.
+  std::array<std::array<ClassStats, kClassCount>, 2> classes_;    // By sending end.
+  std::array<std::map<uint64_t, uint8_t>, 2> class_of_sequence_;  // Offered, not yet settled.
+  void SettleLost(End from);
+  nlohmann::json ClassesJson(End from);
 };
 
 }  // namespace fls::link_sim

@@ -4,7 +4,9 @@
 // Layout (varints are unsigned LEB128, minimal length; a longer encoding is refused):
 //   byte 0        bits 7-6 version (kPacketVersion), bits 5-4 kind (0 data, 1 ack, 2 repair),
 //                 bit 0 a flag (data and repair: poll = "answer with an ACK now"; ack: more =
-//                 "another ACK for the same poll follows"), bits 3-1 zero.
+//                 "another ACK for the same poll follows"), bits 3-1: data and repair, the
+//                 message's rank (0 command .. 4 detail mosaic; arq.h), readable by the modem
+//                 for its per-class statistics at no cost in bytes; ack, zero.
 //   data:         varint message_id, varint fragment_index, varint fragment_count,
 //                 [varint poll_id, 1..kMaxPollId, only when poll], payload bytes.
 //   ack:          varint echo_poll_id (0: not an answer to a poll), varint hold_ms (how long
@@ -44,6 +46,7 @@ inline constexpr size_t kPacketCrcBytes = 4;
 inline constexpr uint32_t kMaxFragmentCount = 4096;
 // Poll ids wrap within 1..127 so that they take one varint byte.
 inline constexpr uint32_t kMaxPollId = 127;
+inline constexpr uint8_t kMaxPacketRank = 7;  // 3 bits.
 
 struct DataPacket {
   uint64_t message_id = 0;
@@ -51,6 +54,7 @@ struct DataPacket {
   uint32_t fragment_count = 1;  // 1..kMaxFragmentCount.
   uint32_t poll_id = 0;         // 0: no poll; else 1..kMaxPollId.
   std::vector<uint8_t> payload;
+  uint8_t rank = 0;  // The message's rank, 0..kMaxPacketRank.
 };
 
 struct AckEntry {
@@ -75,6 +79,7 @@ struct RepairPacket {
   uint32_t last_bytes = 0;      // Payload bytes of fragment fragment_count - 1 if in the group.
   uint32_t poll_id = 0;
   std::vector<uint8_t> payload;
+  uint8_t rank = 0;
 };
 // A repair packet's header is at most this many bytes longer than the data packet of the
 // group's last fragment, so fragments cut this much shorter leave room for it.
