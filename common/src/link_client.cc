@@ -45,6 +45,18 @@ link::MessageClass ClassOfEnvelope(std::span<const uint8_t> bytes) {
 
 }  // namespace
 
+LinkClient::Options LinkClient::FromConfig(const config::LinkEndpoint& link,
+                                           const std::string& state_dir) {
+  Options o;
+  o.host = link.host();
+  o.port = link.port();
+  o.reconnect_interval_s = link.reconnect_interval_s();
+  o.max_payload_bytes = link.max_frame_bytes();
+  o.transport.state_dir = state_dir;
+  o.transport.fec_group = link.fec_group();
+  return o;
+}
+
 LinkClient::LinkClient(asio::io_context& io, const Clock& clock, Options options)
     : io_(io),
       clock_(clock),

@@ -20,15 +20,7 @@ Status SubseaApp::Run() {
 
   asio::io_context io;
   WarpedClock clock(config_.warp());
-  LinkClient::Options link_options{.host = config_.link().host(),
-                                   .port = config_.link().port(),
-                                   .reconnect_interval_s = config_.link().reconnect_interval_s(),
-                                   .max_payload_bytes = config_.link().max_frame_bytes(),
-                                   .hello_timeout_s = 5.0,
-                                   .transport = {}};
-  link_options.transport.state_dir = config_.state_dir();
-  link_options.transport.fec_group = config_.link().fec_group();
-  LinkClient link(io, clock, link_options);
+  LinkClient link(io, clock, LinkClient::FromConfig(config_.link(), config_.state_dir()));
   uint64_t send_errors = 0;
   auto send = [&](std::vector<uint8_t> bytes) {
     if (Status s = link.Send(std::move(bytes)); !s.ok()) {

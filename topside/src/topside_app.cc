@@ -22,16 +22,10 @@ Status TopsideApp::Run() {
 
   asio::io_context io;
   WarpedClock clock(config_.warp());
-  LinkClient::Options link_options{.host = config_.link().host(),
-                                   .port = config_.link().port(),
-                                   .reconnect_interval_s = config_.link().reconnect_interval_s(),
-                                   .max_payload_bytes = config_.link().max_frame_bytes(),
-                                   .hello_timeout_s = 5.0,
-                                   .transport = {}};
-  link_options.transport.state_dir =
-      config_.state_dir().empty() ? config_.out_dir() + "/link_state" : config_.state_dir();
-  link_options.transport.fec_group = config_.link().fec_group();
-  LinkClient link(io, clock, link_options);
+  LinkClient link(io, clock,
+                  LinkClient::FromConfig(config_.link(), config_.state_dir().empty()
+                                                             ? config_.out_dir() + "/link_state"
+                                                             : config_.state_dir()));
   Status result;
   bool stopping = false;
   double last_export_s = -1e9;

@@ -76,6 +76,17 @@ class Reader {
   std::string error_;
 };
 
+// The poll id that follows when the poll flag is set (0 without it); nullopt, with the error
+// in `r`, when it is missing, 0 or out of range.
+std::optional<uint64_t> ReadPoll(Reader& r, bool flag) {
+  if (!flag) return 0;
+  const size_t at = r.pos();
+  const auto p = r.Varint("poll_id", kMaxPollId);
+  if (!p) return std::nullopt;
+  if (*p == 0) return r.Fail(at, "poll flag set with poll_id 0");
+  return p;
+}
+
 }  // namespace
 
 size_t VarintBytes(uint64_t value) {
@@ -199,18 +210,13 @@ Result<Packet> DecodePacket(std::span<const uint8_t> bytes) {
       return Status::Corruption("link packet: fragment_index " + std::to_string(*index) +
                                 " is not below fragment_count " + std::to_string(*count));
     }
-    uint64_t poll = 0;
-    if (flag) {
-      const auto p = r.Varint("poll_id", kMaxPollId);
-      if (!p) return fail();
-      if (*p == 0) return Status::Corruption("link packet: poll flag set with poll_id 0");
-      poll = *p;
-    }
+    const std::optional<uint64_t> poll = ReadPoll(r, flag);
+    if (!poll) return r.Error();
     const auto payload = r.Take(r.remaining());
     return Packet(DataPacket{.message_id = *id,
                              .fragment_index = static_cast<uint32_t>(*index),
                              .fragment_count = static_cast<uint32_t>(*count),
-                             .poll_id = static_cast<uint32_t>(poll),
+                             .poll_id = static_cast<uint32_t>(*poll),
                              .payload = {payload.begin(), payload.end()},
                              .rank = rank});
   }
@@ -232,13 +238,8 @@ Result<Packet> DecodePacket(std::span<const uint8_t> bytes) {
           "link packet: repair last_bytes set for a group without the "
           "message's last fragment");
     }
-    uint64_t poll = 0;
-    if (flag) {
-      const auto p = r.Varint("poll_id", kMaxPollId);
-      if (!p) return fail();
-      if (*p == 0) return Status::Corruption("link packet: poll flag set with poll_id 0");
-      poll = *p;
-    }
+    const std::optional<uint64_t> poll = ReadPoll(r, flag);
+    if (!poll) return r.Error();
     const auto payload = r.Take(r.remaining());
     if (*first + *size == *count && *last > payload.size()) {
       return Status::Corruption("link packet: repair last_bytes " + std::to_string(*last) +
@@ -249,7 +250,7 @@ Result<Packet> DecodePacket(std::span<const uint8_t> bytes) {
                                .group_size = static_cast<uint32_t>(*size),
                                .fragment_count = static_cast<uint32_t>(*count),
                                .last_bytes = static_cast<uint32_t>(*last),
-                               .poll_id = static_cast<uint32_t>(poll),
+                               .poll_id = static_cast<uint32_t>(*poll),
                                .payload = {payload.begin(), payload.end()},
                                .rank = rank});
   }

@@ -24,6 +24,7 @@
 #include "fls/common/framed_connection.h"
 #include "fls/common/link/transport.h"
 #include "fls/common/status.h"
+#include "fls/proto/config.pb.h"
 #include "fls/proto/wire.pb.h"
 
 namespace fls {
@@ -49,6 +50,9 @@ class LinkClient {
     // A message confirmed by the far end or given up at its TTL (optional).
     std::function<void(const link::TransportEvent&)> on_event = nullptr;
   };
+
+  // The options a daemon's config gives: its `link` endpoint and its state directory.
+  static Options FromConfig(const config::LinkEndpoint& link, const std::string& state_dir);
 
   // `io` and `clock` must outlive this client.
   LinkClient(boost::asio::io_context& io, const Clock& clock, Options options);
