@@ -23,6 +23,14 @@ find_package(zstd REQUIRED)
 find_package(Threads REQUIRED)
 find_package(spdlog REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
+# GeoTIFF exports (libgeotiff over libtiff; Debian ships no CMake config for libgeotiff).
+find_package(TIFF REQUIRED)
+find_path(GEOTIFF_INCLUDE_DIR geotiffio.h PATH_SUFFIXES geotiff REQUIRED)
+find_library(GEOTIFF_LIBRARY NAMES geotiff REQUIRED)
+add_library(geotiff::geotiff UNKNOWN IMPORTED)
+set_target_properties(geotiff::geotiff PROPERTIES IMPORTED_LOCATION "${GEOTIFF_LIBRARY}"
+                      INTERFACE_INCLUDE_DIRECTORIES "${GEOTIFF_INCLUDE_DIR}"
+                      INTERFACE_LINK_LIBRARIES TIFF::TIFF)
 
 list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
 include(FlsHelpers)

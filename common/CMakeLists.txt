@@ -12,6 +12,7 @@ fls_library(fls_common
     src/framed_connection.cc
     src/framing.cc
     src/geo.cc
+    src/gis_export.cc
     src/image_codec.cc
     src/link/arq.cc src/link/fragmenter.cc src/link/packet.cc
     src/link_client.cc
@@ -27,5 +28,5 @@ fls_library(fls_common
     fls_proto Eigen3::Eigen opencv_core opencv_imgproc Boost::headers Boost::program_options spdlog::spdlog
     nlohmann_json::nlohmann_json Threads::Threads
   PRIVATE_DEPS
-    opencv_imgcodecs zstd::libzstd_shared)
+    opencv_imgcodecs zstd::libzstd_shared geotiff::geotiff)
 target_compile_definitions(fls_common PRIVATE FLS_VERSION_STRING="${PROJECT_VERSION}")

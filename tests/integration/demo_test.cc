@@ -42,6 +42,23 @@ TEST(Demo, ShortMissionDeliversEveryPartialAndEveryAck) {
   cv::split(png, planes);
   EXPECT_GT(cv::countNonZero(planes[3]), png.total() / 3);
   EXPECT_TRUE(std::filesystem::exists(dir + "/global_mosaic.pgw"));
+  // Every output the contract names, and GDAL opens the GeoTIFF with the world file's origin.
+  for (const char* f : {"truth.json", "detections.geojson", "track.geojson", "global_mosaic.tif",
+                        "global_mosaic.kml"}) {
+    EXPECT_TRUE(std::filesystem::exists(dir + "/" + f)) << f;
+  }
+  std::ifstream pgw(dir + "/global_mosaic.pgw");
+  double a, d, b, e, x, y;
+  pgw >> a >> d >> b >> e >> x >> y;
+  std::string info;
+  ASSERT_EQ(test::RunCommand("gdalinfo -json " + dir + "/global_mosaic.tif", &info), 0) << info;
+  const auto gdal = nlohmann::json::parse(info.substr(info.find('{')));
+  EXPECT_NEAR(gdal["geoTransform"][0].get<double>(), x - a / 2, 1e-6);  // World files: centres.
+  EXPECT_NEAR(gdal["geoTransform"][3].get<double>(), y - e / 2, 1e-6);
+  EXPECT_NE(gdal["coordinateSystem"]["wkt"].get<std::string>().find("UTM zone 31N"),
+            std::string::npos);
+  std::ifstream track(dir + "/track.geojson");
+  EXPECT_GE(nlohmann::json::parse(track)["features"][0]["geometry"]["coordinates"].size(), 2u);
 }
 
 TEST(Demo, RunsOverAModemMediumWhenAskedTo) {

@@ -7,6 +7,7 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "fls/common/envelope.h"
+#include "fls/common/gis_export.h"
 #include "fls/common/tile_mosaic.h"
 #include "fls/testing/test_support.h"
 
@@ -157,6 +158,65 @@ TEST(Station, ExportsAPngWithAlphaAndAWorldFile) {
   EXPECT_DOUBLE_EQ(e, -0.5);
   EXPECT_NEAR(x, (10000 + 10) * 0.5 + 0.25, 1e-6);  // Centre of the top-left cell.
   EXPECT_NEAR(y, 9000000 * 0.5 - 0.25, 1e-6);
+}
+
+TEST(Station, ExportsAGeoTiffAKmlAndGeoJsonThatAgreeWithTheMosaic) {
+  const std::string dir = test::TempDir("station_gis");
+  auto created = Station::Create(Config(dir));
+  ASSERT_OK(created);
+  Station& st = *created.value();
+  Station::Outbox out;
+  wire::PartialMosaic p = Partial(1);
+  wire::Detection* d = p.add_detections();
+  d->set_id(4);
+  d->set_lat_deg(43.1);
+  d->set_lon_deg(5.93);
+  p.mutable_vehicle_pose()->set_lat_deg(43.0999);
+  p.mutable_vehicle_pose()->set_lon_deg(5.9301);
+  p.mutable_vehicle_pose()->set_timestamp_s(12);
+  st.HandleMessage(FromVehicle(wire::KIND_PARTIAL_MOSAIC, p), 12, &out);
+  // Statuses add to the track in time order, whatever order they come in; repeats once.
+  for (double t : {20.0, 5.0, 20.0}) {
+    wire::VehicleStatus status = Status(wire::MISSION_SURVEYING, 1);
+    status.mutable_pose()->set_lat_deg(43.1 + t * 1e-5);
+    status.mutable_pose()->set_lon_deg(5.93);
+    status.mutable_pose()->set_timestamp_s(t);
+    st.HandleMessage(FromVehicle(wire::KIND_VEHICLE_STATUS, status), t, &out);
+  }
+  ASSERT_EQ(st.track().size(), 3u);
+  EXPECT_EQ(st.track()[0].timestamp_s(), 5.0);
+  EXPECT_EQ(st.track()[2].timestamp_s(), 20.0);
+  ASSERT_OK(st.Export(dir));
+  // The GeoTIFF sits where the world file says, in the zone's CRS.
+  auto info = ReadGeoTiffGeoref(dir + "/global_mosaic.tif");
+  ASSERT_OK(info);
+  EXPECT_EQ(info->epsg, 32631);
+  EXPECT_EQ(info->width, 30);
+  EXPECT_EQ(info->height, 20);
+  EXPECT_DOUBLE_EQ(info->cell_m, 0.5);
+  EXPECT_NEAR(info->top_left_easting_m, (10000 + 10) * 0.5, 1e-6);
+  EXPECT_NEAR(info->top_left_northing_m, 9000000 * 0.5, 1e-6);
+  std::ifstream kml_in(dir + "/global_mosaic.kml");
+  const std::string kml((std::istreambuf_iterator<char>(kml_in)), {});
+  EXPECT_NE(kml.find("<href>global_mosaic.png</href>"), std::string::npos);
+  std::ifstream det_in(dir + "/detections.geojson");
+  const auto det = nlohmann::json::parse(det_in);
+  ASSERT_EQ(det["features"].size(), 1u);
+  EXPECT_DOUBLE_EQ(det["features"][0]["geometry"]["coordinates"][0].get<double>(), 5.93);
+  std::ifstream track_in(dir + "/track.geojson");
+  const auto track = nlohmann::json::parse(track_in);
+  ASSERT_EQ(track["features"].size(), 1u);
+  EXPECT_EQ(track["features"][0]["geometry"]["coordinates"].size(), 3u);
+}
+
+TEST(Station, BeforeAnyPartialItExportsEmptyCollectionsAndNoRaster) {
+  const std::string dir = test::TempDir("station_gis_empty");
+  auto created = Station::Create(Config(dir));
+  ASSERT_OK(created);
+  ASSERT_OK(created.value()->Export(dir));
+  std::ifstream det_in(dir + "/detections.geojson");
+  EXPECT_EQ(nlohmann::json::parse(det_in)["features"].size(), 0u);
+  EXPECT_FALSE(std::filesystem::exists(dir + "/global_mosaic.tif"));
 }
 
 TEST(Station, BadCommandTextIsRefusedWithItsPosition) {

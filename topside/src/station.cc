@@ -2,10 +2,13 @@
 
 #include <google/protobuf/text_format.h>
 
+#include <algorithm>
 #include <filesystem>
 
 #include "fls/common/config_util.h"
 #include "fls/common/envelope.h"
+#include "fls/common/files.h"
+#include "fls/common/gis_export.h"
 #include "fls/common/log.h"
 #include "fls/common/mosaic_export.h"
 
@@ -111,6 +114,7 @@ void Station::HandleMessage(std::span<const uint8_t> bytes, double now_s, Outbox
         for (const wire::Detection& d : pm.detections()) {
           detections_.emplace(d.id(), d);
         }
+        NoteTrack(pm.vehicle_pose());
         spdlog::info("{} mosaic {} from vehicle {}: frames {}..{}, {}x{} cells, {} bytes",
                      pm.detail() ? "detail" : "partial", pm.id(), pm.vehicle_id(), pm.first_frame(),
                      pm.last_frame(), pm.width_cells(), pm.height_cells(), bytes.size());
@@ -145,6 +149,7 @@ void Station::HandleMessage(std::span<const uint8_t> bytes, double now_s, Outbox
         spdlog::info("vehicle {}: mission complete, {} frames, {} partial mosaics sent",
                      env->source_id(), st.frames_processed(), st.partial_mosaics_sent());
       }
+      NoteTrack(st.pose());
       last_status_ = st;
       break;
     }
@@ -188,10 +193,61 @@ bool Station::Complete() const {
          commands_.AllAnswered();
 }
 
+void Station::NoteTrack(const wire::Pose& pose) {
+  if (pose.lat_deg() == 0.0 && pose.lon_deg() == 0.0) return;  // No fix in it.
+  const auto later = [](const wire::Pose& a, double t) { return a.timestamp_s() < t; };
+  auto at = std::lower_bound(track_.begin(), track_.end(), pose.timestamp_s(), later);
+  if (at != track_.end() && at->timestamp_s() == pose.timestamp_s()) return;  // Seen.
+  track_.insert(at, pose);
+  if (track_.size() > kMaxTrackPoints) {
+    // Keep every other point of the older half: the shape stays, memory is bounded.
+    std::vector<wire::Pose> kept;
+    kept.reserve(track_.size());
+    const size_t half = track_.size() / 2;
+    for (size_t i = 0; i < track_.size(); ++i) {
+      if (i >= half || i % 2 == 0) kept.push_back(track_[i]);
+    }
+    track_ = std::move(kept);
+  }
+}
+
 Status Station::Export(const std::string& dir) const {
+  const std::filesystem::path d(dir);
+  std::vector<wire::Detection> detections;
+  for (const auto& [id, det] : detections_) detections.push_back(det);
+  if (Status s = WriteFileAtomic((d / "detections.geojson").string(),
+                                 DetectionsGeoJson(detections).dump(1));
+      !s.ok()) {
+    return s;
+  }
+  if (Status s = WriteFileAtomic((d / "track.geojson").string(),
+                                 TrackGeoJson(vehicle_id_.value_or(0), track_).dump(1));
+      !s.ok()) {
+    return s;
+  }
   if (mosaic_.empty()) return Status::Ok();
   const TileMosaic& m = *mosaic_.mosaic();
-  return WriteMosaicPng(m, m.Bounds(), (std::filesystem::path(dir) / "global_mosaic.png").string());
+  const CellBox box = m.Bounds();
+  cv::Mat values, alpha;
+  m.Render(box, &values, &alpha);
+  const RasterGeoref georef{.top_left_easting_m = m.EastingOf(box.col0),
+                            .top_left_northing_m = m.NorthingOf(box.row0),
+                            .cell_m = m.cell_m(),
+                            .utm_zone = mosaic_.zone()->utm_zone,
+                            .utm_north = mosaic_.zone()->utm_north};
+  if (Status s =
+          WriteRasterPng(values, alpha, georef.top_left_easting_m, georef.top_left_northing_m,
+                         georef.cell_m, (d / "global_mosaic.png").string());
+      !s.ok()) {
+    return s;
+  }
+  if (Status s = WriteGeoTiff(values, alpha, georef, (d / "global_mosaic.tif").string()); !s.ok()) {
+    return s;
+  }
+  auto corners = RasterCorners(georef, values.cols, values.rows);
+  if (!corners.ok()) return corners.status();
+  return WriteFileAtomic((d / "global_mosaic.kml").string(),
+                         KmlGroundOverlay("fls global mosaic", "global_mosaic.png", *corners));
 }
 
 nlohmann::json Station::StatsJson() const {

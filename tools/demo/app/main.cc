@@ -67,7 +67,8 @@ int main(int argc, char** argv) {
             << "/" << r["commands_sent"] << " commands acknowledged, "
             << r["bytes_subsea_to_topside"] << " bytes up the link in " << r["mission_time_s"]
             << " s of mission time\n"
-            << "fls-demo: results in " << config.out_dir() << " (report.json, global_mosaic.png)\n";
+            << "fls-demo: results in " << config.out_dir()
+            << " (report.json, global_mosaic.png/.tif/.kml, detections.geojson, track.geojson)\n";
   if (!outcome->success) return fls::Fail(spec.program, outcome->why, fls::kExitFailure);
   return fls::kExitOk;
 }

@@ -56,7 +56,10 @@ class Station {
   // command has an answer.
   bool Complete() const;
 
-  // Writes global_mosaic.png and .pgw into `dir`; OK and nothing written while empty.
+  // Writes into `dir` the GIS exports (docs/gis.md): detections.geojson and track.geojson,
+  // and once a partial is in, global_mosaic.png + .pgw, global_mosaic.tif (GeoTIFF, the UTM
+  // zone's EPSG code inside) and global_mosaic.kml (a GroundOverlay of the PNG). Each file is
+  // replaced atomically; errors name the file.
   Status Export(const std::string& dir) const;
 
   nlohmann::json StatsJson() const;
@@ -67,6 +70,9 @@ class Station {
   const CommandTracker& commands() const { return commands_; }
   const GlobalMosaic& mosaic() const { return mosaic_; }
   const std::optional<wire::VehicleStatus>& last_status() const { return last_status_; }
+  // The vehicle's poses heard (statuses and partials' poses), in time order, bounded.
+  const std::vector<wire::Pose>& track() const { return track_; }
+  static constexpr size_t kMaxTrackPoints = 100000;
 
  private:
   explicit Station(const config::TopsideConfig& config);
@@ -79,6 +85,8 @@ class Station {
   StationCounters counters_;
   std::optional<uint32_t> vehicle_id_;  // The vehicle heard first; commands go to it.
   std::optional<wire::VehicleStatus> last_status_;
+  std::vector<wire::Pose> track_;  // By timestamp.
+  void NoteTrack(const wire::Pose& pose);
   uint64_t next_message_id_ = 1;
 };
 
