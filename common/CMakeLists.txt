@@ -2,6 +2,7 @@
 # the tile mosaic, configs, the clock, logging and the command line.
 fls_library(fls_common
   SOURCES
+    src/append_log.cc
     src/cli.cc
     src/clock.cc
     src/config_util.cc

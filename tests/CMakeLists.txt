@@ -30,6 +30,7 @@ fls_test(modem_relay_test SOURCES link_sim/modem_relay_test.cc DEPS fls_link_sim
 fls_test(transport_test SOURCES common/transport_test.cc DEPS fls_common fls_link_sim)
 fls_test(link_transport_test SOURCES common/link_transport_test.cc DEPS fls_common fls_link_sim)
 fls_test(gis_export_test SOURCES common/gis_export_test.cc DEPS fls_common TIFF::TIFF)
+fls_test(append_log_test SOURCES common/append_log_test.cc DEPS fls_common)
 fls_test(subsea_test
   SOURCES subsea/nav_filter_test.cc subsea/projector_test.cc subsea/registration_test.cc
           subsea/partial_policy_test.cc subsea/static_sonar_test.cc subsea/vehicle_test.cc

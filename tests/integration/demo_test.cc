@@ -98,7 +98,7 @@ TEST(Demo, LosesNothingOverALossyAcousticModem) {
   EXPECT_EQ(up["mode"], "packets");
   EXPECT_GT(up["arq"]["fragments_retransmitted"].get<int>(), 0);
   EXPECT_EQ(report["transport"]["topside"]["messages_duplicate"], 0);
-  EXPECT_TRUE(std::filesystem::exists(dir + "/subsea_link_state/outgoing.journal"));
+  EXPECT_TRUE(std::filesystem::exists(dir + "/subsea_state/outgoing.journal"));
 }
 
 TEST(Demo, RefusesLossWithoutAModemAndAnUnknownModem) {

@@ -219,6 +219,53 @@ TEST(Station, BeforeAnyPartialItExportsEmptyCollectionsAndNoRaster) {
   EXPECT_FALSE(std::filesystem::exists(dir + "/global_mosaic.tif"));
 }
 
+TEST(Station, ARestartedStationHasItsMosaicDetectionsAndTrackBack) {
+  const std::string dir = test::TempDir("station_restart");
+  const std::string log = dir + "/received.frames";
+  cv::Mat before_values, before_alpha;
+  size_t before_detections = 0, before_track = 0;
+  {
+    auto created = Station::Create(Config(dir));
+    ASSERT_OK(created);
+    Station& st = *created.value();
+    ASSERT_OK(st.OpenLog(log));
+    Station::Outbox out;
+    for (uint64_t id : {1u, 2u, 1u}) {  // The last one a duplicate.
+      wire::PartialMosaic p = Partial(id);
+      p.add_detections()->set_id(static_cast<uint32_t>(10 + id));
+      p.mutable_vehicle_pose()->set_lat_deg(43.1);
+      p.mutable_vehicle_pose()->set_lon_deg(5.93 + 1e-5 * static_cast<double>(id));
+      p.mutable_vehicle_pose()->set_timestamp_s(static_cast<double>(id));
+      st.HandleMessage(FromVehicle(wire::KIND_PARTIAL_MOSAIC, p), 1, &out);
+    }
+    ASSERT_EQ(st.counters().partial_mosaics_received, 2u);
+    const TileMosaic& m = *st.mosaic().mosaic();
+    m.Render(m.Bounds(), &before_values, &before_alpha);
+    before_detections = st.detections().size();
+    before_track = st.track().size();
+  }  // Gone, as if killed: the log is all that is left.
+  auto created = Station::Create(Config(dir));
+  ASSERT_OK(created);
+  Station& st = *created.value();
+  ASSERT_OK(st.OpenLog(log));
+  EXPECT_EQ(st.counters().messages_restored, 3u);
+  EXPECT_EQ(st.counters().partial_mosaics_received, 2u);
+  EXPECT_EQ(st.detections().size(), before_detections);
+  EXPECT_EQ(st.track().size(), before_track);
+  ASSERT_FALSE(st.mosaic().empty());
+  const TileMosaic& m = *st.mosaic().mosaic();
+  cv::Mat values, alpha;
+  m.Render(m.Bounds(), &values, &alpha);
+  ASSERT_EQ(values.size(), before_values.size());
+  EXPECT_EQ(cv::countNonZero(values != before_values), 0);  // Pixel for pixel.
+  EXPECT_EQ(cv::countNonZero(alpha != before_alpha), 0);
+  // What comes after the restart is kept too, and a partial already in is still a duplicate.
+  Station::Outbox out;
+  st.HandleMessage(FromVehicle(wire::KIND_PARTIAL_MOSAIC, Partial(2)), 5, &out);
+  st.HandleMessage(FromVehicle(wire::KIND_PARTIAL_MOSAIC, Partial(3)), 5, &out);
+  EXPECT_EQ(st.counters().partial_mosaics_received, 3u);
+}
+
 TEST(Station, BadCommandTextIsRefusedWithItsPosition) {
   auto c = Config(test::TempDir("station"));
   c.add_command("set_range { range: 40 }");

@@ -35,7 +35,7 @@ int main(int argc, char** argv) {
       ("max-runtime-s", po::value<double>(), "give up after this much mission time (exit 1)")
       ("warp", po::value<double>(), "run mission time this many times faster than the wall clock")
       ("stats-json", po::value<std::string>(), "write counters and command states here at exit")
-      ("state-dir", po::value<std::string>(), "keep the link's outgoing queue and received ids here (default OUT/link_state)")
+      ("state-dir", po::value<std::string>(), "keep the station's state here: the messages received (a restart keeps the global mosaic), the link's outgoing queue and received ids (default OUT/state)")
       ("log-level", po::value<std::string>()->default_value("info"), "trace|debug|info|warn|error|off");
   // clang-format on
   po::variables_map vm;

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <filesystem>
 
+#include "fls/common/append_log.h"
 #include "fls/common/config_util.h"
 #include "fls/common/envelope.h"
 #include "fls/common/files.h"
@@ -89,6 +90,15 @@ void Station::HandleMessage(std::span<const uint8_t> bytes, double now_s, Outbox
     spdlog::warn("dropped {} addressed to {}, not the vessel", KindName(env->kind()),
                  env->destination_id());
     return;
+  }
+  if (log_ && !replaying_) {
+    if (Status s = log_->Append(bytes); !s.ok()) {
+      ++counters_.log_errors;
+      spdlog::error(
+          "received-messages log: {} (the message is used, but a restart will not "
+          "have it)",
+          s.message());
+    }
   }
   if (!vehicle_id_) {
     vehicle_id_ = env->source_id();
@@ -193,6 +203,24 @@ bool Station::Complete() const {
          commands_.AllAnswered();
 }
 
+Status Station::OpenLog(const std::string& path) {
+  Outbox ignored;
+  replaying_ = true;
+  auto log = AppendLog::Open(path, [&](std::span<const uint8_t> record) {
+    HandleMessage(record, 0.0, &ignored);
+    ++counters_.messages_restored;
+  });
+  replaying_ = false;
+  if (!log.ok()) return log.status();
+  log_ = std::move(log).value();
+  if (!log_->replay_note().empty()) spdlog::warn("{}", log_->replay_note());
+  if (counters_.messages_restored > 0) {
+    spdlog::info("restored {} messages ({} partial mosaics) from {}", counters_.messages_restored,
+                 counters_.partial_mosaics_received, path);
+  }
+  return Status::Ok();
+}
+
 void Station::NoteTrack(const wire::Pose& pose) {
   if (pose.lat_deg() == 0.0 && pose.lon_deg() == 0.0) return;  // No fix in it.
   const auto later = [](const wire::Pose& a, double t) { return a.timestamp_s() < t; };
@@ -271,6 +299,8 @@ nlohmann::json Station::StatsJson() const {
       {"acks_received", counters_.acks_received},
       {"messages_bad", counters_.messages_bad},
       {"bytes_received", counters_.bytes_received},
+      {"messages_restored", counters_.messages_restored},
+      {"log_errors", counters_.log_errors},
       {"commands_sent", commands_.sent()},
       {"commands_acked", commands_.acked()},
       {"commands_rejected", commands_.rejected()},

@@ -19,13 +19,15 @@ Status TopsideApp::Run() {
   auto created = Station::Create(config_);
   if (!created.ok()) return created.status();
   Station& station = *created.value();
+  const std::string state_dir =
+      config_.state_dir().empty() ? config_.out_dir() + "/state" : config_.state_dir();
+  if (Status s = EnsureDirectory(state_dir); !s.ok()) return s;
+  // What was received before a restart: the global mosaic, detections and track come back.
+  if (Status s = station.OpenLog(state_dir + "/received.frames"); !s.ok()) return s;
 
   asio::io_context io;
   WarpedClock clock(config_.warp());
-  LinkClient link(io, clock,
-                  LinkClient::FromConfig(config_.link(), config_.state_dir().empty()
-                                                             ? config_.out_dir() + "/link_state"
-                                                             : config_.state_dir()));
+  LinkClient link(io, clock, LinkClient::FromConfig(config_.link(), state_dir));
   Status result;
   bool stopping = false;
   double last_export_s = -1e9;

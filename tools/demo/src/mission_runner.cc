@@ -123,8 +123,8 @@ Result<MissionOutcome> RunMission(const config::DemoConfig& c) {
   for (const auto& f : {link_stats, topside_stats, subsea_stats}) fs::remove(f);
   // A new mission: the daemons' link state (queues, received ids) of an earlier run in this
   // directory must not replay into it.
-  const fs::path topside_state = out / "link_state";
-  const fs::path subsea_state = out / "subsea_link_state";
+  const fs::path topside_state = out / "state";
+  const fs::path subsea_state = out / "subsea_state";
   for (const auto& d : {topside_state, subsea_state}) {
     std::error_code ec;
     fs::remove_all(d, ec);

@@ -13,6 +13,7 @@
 #include <string>
 #include <vector>
 
+#include "fls/common/append_log.h"
 #include "fls/common/status.h"
 #include "fls/proto/config.pb.h"
 #include "fls/proto/wire.pb.h"
@@ -38,6 +39,8 @@ struct StationCounters {
   uint64_t acks_received = 0;
   uint64_t messages_bad = 0;
   uint64_t bytes_received = 0;
+  uint64_t messages_restored = 0;  // Replayed from the received-messages log at start.
+  uint64_t log_errors = 0;         // Messages the log could not keep (a full disk, say).
 };
 
 class Station {
@@ -48,6 +51,11 @@ class Station {
 
   // Handles one Envelope's bytes from the link; bad input is counted and logged, never thrown.
   void HandleMessage(std::span<const uint8_t> bytes, double now_s, Outbox* out);
+
+  // Keeps every message received from now on in the append-only log at `path` (created if
+  // missing), after replaying what it already holds, so a restarted station has its global
+  // mosaic, detections, summaries, track and command answers back. IoError naming the file.
+  Status OpenLog(const std::string& path);
 
   // Sends due commands (first sends once a vehicle has been heard, resends when unanswered).
   void Tick(double now_s, Outbox* out);
@@ -86,6 +94,8 @@ class Station {
   std::optional<uint32_t> vehicle_id_;  // The vehicle heard first; commands go to it.
   std::optional<wire::VehicleStatus> last_status_;
   std::vector<wire::Pose> track_;  // By timestamp.
+  std::unique_ptr<AppendLog> log_;
+  bool replaying_ = false;
   void NoteTrack(const wire::Pose& pose);
   uint64_t next_message_id_ = 1;
 };

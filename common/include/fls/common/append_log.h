@@ -1,0 +1,51 @@
+// An append-only file of records, each one frame of common/framing (magic, length, CRC-32C), for
+// state that must survive a crash: fls-topside keeps every message it received in one, and
+// replays it at start to rebuild its global mosaic, detections and track.
+//
+// Every Append is one write(2) followed by fdatasync(2), so a record that Append reported
+// written survives a crash of the process and a power loss. A crash in the middle of a write
+// leaves a torn tail: Open keeps every whole record before it, cuts the rest off (saying
+// where, in replay_note()) and appends after the good ones. Not thread-safe.
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <span>
+#include <string>
+
+#include "fls/common/status.h"
+
+namespace fls {
+
+class AppendLog {
+ public:
+  // Opens `path` for appending, creating it (and not its directory) if missing, after handing
+  // each good record to `on_record` in order. IoError naming the file if it cannot be read or
+  // written.
+  static Result<std::unique_ptr<AppendLog>> Open(
+      const std::string& path, const std::function<void(std::span<const uint8_t>)>& on_record,
+      size_t max_record_bytes = 16u << 20);
+  ~AppendLog();
+  AppendLog(const AppendLog&) = delete;
+  AppendLog& operator=(const AppendLog&) = delete;
+
+  // Appends one record, durably. IoError (with the file's name) if the write or the sync fails;
+  // the file then ends at the last good record.
+  Status Append(std::span<const uint8_t> record);
+
+  uint64_t records() const { return records_; }
+  uint64_t bytes() const { return bytes_; }
+  // What Open found wrong at the end of the file, for the log; "" when it was clean.
+  const std::string& replay_note() const { return replay_note_; }
+
+ private:
+  AppendLog(int fd, std::string path) : fd_(fd), path_(std::move(path)) {}
+  int fd_;
+  std::string path_;
+  uint64_t records_ = 0;
+  uint64_t bytes_ = 0;
+  std::string replay_note_;
+};
+
+}  // namespace fls
