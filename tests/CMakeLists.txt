@@ -52,3 +52,5 @@ add_dependencies(integration_test fls-demo fls-link-sim fls-subsea fls-topside f
                  fls-bench fls-linkbudget)
 fls_test(link_client_test SOURCES integration/link_client_test.cc DEPS fls_common fls_demo)
 add_dependencies(link_client_test fls-link-sim)
+fls_test(topside_restart_test SOURCES integration/topside_restart_test.cc DEPS fls_common fls_demo)
+add_dependencies(topside_restart_test fls-link-sim fls-topside fls-subsea)
