@@ -30,7 +30,8 @@ TEST(Demo, ShortMissionDeliversEveryPartialAndEveryAck) {
   EXPECT_GE(report["commands_acked"].get<int>(), 1);
   EXPECT_EQ(report["commands_acked"], report["commands_sent"]);
   for (const char* key : {"bytes_subsea_to_topside", "bytes_topside_to_subsea", "commands_sent",
-                          "wall_s", "mission_time_s", "link"}) {
+                          "wall_s", "mission_time_s", "link", "detections_topside", "targets_total",
+                          "targets_found", "go_back_executed"}) {
     EXPECT_TRUE(report.contains(key)) << key;
   }
   EXPECT_GT(report["bytes_subsea_to_topside"].get<int>(), 10000);

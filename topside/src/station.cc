@@ -281,7 +281,10 @@ Status Station::Export(const std::string& dir) const {
 nlohmann::json Station::StatsJson() const {
   nlohmann::json commands = nlohmann::json::array();
   for (const auto& [id, c] : commands_.commands()) {
+    const auto* field = c.command.GetDescriptor()->FindFieldByNumber(c.command.action_case());
+    const std::string kind = field ? field->name() : "none";
     commands.push_back({{"id", id},
+                        {"kind", kind},
                         {"state", CommandStateName(c.state)},
                         {"reason", c.reason},
                         {"sends", c.sends},

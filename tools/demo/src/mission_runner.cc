@@ -239,21 +239,38 @@ Result<MissionOutcome> RunMission(const config::DemoConfig& c) {
   r["transport"] = {{"subsea", S.value("link", nlohmann::json::object())},
                     {"topside", T.value("link", nlohmann::json::object())}};
   r["global_mosaic"] = T.value("mosaic", nlohmann::json::object());
-  // The ATR against the simulator's truth: a mine-like target is found when a detection the
-  // vessel received lies within kFoundM of it.
-  constexpr double kFoundM = 3.0;
+  // The ATR against the simulator's truth: a mine-like target is found when a detection in
+  // detections.geojson (what the operator's GIS shows) lies within kFoundM of it (issue 7).
+  constexpr double kFoundM = 1.5;
+  bool go_back_executed = false;
+  for (const auto& cmd : T.value("commands", nlohmann::json::array())) {
+    if (cmd.value("kind", "") == "go_back" && cmd.value("state", "") == "executed") {
+      go_back_executed = true;
+    }
+  }
+  r["go_back_executed"] = go_back_executed;
   r["partial_summaries_sent"] = S.value("partial_summaries_sent", 0);
   r["partial_summaries_received"] = T.value("partial_summaries_received", 0);
   r["detections_topside"] = T.value("detections_topside", 0);
   if (auto truth = ReadJson((out / "truth.json").string());
       truth.ok() && truth->contains("targets")) {
     const nlohmann::json targets = (*truth)["targets"];
-    const nlohmann::json detections = T.value("detections", nlohmann::json::array());
+    auto geojson = ReadJson((out / "detections.geojson").string());
+    if (!geojson.ok()) return geojson.status();
+    auto frame = geo::LocalFrame::Create(
+        {truth->at("origin").value("lat", 0.0), truth->at("origin").value("lon", 0.0)});
+    if (!frame.ok()) return Status::Corruption("truth.json origin: " + frame.status().message());
+    std::vector<Eigen::Vector2d> found_at;  // Each detection in the local frame.
+    for (const auto& f : geojson->value("features", nlohmann::json::array())) {
+      const auto& c = f["geometry"]["coordinates"];
+      auto xy = frame->ToLocal({c[1].get<double>(), c[0].get<double>()});
+      if (xy.ok()) found_at.push_back(*xy);
+    }
     uint64_t found = 0;
     for (const auto& t : targets) {
-      for (const auto& d : detections) {
-        if (std::hypot(d.value("x_m", 0.0) - t.value("x_m", 0.0),
-                       d.value("y_m", 0.0) - t.value("y_m", 0.0)) <= kFoundM) {
+      const Eigen::Vector2d at(t.value("x_m", 0.0), t.value("y_m", 0.0));
+      for (const Eigen::Vector2d& d : found_at) {
+        if ((d - at).norm() <= kFoundM) {
           ++found;
           break;
         }
