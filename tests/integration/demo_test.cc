@@ -16,7 +16,7 @@ TEST(Demo, ShortMissionDeliversEveryPartialAndEveryAck) {
   const std::string dir = test::TempDir("demo");
   std::string out;
   const int rc = test::RunCommand(test::BinDir() +
-                                      "/fls-demo --frames 30 --bitrate-bps 1000000 "
+                                      "/fls-demo --frames 30 --bitrate-bps 1000000 --no-go-back "
                                       "--delay-ms 100 --warp 4 --out " +
                                       dir,
                                   &out);
@@ -66,7 +66,8 @@ TEST(Demo, RunsOverAModemMediumWhenAskedTo) {
   const std::string dir = test::TempDir("demo_modem");
   std::string out;
   const int rc = test::RunCommand(
-      test::BinDir() + "/fls-demo --frames 20 --modem optical --warp 4 --out " + dir, &out);
+      test::BinDir() + "/fls-demo --frames 20 --modem optical --warp 4 --no-go-back --out " + dir,
+      &out);
   ASSERT_EQ(rc, 0) << out;
   std::ifstream in(dir + "/report.json");
   ASSERT_TRUE(in) << "no report.json";
@@ -80,11 +81,12 @@ TEST(Demo, RunsOverAModemMediumWhenAskedTo) {
 TEST(Demo, LosesNothingOverALossyAcousticModem) {
   const std::string dir = test::TempDir("demo_modem_loss");
   std::string out;
-  const int rc = test::RunCommand(test::BinDir() +
-                                      "/fls-demo --frames 40 --modem micromodem-rate5 --loss 0.15 "
-                                      "--seed 2 --warp 20 --out " +
-                                      dir,
-                                  &out);
+  const int rc = test::RunCommand(
+      test::BinDir() +
+          "/fls-demo --frames 40 --modem micromodem-rate5 --loss 0.15 --no-go-back "
+          "--seed 2 --warp 20 --out " +
+          dir,
+      &out);
   ASSERT_EQ(rc, 0) << out;
   std::ifstream in(dir + "/report.json");
   ASSERT_TRUE(in) << "no report.json";
@@ -100,6 +102,25 @@ TEST(Demo, LosesNothingOverALossyAcousticModem) {
   EXPECT_GT(up["arq"]["fragments_retransmitted"].get<int>(), 0);
   EXPECT_EQ(report["transport"]["topside"]["messages_duplicate"], 0);
   EXPECT_TRUE(std::filesystem::exists(dir + "/subsea_state/outgoing.journal"));
+}
+
+TEST(Demo, TheScriptedGoBackIsFlownAndExecutedAndTheSurveyResumes) {
+  const std::string dir = test::TempDir("demo_go_back");
+  std::string out;
+  ASSERT_EQ(test::RunCommand(test::BinDir() + "/fls-demo --warp 20 --out " + dir, &out), 0) << out;
+  std::ifstream in(dir + "/report.json");
+  const auto report = nlohmann::json::parse(in);
+  EXPECT_TRUE(report["go_back_executed"].get<bool>());
+  EXPECT_EQ(report["commands_acked"], report["commands_sent"]);
+  // The second look came on top of the planned pings, and the plan was flown to its end.
+  EXPECT_GT(report["frames_processed"].get<int>(), report["frames_requested"].get<int>());
+  std::ifstream truth_in(dir + "/truth.json");
+  const auto truth = nlohmann::json::parse(truth_in);
+  int detour = 0, planned = 0;
+  for (const auto& f : truth["frames"]) (f.value("detour", false) ? detour : planned)++;
+  EXPECT_GT(detour, 0);
+  EXPECT_EQ(planned, report["frames_requested"].get<int>());
+  EXPECT_FALSE(truth["frames"].back().value("detour", true));  // Back on the survey at the end.
 }
 
 TEST(Demo, RefusesLossWithoutAModemAndAnUnknownModem) {

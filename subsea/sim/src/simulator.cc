@@ -320,7 +320,9 @@ std::optional<SonarFrame> Simulator::Next() {
     t["true"]["lat"] = ll->lat_deg;
     t["true"]["lon"] = ll->lon_deg;
   }
+  t["detour"] = trajectory_.on_detour();
   frames_truth_.push_back(std::move(t));
+  if (trajectory_.on_detour() && detour_pings_ < kMaxDetourPings) ++detour_pings_;
   ++next_ping_;
   return f;
 }

@@ -31,6 +31,7 @@ int main(int argc, char** argv) {
       ("timeout-s", po::value<double>(), "give up after this much mission time (default: from frames and bit rate)")
       ("modem", po::value<std::string>(), "run the link as modem packets over a shared half-duplex medium: micromodem-rate1|micromodem-rate5|fsk-80bps|optical|clean-5400 (its bit rate replaces --bitrate-bps)")
       ("loss", po::value<double>(), "with --modem: i.i.d. packet loss probability in [0, 1); the daemons' transport repairs it")
+      ("no-go-back", "the scripted operator sends no GO BACK (shorter missions; go_back_executed is then false)")
       ("config", po::value<std::string>(), "config file, protobuf text format (fls.config.DemoConfig)")
       ("print-config", "print the effective config and exit");
   // clang-format on
@@ -52,6 +53,7 @@ int main(int argc, char** argv) {
   if (vm.count("timeout-s")) config.set_timeout_s(vm["timeout-s"].as<double>());
   if (vm.count("modem")) config.set_modem(vm["modem"].as<std::string>());
   if (vm.count("loss")) config.set_loss(vm["loss"].as<double>());
+  if (vm.count("no-go-back")) config.set_go_back(false);
   if (auto s = fls::demo::ValidateConfig(config); !s.ok()) {
     return fls::Fail(spec.program, s.message(), fls::kExitUsage);
   }

@@ -38,7 +38,12 @@ std::string Fmt(double v) {
 
 // The scripted operator: change the range and the tilt, ask for a detailed mosaic of an area
 // ahead of the start, and send the vehicle back for a second look at a point.
-Result<std::string> DemoCommands() {
+// Mission time allowed for the scripted GO BACK's second look (a cross of 15 m half-legs at
+// the ASV's ~11 m turn radius: ~240 s), and for a vehicle that pings slower than 10 Hz under
+// --warp.
+constexpr double kGoBackAllowanceS = 600.0;
+
+Result<std::string> DemoCommands(bool go_back) {
   // fls-subsea runs with its default mission origin.
   const config::SubseaConfig defaults;
   auto frame = geo::LocalFrame::Create({defaults.origin_lat_deg(), defaults.origin_lon_deg()});
@@ -53,9 +58,12 @@ Result<std::string> DemoCommands() {
     << "command { set_tilt { tilt_deg: 12 } }\n"
     << "command { request_detail { box { min_lat_deg: " << Fmt(a->lat_deg)
     << " min_lon_deg: " << Fmt(a->lon_deg) << " max_lat_deg: " << Fmt(b->lat_deg)
-    << " max_lon_deg: " << Fmt(b->lon_deg) << " } cell_m: 0.2 quality: 90 } }\n"
-    << "command { go_back { lat_deg: " << Fmt(p->lat_deg) << " lon_deg: " << Fmt(p->lon_deg)
-    << " radius_m: 3 } }\n";
+    << " max_lon_deg: " << Fmt(b->lon_deg) << " } cell_m: 0.2 quality: 90 } }\n";
+  // A cross of 15 m half-legs: longer than the ASV's turn radius, so it can be flown.
+  if (go_back) {
+    s << "command { go_back { lat_deg: " << Fmt(p->lat_deg) << " lon_deg: " << Fmt(p->lon_deg)
+      << " radius_m: 15 } }\n";
+  }
   return s.str();
 }
 
@@ -101,7 +109,7 @@ Result<MissionOutcome> RunMission(const config::DemoConfig& c) {
   const fs::path logs = out / "logs";
   if (Status s = EnsureDirectory(logs.string()); !s.ok()) return s;
   const std::string bin = BinDir(c);
-  auto commands = DemoCommands();
+  auto commands = DemoCommands(c.go_back());
   if (!commands.ok()) return commands.status();
   const std::string commands_path = (out / "commands.pb.txt").string();
   if (Status s = WriteFileAtomic(commands_path, commands.value()); !s.ok()) return s;
@@ -112,10 +120,11 @@ Result<MissionOutcome> RunMission(const config::DemoConfig& c) {
   double bitrate_bps = c.bitrate_bps();
   if (!c.modem().empty()) bitrate_bps = link_sim::ModemPreset(c.modem())->bitrate_bps;
   const double delivered = (1.0 - c.loss()) * (1.0 - c.loss());
-  const double timeout_s = c.timeout_s() > 0 ? c.timeout_s()
-                                             : c.frames() / ping_rate_hz * 2 +
-                                                   c.frames() * 20000.0 / bitrate_bps / delivered +
-                                                   (c.loss() > 0 ? 120 : 60);
+  const double timeout_s =
+      c.timeout_s() > 0
+          ? c.timeout_s()
+          : c.frames() / ping_rate_hz * 2 + c.frames() * 20000.0 / bitrate_bps / delivered +
+                (c.loss() > 0 ? 120 : 60) + (c.go_back() ? kGoBackAllowanceS : 0.0);
   const std::string warp = Fmt(c.warp());
   const std::string link_stats = (out / "logs" / "link_stats.json").string();
   const std::string topside_stats = (out / "logs" / "topside_stats.json").string();

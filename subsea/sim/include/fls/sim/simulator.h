@@ -46,8 +46,12 @@ class Simulator final : public FrameSource {
   std::vector<uint64_t> TakeCompletedDetours() { return trajectory_.TakeCompletedDetours(); }
   bool on_detour() const { return trajectory_.on_detour(); }
 
-  bool done() const { return next_ping_ >= config_.frames(); }
+  // `frames` pings of the planned mission; pings flown on a GO BACK detour come on top (at
+  // most kMaxDetourPings in all), so a second look does not cut the survey short.
+  bool done() const { return next_ping_ >= config_.frames() + detour_pings_; }
   uint64_t frames_made() const { return next_ping_; }
+  uint64_t detour_pings() const { return detour_pings_; }
+  static constexpr uint64_t kMaxDetourPings = 100000;
   double ping_interval_s() const { return 1.0 / ping_rate_hz_; }
   double range_m() const { return range_m_; }
   double tilt_deg() const { return tilt_deg_; }
@@ -84,6 +88,7 @@ class Simulator final : public FrameSource {
   double tilt_deg_;
   uint64_t next_ping_ = 0;
   Status status_;
+  uint64_t detour_pings_ = 0;  // Pings made on a detour.
   nlohmann::json frames_truth_ = nlohmann::json::array();
 };
 
