@@ -1,6 +1,5 @@
 #include "fls/common/gis_export.h"
 
-#include <geo_normalize.h>
 #include <geotiff.h>
 #include <geotiffio.h>
 #include <geovalues.h>

@@ -4,8 +4,6 @@
 #include <cassert>
 #include <cmath>
 #include <sstream>
-#include <type_traits>
-#include <variant>
 
 #include "fls/common/link/arq.h"
 #include "fls/common/link/packet.h"
@@ -206,19 +204,10 @@ namespace {
 // The class index of a transport packet, from its readable header.
 uint8_t ClassOfPacket(std::span<const uint8_t> bytes) {
   constexpr uint8_t kArqAck = 5, kOther = 6;
-  auto decoded = link::DecodePacket(bytes);
-  if (!decoded.ok()) return kOther;
-  if (std::holds_alternative<link::AckPacket>(*decoded)) return kArqAck;
-  const uint8_t rank = std::visit(
-      [](const auto& p) -> uint8_t {
-        if constexpr (std::is_same_v<std::decay_t<decltype(p)>, link::AckPacket>) {
-          return 0;
-        } else {
-          return p.rank;
-        }
-      },
-      *decoded);
-  return rank <= link::kRankDetailMosaic ? rank : kOther;
+  const std::optional<link::PacketHeader> h = link::PeekPacketHeader(bytes);
+  if (!h || h->kind == link::PacketHeader::Kind::kUnknown) return kOther;
+  if (h->kind == link::PacketHeader::Kind::kAck) return kArqAck;
+  return h->rank <= link::kRankDetailMosaic ? h->rank : kOther;
 }
 
 }  // namespace

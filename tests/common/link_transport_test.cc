@@ -395,6 +395,17 @@ TEST(RepairPacket, RoundTripsAndRefusesAGroupOutsideItsMessage) {
   auto ranked_back = DecodePacket(EncodePacket(ranked));
   ASSERT_TRUE(ranked_back.ok());
   EXPECT_EQ(std::get<RepairPacket>(*ranked_back).rank, kRankDetailMosaic);
+  // The modem and the router read the same from byte 0 alone.
+  const auto peek = PeekPacketHeader(EncodePacket(ranked));
+  ASSERT_TRUE(peek.has_value());
+  EXPECT_EQ(peek->kind, PacketHeader::Kind::kRepair);
+  EXPECT_EQ(peek->rank, kRankDetailMosaic);
+  const auto ack = PeekPacketHeader(
+      EncodePacket(AckPacket{.echo_poll_id = 0, .hold_ms = 0, .more = false, .entries = {}}));
+  ASSERT_TRUE(ack.has_value());
+  EXPECT_EQ(ack->kind, PacketHeader::Kind::kAck);
+  EXPECT_FALSE(PeekPacketHeader(std::vector<uint8_t>{0x40, 1}).has_value());  // Too short.
+  EXPECT_FALSE(PeekPacketHeader(std::vector<uint8_t>(8, 0x80)).has_value());  // Version 2.
   // A repair's header is at most kRepairExtraBytes longer than its group's last data packet.
   const DataPacket last{.message_id = r.message_id,
                         .fragment_index = 10,

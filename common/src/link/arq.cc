@@ -7,6 +7,9 @@
 #include <limits>
 #include <string>
 #include <utility>
+#include <variant>
+
+#include "fls/common/link/priority_queue.h"
 
 namespace fls::link {
 
@@ -135,7 +138,8 @@ void ArqSender::BuildBatch(Seconds now) {
   for (const auto& [id, m] : messages_) {
     if (std::find(m.state.begin(), m.state.end(), FragState::kPending) == m.state.end()) continue;
     const double ttl_s = (m.deadline - m.accepted).count();
-    candidates.push_back({m.rank, m.value * (now - m.accepted).count() / ttl_s, m.sequence, id});
+    candidates.push_back(
+        {m.rank, ClassPriority(m.value, (now - m.accepted).count(), ttl_s), m.sequence, id});
   }
   std::sort(candidates.begin(), candidates.end(), [](const Candidate& a, const Candidate& b) {
     if (a.rank != b.rank) return a.rank < b.rank;
@@ -205,11 +209,11 @@ std::optional<std::vector<uint8_t>> ArqSender::NextPacket(Seconds now) {
   batch_sent_.push_back(ref);
   if (batch_queue_.empty()) {
     const uint32_t poll_id = next_poll_id_;
-    std::visit(
-        [poll_id](auto& p) {
-          if constexpr (!std::is_same_v<std::decay_t<decltype(p)>, AckPacket>) p.poll_id = poll_id;
-        },
-        packet);
+    if (auto* data = std::get_if<DataPacket>(&packet)) {
+      data->poll_id = poll_id;
+    } else {
+      std::get<RepairPacket>(packet).poll_id = poll_id;
+    }
     next_poll_id_ = next_poll_id_ % kMaxPollId + 1;
     awaiting_ = Awaiting{.poll_id = poll_id,
                          .sent_at = now,

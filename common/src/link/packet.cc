@@ -170,6 +170,28 @@ std::vector<uint8_t> EncodePacket(const Packet& packet) {
   return out;
 }
 
+std::optional<PacketHeader> PeekPacketHeader(std::span<const uint8_t> bytes) {
+  if (bytes.size() < 1 + kPacketCrcBytes || (bytes[0] >> 6) != kPacketVersion) return std::nullopt;
+  PacketHeader h;
+  switch ((bytes[0] >> 4) & 0x3) {
+    case kKindData:
+      h.kind = PacketHeader::Kind::kData;
+      break;
+    case kKindAck:
+      h.kind = PacketHeader::Kind::kAck;
+      break;
+    case kKindRepair:
+      h.kind = PacketHeader::Kind::kRepair;
+      break;
+    default:
+      h.kind = PacketHeader::Kind::kUnknown;
+  }
+  if (h.kind != PacketHeader::Kind::kAck) {
+    h.rank = static_cast<uint8_t>((bytes[0] & kReservedBits) >> kRankShift);
+  }
+  return h;
+}
+
 Result<Packet> DecodePacket(std::span<const uint8_t> bytes) {
   if (bytes.size() < 1 + kPacketCrcBytes) {
     return Status::Corruption("link packet: " + std::to_string(bytes.size()) +

@@ -102,8 +102,8 @@ bool OutgoingQueue::Expired(const Entry& entry, Seconds now) const {
 }
 
 double OutgoingQueue::PriorityOf(const Entry& entry, Seconds now) const {
-  const double age_s = std::max(0.0, (now - entry.pushed_at).count());
-  return policies_[Index(entry.message.message_class)].value * age_s / entry.ttl_s;
+  return ClassPriority(policies_[Index(entry.message.message_class)].value,
+                       (now - entry.pushed_at).count(), entry.ttl_s);
 }
 
 std::optional<size_t> OutgoingQueue::Best(Seconds now) const {

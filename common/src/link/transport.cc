@@ -6,7 +6,6 @@
 #include <filesystem>
 #include <system_error>
 #include <utility>
-#include <variant>
 
 namespace fls::link {
 
@@ -191,13 +190,12 @@ Status Transport::OnPacket(Seconds now, std::span<const uint8_t> bytes) {
     ++stats_.packets_refused;
     return Status::Unavailable("transport: a packet before the modem's hello");
   }
-  auto decoded = DecodePacket(bytes);
-  if (!decoded.ok()) {
-    ++stats_.packets_refused;
-    return decoded.status();
-  }
-  if (std::holds_alternative<AckPacket>(*decoded)) return sender_->OnPacket(now, bytes);
-  Status s = receiver_->OnPacket(now, bytes);
+  // Routed by byte 0 alone; the ARQ side decodes and checks the whole packet once.
+  const std::optional<PacketHeader> header = PeekPacketHeader(bytes);
+  const bool ack = header && header->kind == PacketHeader::Kind::kAck;
+  Status s = ack ? sender_->OnPacket(now, bytes) : receiver_->OnPacket(now, bytes);
+  if (s.code() == Status::Code::kCorruption) ++stats_.packets_refused;
+  if (ack) return s;
   for (DeliveredMessage& d : receiver_->TakeDelivered()) {
     if (received_) {
       Result<ReceivedIds::Verdict> v = received_->Accept(0, d.id);
@@ -263,29 +261,24 @@ std::vector<TransportEvent> Transport::TakeEvents(Seconds now) {
 
 std::vector<std::vector<uint8_t>> Transport::TakeForFrames(Seconds now) {
   ExpireWithoutArq(now);
-  std::vector<std::pair<uint64_t, const Pending*>> order;
-  for (const auto& [id, p] : pending_) order.emplace_back(id, &p);
+  std::vector<std::pair<uint64_t, Pending*>> order;
+  for (auto& [id, p] : pending_) order.emplace_back(id, &p);
   auto key = [&](const Pending& p) {
-    const double priority =
-        PolicyOf(options_, p.message_class).value * (now - p.queued_at).count() / p.ttl_s;
+    const double priority = ClassPriority(PolicyOf(options_, p.message_class).value,
+                                          (now - p.queued_at).count(), p.ttl_s);
     return std::tuple(ArqRank(p.message_class), -priority, p.order);
   };
   std::sort(order.begin(), order.end(),
             [&](const auto& a, const auto& b) { return key(*a.second) < key(*b.second); });
   std::vector<std::vector<uint8_t>> out;
   out.reserve(order.size());
-  for (const auto& [id, p] : order) {
-    out.push_back(p->bytes);
+  for (auto& [id, p] : order) {
+    if (journal_ && !journal_->RecordDone(JournalTime(now), id).ok()) ++stats_.journal_errors;
+    out.push_back(std::move(p->bytes));
     ++stats_.messages_framed;
   }
-  std::vector<uint64_t> ids;
-  for (const auto& [id, p] : order) ids.push_back(id);
-  for (uint64_t id : ids) {
-    auto it = pending_.find(id);
-    if (journal_ && !journal_->RecordDone(JournalTime(now), id).ok()) ++stats_.journal_errors;
-    pending_bytes_ -= it->second.bytes.size();
-    pending_.erase(it);
-  }
+  pending_.clear();
+  pending_bytes_ = 0;
   return out;
 }
 

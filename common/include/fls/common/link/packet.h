@@ -31,6 +31,7 @@
 
 #include <cstddef>
 #include <cstdint>
+#include <optional>
 #include <span>
 #include <variant>
 #include <vector>
@@ -99,6 +100,16 @@ size_t AckBytes(uint32_t echo_poll_id, uint32_t hold_ms, size_t entry_count, siz
 // The packet's bytes. The packet must be valid (indices in range, poll id in range, each entry's
 // received non-empty unless complete, at most kMaxFragmentCount); a bad one is a bug (asserts).
 std::vector<uint8_t> EncodePacket(const Packet& packet);
+
+// What byte 0 says, read without checking the rest (no checksum, no copy): for routing a
+// packet to the ARQ sender or receiver, and for a modem's per-class statistics. nullopt if the
+// packet is too short or of another version. The full DecodePacket still judges it.
+struct PacketHeader {
+  enum class Kind { kData, kAck, kRepair, kUnknown };
+  Kind kind = Kind::kUnknown;
+  uint8_t rank = 0;  // Data and repair packets: the message's rank.
+};
+std::optional<PacketHeader> PeekPacketHeader(std::span<const uint8_t> bytes);
 
 // Decodes one whole modem packet. Pure: no state, no I/O; safe on any input. Refuses, as
 // Corruption with the byte offset and field, a packet too short, with a bad checksum, an unknown

@@ -48,6 +48,13 @@ std::string_view MessageClassName(MessageClass message_class);
 // The rank of a class: 0 is sent first. Detections and status share rank 2.
 int ClassRank(MessageClass message_class);
 
+// Goby's priority of a message within its rank: value × age / ttl (an age below 0, a message
+// restored from before a restart, counts as 0). The ARQ sender, the frame-mode transport and
+// OutgoingQueue all order by it.
+inline double ClassPriority(double value, double age_s, double ttl_s) {
+  return value * (age_s > 0 ? age_s : 0.0) / ttl_s;
+}
+
 // Goby's per-class parameters: the priority's slope (value) and the time to live.
 struct ClassPolicy {
   double value = 1.0;   // > 0; only compares messages of the same rank.
