@@ -38,7 +38,8 @@ fls_test(subsea_test
   DEPS fls_subsea)
 fls_test(atr_test SOURCES subsea/atr_test.cc DEPS fls_subsea)
 fls_test(topside_test
-  SOURCES topside/command_tracker_test.cc topside/global_mosaic_test.cc topside/station_test.cc
+  SOURCES topside/command_tracker_test.cc topside/console_test.cc topside/global_mosaic_test.cc
+          topside/station_test.cc
   DEPS fls_topside)
 fls_test(frame_source_test SOURCES common/frame_source_test.cc DEPS fls_common)
 fls_test(sim_test
@@ -54,3 +55,20 @@ fls_test(link_client_test SOURCES integration/link_client_test.cc DEPS fls_commo
 add_dependencies(link_client_test fls-link-sim)
 fls_test(topside_restart_test SOURCES integration/topside_restart_test.cc DEPS fls_common fls_demo)
 add_dependencies(topside_restart_test fls-link-sim fls-topside fls-subsea)
+
+# The operator console in Debian's headless Chromium, driven by playwright-core (npm, installed
+# by scripts/install-deps; no browser is downloaded): a whole mission with fls-demo --serve.
+find_program(FLS_NODE node)
+set(FLS_CHROMIUM /usr/bin/chromium CACHE FILEPATH "Chromium for the browser tests")
+if(FLS_NODE)
+  add_test(NAME Browser.ConsoleShowsTheMosaicAndAClickedGoBackIsAckedAndExecuted
+           COMMAND ${FLS_NODE} ${CMAKE_CURRENT_SOURCE_DIR}/browser/console_test.cjs
+                   --bin ${CMAKE_BINARY_DIR}/bin
+                   --modules ${PROJECT_SOURCE_DIR}/topside/console/node_modules
+                   --chromium ${FLS_CHROMIUM}
+                   --out ${CMAKE_BINARY_DIR}/browser)
+  set_tests_properties(Browser.ConsoleShowsTheMosaicAndAClickedGoBackIsAckedAndExecuted
+                       PROPERTIES TIMEOUT 600 PROCESSORS 2)
+else()
+  message(WARNING "node not found: the browser tests are not registered (run scripts/install-deps)")
+endif()

@@ -84,6 +84,30 @@ TEST(GlobalMosaic, ResamplesACoarserPartialOntoTheGlobalGrid) {
   EXPECT_NEAR(v.at<uint8_t>(10, 10), 110, 1);  // Interior: (60 + 160) / 2.
 }
 
+TEST(GlobalMosaic, ADetailMosaicOverlaysTheCoarseCellsItCoversInAnyOrder) {
+  // Coarse 100 over 40 x 40 cells; a detail of 200 at half the cell (0.1 m) over a 2 m square
+  // inside it (10 x 10 coarse cells at 1005..1015); and a later coarse partial of 50 over all.
+  auto detail = Partial(2, 2010, 2010, 20, 20, 200, /*cell_m=*/0.1);
+  detail.set_detail(true);
+  const std::vector<wire::PartialMosaic> parts = {Partial(1, 1000, 1000, 40, 40, 100), detail,
+                                                  Partial(3, 1000, 1000, 40, 40, 50)};
+  for (const std::vector<int>& order : std::vector<std::vector<int>>{{0, 1, 2}, {1, 2, 0}}) {
+    GlobalMosaic g(0);
+    for (int i : order) ASSERT_OK(g.Add(parts[i]));
+    const CellBox b = g.Bounds();
+    ASSERT_EQ(b.col0, 1000);
+    ASSERT_EQ(b.width(), 40);
+    cv::Mat v, a;
+    g.Render(b, &v, &a);
+    EXPECT_EQ(v.at<uint8_t>(10, 10), 200) << "the detail alone, not averaged with the coarse";
+    EXPECT_EQ(v.at<uint8_t>(6, 6), 200);
+    EXPECT_EQ(v.at<uint8_t>(0, 0), 75) << "coarse cells outside the detail: the mean";
+    EXPECT_EQ(v.at<uint8_t>(20, 20), 75);
+    EXPECT_EQ(cv::countNonZero(a), 40 * 40);
+    EXPECT_EQ(g.version(), 3u);
+  }
+}
+
 TEST(GlobalMosaic, RefusesABrokenPartialAndKeepsWhatItHas) {
   GlobalMosaic g(0);
   ASSERT_OK(g.Add(Partial(1, 0, 0, 10, 10, 80)));

@@ -11,7 +11,7 @@ namespace po = boost::program_options;
 
 int main(int argc, char** argv) {
   const fls::CliSpec spec{
-      "fls-topside", "[--config FILE.pb.txt] [--link HOST:PORT] --out DIR [options]",
+      "fls-topside", "[--config FILE.pb.txt] [--link HOST:PORT] [--serve PORT] --out DIR [options]",
       "Runs on the surface vessel: takes partial mosaics from the link, pastes them into the\n"
       "global georeferenced mosaic (DIR/global_mosaic.png + .pgw, rewritten as it grows), and\n"
       "sends commands to the vehicle once it is heard, resending until acknowledged. Commands\n"
@@ -20,7 +20,11 @@ int main(int argc, char** argv) {
       "  --command 'go_back { lat_deg: 43.095 lon_deg: 5.9302 radius_m: 5 }'\n"
       "  --command 'request_detail { box { min_lat_deg: 43.0949 min_lon_deg: 5.9301\n"
       "             max_lat_deg: 43.0951 max_lon_deg: 5.9304 } }'\n"
-      "or a file of them (fls.wire.CommandScript: 'command { set_tilt { tilt_deg: 12 } }')."};
+      "or a file of them (fls.wire.CommandScript: 'command { set_tilt { tilt_deg: 12 } }').\n"
+      "With --serve PORT it serves the operator console (a web page: the mosaic on a map, the\n"
+      "vehicle, detections, link status; click to send GO BACK, drag a DETAIL box, set range or\n"
+      "tilt). Everything it needs is inside the binary: it works with no internet "
+      "(docs/console.md)."};
   po::options_description options("Options");
   // clang-format off
   options.add_options()
@@ -35,6 +39,9 @@ int main(int argc, char** argv) {
       ("max-runtime-s", po::value<double>(), "give up after this much mission time (exit 1)")
       ("warp", po::value<double>(), "run mission time this many times faster than the wall clock")
       ("stats-json", po::value<std::string>(), "write counters and command states here at exit")
+      ("serve", po::value<unsigned>(), "serve the operator console on this port (0: any free one; the URL is printed as console_url=...)")
+      ("serve-address", po::value<std::string>(), "address the console listens on (default 127.0.0.1; 0.0.0.0 for the vessel's network)")
+      ("serve-after-complete", "with --exit-when-complete: keep the console up after the mission, until SIGINT or SIGTERM")
       ("state-dir", po::value<std::string>(), "keep the station's state here: the messages received (a restart keeps the global mosaic), the link's outgoing queue and received ids (default OUT/state)")
       ("log-level", po::value<std::string>()->default_value("info"), "trace|debug|info|warn|error|off");
   // clang-format on
@@ -68,6 +75,14 @@ int main(int argc, char** argv) {
   if (vm.count("max-runtime-s")) config.set_max_runtime_s(vm["max-runtime-s"].as<double>());
   if (vm.count("warp")) config.set_warp(vm["warp"].as<double>());
   if (vm.count("stats-json")) config.set_stats_json(vm["stats-json"].as<std::string>());
+  if (vm.count("serve")) {
+    const unsigned port = vm["serve"].as<unsigned>();
+    if (port > 65535)
+      return fls::Fail(spec.program, "--serve: port must be 0..65535", fls::kExitUsage);
+    config.set_serve_port(port);
+  }
+  if (vm.count("serve-address")) config.set_serve_address(vm["serve-address"].as<std::string>());
+  if (vm.count("serve-after-complete")) config.set_serve_after_complete(true);
   if (vm.count("state-dir")) config.set_state_dir(vm["state-dir"].as<std::string>());
   if (auto s = fls::topside::ValidateConfig(config); !s.ok()) {
     return fls::Fail(spec.program, "config: " + s.message(), fls::kExitUsage);

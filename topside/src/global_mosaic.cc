@@ -26,21 +26,43 @@ Result<GlobalMosaic::AddResult> GlobalMosaic::Add(const wire::PartialMosaic& par
         ", the global mosaic in " + std::to_string(zone_->utm_zone) +
         (zone_->utm_north ? "N" : "S") + "; missions across zones are not supported");
   }
-  if (!mosaic_) {
-    mosaic_.emplace(requested_cell_m_ > 0 ? requested_cell_m_ : r.cell_m, tile_cells_, blend_);
-    zone_ = r.zone;
+  if (!zone_) zone_ = r.zone;
+  if (!mosaic_ && partial.detail() && !(requested_cell_m_ > 0)) {
+    // No grid yet: a coarse partial sets it; the detail waits (a few only, then it is refused).
+    if (early_details_.size() >= kMaxEarlyDetails) {
+      return Status::Unavailable("detail mosaic " + std::to_string(partial.id()) +
+                                 ": no coarse partial yet to set the grid, and " +
+                                 std::to_string(kMaxEarlyDetails) + " details already wait");
+    }
+    early_details_.push_back(std::move(r));
+  } else {
+    if (!mosaic_) {
+      mosaic_.emplace(requested_cell_m_ > 0 ? requested_cell_m_ : r.cell_m, tile_cells_, blend_);
+    }
+    BlendRaster(r, partial.detail());
+    for (const PartialRaster& early : early_details_) BlendRaster(early, true);
+    early_details_.clear();
   }
-  const double g = mosaic_->cell_m();
+  seen_.insert({partial.vehicle_id(), partial.id()});
+  ++version_;
+  return AddResult::kAdded;
+}
+
+void GlobalMosaic::BlendRaster(const PartialRaster& r, bool detail) {
+  // A detail mosaic goes into its own layer on the same grid (averaged with other details only).
+  if (detail && !detail_) detail_.emplace(mosaic_->cell_m(), tile_cells_, blend_);
+  TileMosaic& layer = detail ? *detail_ : *mosaic_;
+  const double g = layer.cell_m();
   if (std::abs(r.cell_m - g) <= 1e-9 * g) {
-    mosaic_->AddRaster(r.col0, r.row0, r.values, r.mask);
+    layer.AddRaster(r.col0, r.row0, r.values, r.mask);
   } else {
     // Resample onto the global grid: global cell centre -> partial pixel coordinates.
     const double e0 = static_cast<double>(r.col0) * r.cell_m;
     const double n0 = -static_cast<double>(r.row0) * r.cell_m;
     const double e1 = e0 + r.values.cols * r.cell_m;
     const double n1 = n0 - r.values.rows * r.cell_m;
-    const int64_t c0 = mosaic_->ColOf(e0), c1 = mosaic_->ColOf(e1 - 1e-9) + 1;
-    const int64_t r0 = mosaic_->RowOf(n0), r1 = mosaic_->RowOf(n1 + 1e-9) + 1;
+    const int64_t c0 = layer.ColOf(e0), c1 = layer.ColOf(e1 - 1e-9) + 1;
+    const int64_t r0 = layer.RowOf(n0), r1 = layer.RowOf(n1 + 1e-9) + 1;
     const double s = g / r.cell_m;
     // x_partial = ((c0 + x + 0.5) * g - e0) / cell - 0.5, y_partial = (n0 + (r0 + y + 0.5) * g) /
     // cell - 0.5
@@ -53,10 +75,29 @@ Result<GlobalMosaic::AddResult> GlobalMosaic::Add(const wire::PartialMosaic& par
                    cv::BORDER_CONSTANT);
     cv::warpAffine(r.mask, mask, m, size, cv::INTER_NEAREST | cv::WARP_INVERSE_MAP,
                    cv::BORDER_CONSTANT);
-    mosaic_->AddRaster(c0, r0, values, mask);
+    layer.AddRaster(c0, r0, values, mask);
   }
-  seen_.insert({partial.vehicle_id(), partial.id()});
-  return AddResult::kAdded;
+}
+
+CellBox GlobalMosaic::Bounds() const {
+  CellBox box = mosaic_ ? mosaic_->Bounds() : CellBox{};
+  if (detail_) box = box.Union(detail_->Bounds());
+  return box;
+}
+
+void GlobalMosaic::Render(const CellBox& box, cv::Mat* values, cv::Mat* alpha) const {
+  if (!mosaic_) {
+    *values =
+        cv::Mat::zeros(static_cast<int>(box.height()), static_cast<int>(box.width()), CV_8UC1);
+    *alpha = values->clone();
+    return;
+  }
+  mosaic_->Render(box, values, alpha);
+  if (!detail_ || detail_->Bounds().Intersect(box).empty()) return;
+  cv::Mat detail_values, detail_alpha;
+  detail_->Render(box, &detail_values, &detail_alpha);
+  detail_values.copyTo(*values, detail_alpha);
+  cv::max(*alpha, detail_alpha, *alpha);
 }
 
 }  // namespace fls::topside

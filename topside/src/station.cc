@@ -36,6 +36,10 @@ Status ValidateConfig(const config::TopsideConfig& c) {
   if (!(c.max_runtime_s() >= 0)) return bad("max_runtime_s must be >= 0");
   if (!(c.warp() > 0)) return bad("warp must be > 0");
   if (!(c.export_interval_s() > 0)) return bad("export_interval_s must be > 0");
+  if (c.has_serve_port() && c.serve_port() > 65535) return bad("serve_port must be 0..65535");
+  if (!(c.console_push_interval_s() >= 0.05 && c.console_push_interval_s() <= 60)) {
+    return bad("console_push_interval_s must be in [0.05, 60]");
+  }
   if (Blend b; !ParseBlend(c.blend(), &b)) {
     return bad("blend '" + c.blend() + "' is not mean, average or new_only");
   }
@@ -99,6 +103,10 @@ void Station::HandleMessage(std::span<const uint8_t> bytes, double now_s, Outbox
           "have it)",
           s.message());
     }
+  }
+  if (!replaying_) {
+    last_heard_s_ = now_s;
+    last_message_age_s_ = std::max(0.0, now_s - env->timestamp_s());
   }
   if (!vehicle_id_) {
     vehicle_id_ = env->source_id();
@@ -221,8 +229,54 @@ Status Station::OpenLog(const std::string& path) {
   return Status::Ok();
 }
 
+Status Station::OpenCommandLog(const std::string& path) {
+  Status bad;
+  auto log = AppendLog::Open(path, [&](std::span<const uint8_t> record) {
+    wire::Command c;
+    if (!c.ParseFromArray(record.data(), static_cast<int>(record.size()))) {
+      if (bad.ok()) bad = Status::Corruption(path + ": a command record does not parse");
+      return;
+    }
+    if (auto id = commands_.Add(c); !id.ok() && bad.ok()) {
+      bad = Status::Corruption(path + ": command " + std::to_string(c.id()) + ": " +
+                               id.status().message());
+    }
+  });
+  if (!log.ok()) return log.status();
+  // A record that does not parse is reported, and the rest kept: nothing the operator sent
+  // is dropped for one bad record.
+  if (!bad.ok()) spdlog::error("{}", bad.message());
+  command_log_ = std::move(log).value();
+  if (!command_log_->replay_note().empty()) spdlog::warn("{}", command_log_->replay_note());
+  return Status::Ok();
+}
+
+Result<uint64_t> Station::AddCommand(wire::Command command) {
+  if (command.action_case() == wire::Command::ACTION_NOT_SET) {
+    return Status::InvalidArgument("the command has no action");
+  }
+  if (command.id() == 0) {
+    uint64_t next = 1;
+    if (!commands_.commands().empty()) next = commands_.commands().rbegin()->first + 1;
+    command.set_id(next);
+  }
+  if (commands_.commands().count(command.id())) {
+    return Status::InvalidArgument("command id " + std::to_string(command.id()) + " is taken");
+  }
+  if (command_log_) {
+    const std::string bytes = command.SerializeAsString();
+    if (Status s =
+            command_log_->Append({reinterpret_cast<const uint8_t*>(bytes.data()), bytes.size()});
+        !s.ok()) {
+      return s;
+    }
+  }
+  return commands_.Add(std::move(command));
+}
+
 void Station::NoteTrack(const wire::Pose& pose) {
   if (pose.lat_deg() == 0.0 && pose.lon_deg() == 0.0) return;  // No fix in it.
+  if (!first_pose_) first_pose_ = pose;
   const auto later = [](const wire::Pose& a, double t) { return a.timestamp_s() < t; };
   auto at = std::lower_bound(track_.begin(), track_.end(), pose.timestamp_s(), later);
   if (at != track_.end() && at->timestamp_s() == pose.timestamp_s()) return;  // Seen.
@@ -255,9 +309,9 @@ Status Station::Export(const std::string& dir) const {
   }
   if (mosaic_.empty()) return Status::Ok();
   const TileMosaic& m = *mosaic_.mosaic();
-  const CellBox box = m.Bounds();
+  const CellBox box = mosaic_.Bounds();
   cv::Mat values, alpha;
-  m.Render(box, &values, &alpha);
+  mosaic_.Render(box, &values, &alpha);  // Detail mosaics over the coarse cells they cover.
   const RasterGeoref georef{.top_left_easting_m = m.EastingOf(box.col0),
                             .top_left_northing_m = m.NorthingOf(box.row0),
                             .cell_m = m.cell_m(),
@@ -323,8 +377,8 @@ nlohmann::json Station::StatsJson() const {
   }
   if (const TileMosaic* m = mosaic_.mosaic()) {
     j["mosaic"] = {{"cell_m", m->cell_m()},
-                   {"width_cells", m->Bounds().width()},
-                   {"height_cells", m->Bounds().height()},
+                   {"width_cells", mosaic_.Bounds().width()},
+                   {"height_cells", mosaic_.Bounds().height()},
                    {"utm_zone", mosaic_.zone()->utm_zone},
                    {"utm_north", mosaic_.zone()->utm_north}};
   }

@@ -1,5 +1,8 @@
 // fls-demo: a whole mission on one machine: fls-link-sim, fls-topside and fls-subsea on free
 // loopback ports, run to the end, with DIR/report.json.
+#include <pthread.h>
+
+#include <csignal>
 #include <iostream>
 
 #include "fls/common/cli.h"
@@ -11,13 +14,16 @@ namespace po = boost::program_options;
 int main(int argc, char** argv) {
   const fls::CliSpec spec{
       "fls-demo",
-      "[--scenario NAME] [--frames N] [--bitrate-bps B] [--seed S] [--warp K] --out DIR",
+      "[--scenario NAME] [--frames N] [--bitrate-bps B] [--seed S] [--warp K] [--serve PORT] --out "
+      "DIR",
       "Runs a whole mission on this machine: starts fls-link-sim, fls-topside and fls-subsea\n"
       "on free loopback ports, lets the vehicle survey while a scripted operator changes the\n"
       "sonar's range and tilt, asks for a detailed mosaic and sends GO BACK, then stops them\n"
       "and writes DIR/report.json, DIR/global_mosaic.png + .pgw and the daemons' logs in\n"
       "DIR/logs/. Exit 0 only if every partial mosaic sent was received and every command\n"
-      "was acknowledged."};
+      "was acknowledged. With --serve PORT, fls-topside's operator console is served on\n"
+      "http://127.0.0.1:PORT/ while the mission runs (watch it, click to command the vehicle),\n"
+      "and stays up after the mission until Ctrl-C."};
   po::options_description options("Options");
   // clang-format off
   options.add_options()
@@ -32,6 +38,7 @@ int main(int argc, char** argv) {
       ("modem", po::value<std::string>(), "run the link as modem packets over a shared half-duplex medium: micromodem-rate1|micromodem-rate5|fsk-80bps|optical|clean-5400 (its bit rate replaces --bitrate-bps)")
       ("loss", po::value<double>(), "with --modem: i.i.d. packet loss probability in [0, 1); the daemons' transport repairs it")
       ("no-go-back", "the scripted operator sends no GO BACK (shorter missions; go_back_executed is then false)")
+      ("serve", po::value<unsigned>(), "serve the operator console on this port (0: any free one; printed as console_url=...)")
       ("config", po::value<std::string>(), "config file, protobuf text format (fls.config.DemoConfig)")
       ("print-config", "print the effective config and exit");
   // clang-format on
@@ -54,6 +61,12 @@ int main(int argc, char** argv) {
   if (vm.count("modem")) config.set_modem(vm["modem"].as<std::string>());
   if (vm.count("loss")) config.set_loss(vm["loss"].as<double>());
   if (vm.count("no-go-back")) config.set_go_back(false);
+  if (vm.count("serve")) {
+    if (vm["serve"].as<unsigned>() > 65535) {
+      return fls::Fail(spec.program, "--serve: port must be 0..65535", fls::kExitUsage);
+    }
+    config.set_serve_port(vm["serve"].as<unsigned>());
+  }
   if (auto s = fls::demo::ValidateConfig(config); !s.ok()) {
     return fls::Fail(spec.program, s.message(), fls::kExitUsage);
   }
@@ -61,7 +74,30 @@ int main(int argc, char** argv) {
     std::cout << fls::ConfigToText(config);
     return fls::kExitOk;
   }
-  auto outcome = fls::demo::RunMission(config);
+  fls::demo::MissionHooks hooks;
+  hooks.on_console_url = [](const std::string& url) {
+    std::cout << "fls-demo: console_url=" << url << std::endl;
+  };
+  hooks.on_mission_done = [&](const fls::demo::MissionOutcome& o) {
+    std::cout << "fls-demo: mission " << (o.success ? "complete" : "finished: " + o.why)
+              << "; report in " << config.out_dir()
+              << "/report.json; the console stays up, Ctrl-C to end" << std::endl;
+    sigset_t set;
+    sigemptyset(&set);
+    sigaddset(&set, SIGINT);
+    sigaddset(&set, SIGTERM);
+    int sig = 0;
+    sigwait(&set, &sig);
+  };
+  if (config.has_serve_port()) {
+    // Ctrl-C ends the console (sigwait above), not fls-demo before it has stopped the daemons.
+    sigset_t set;
+    sigemptyset(&set);
+    sigaddset(&set, SIGINT);
+    sigaddset(&set, SIGTERM);
+    pthread_sigmask(SIG_BLOCK, &set, nullptr);
+  }
+  auto outcome = fls::demo::RunMission(config, hooks);
   if (!outcome.ok()) return fls::Fail(spec.program, outcome.status().message(), fls::kExitFailure);
   const auto& r = outcome->report;
   std::cout << "fls-demo: " << r["frames_processed"] << " frames, " << r["partial_mosaics_received"]

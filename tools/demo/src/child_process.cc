@@ -32,9 +32,18 @@ Result<ChildProcess> ChildProcess::Start(const std::string& path,
   argv.push_back(const_cast<char*>(path.c_str()));
   for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
   argv.push_back(nullptr);
+  // The child starts with no signal blocked, whatever the caller blocks (fls-demo --serve
+  // blocks SIGINT and SIGTERM to wait for them), so the daemons can be stopped.
+  posix_spawnattr_t attr;
+  posix_spawnattr_init(&attr);
+  sigset_t none;
+  sigemptyset(&none);
+  posix_spawnattr_setsigmask(&attr, &none);
+  posix_spawnattr_setflags(&attr, POSIX_SPAWN_SETSIGMASK);
   pid_t pid = -1;
-  const int rc = posix_spawn(&pid, path.c_str(), &actions, nullptr, argv.data(), environ);
+  const int rc = posix_spawn(&pid, path.c_str(), &actions, &attr, argv.data(), environ);
   posix_spawn_file_actions_destroy(&actions);
+  posix_spawnattr_destroy(&attr);
   if (rc != 0) return Status::IoError(path + ": cannot start: " + std::strerror(rc));
   return ChildProcess(pid, std::filesystem::path(path).filename().string(), stderr_path);
 }
@@ -115,6 +124,25 @@ Status ReadLinkSimPorts(const std::string& path, ChildProcess& link, unsigned* s
   }
   return Status::Unavailable("fls-link-sim did not report its ports within 20 s; see " +
                              link.stderr_path());
+}
+
+Result<std::string> ReadConsoleUrl(const std::string& path, ChildProcess& topside) {
+  const std::regex re("console_url=(\\S+)");
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(20);
+  while (std::chrono::steady_clock::now() < deadline) {
+    std::ifstream in(path);
+    std::string line;
+    std::smatch m;
+    while (std::getline(in, line)) {
+      if (std::regex_search(line, m, re)) return m[1].str();
+    }
+    if (auto code = topside.Poll()) {
+      return Status::Unavailable("fls-topside exited with " + std::to_string(*code) +
+                                 " before serving its console; see " + topside.stderr_path());
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  return Status::Unavailable("fls-topside did not report its console within 20 s; see " + path);
 }
 
 }  // namespace fls::demo

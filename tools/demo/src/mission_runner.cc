@@ -103,7 +103,7 @@ Status ValidateConfig(const config::DemoConfig& c) {
   return Status::Ok();
 }
 
-Result<MissionOutcome> RunMission(const config::DemoConfig& c) {
+Result<MissionOutcome> RunMission(const config::DemoConfig& c, const MissionHooks& hooks) {
   const auto wall_start = std::chrono::steady_clock::now();
   const fs::path out = c.out_dir();
   const fs::path logs = out / "logs";
@@ -159,13 +159,43 @@ Result<MissionOutcome> RunMission(const config::DemoConfig& c) {
     return s;
   }
 
-  auto topside = ChildProcess::Start(
-      bin + "/fls-topside",
-      {"--link", "127.0.0.1:" + std::to_string(topside_port), "--out", out.string(),
-       "--commands-file", commands_path, "--exit-when-complete", "--max-runtime-s", Fmt(timeout_s),
-       "--warp", warp, "--stats-json", topside_stats, "--state-dir", topside_state.string()},
-      (logs / "fls-topside.out").string(), (logs / "fls-topside.log").string());
+  std::vector<std::string> topside_args = {"--link",
+                                           "127.0.0.1:" + std::to_string(topside_port),
+                                           "--out",
+                                           out.string(),
+                                           "--commands-file",
+                                           commands_path,
+                                           "--exit-when-complete",
+                                           "--max-runtime-s",
+                                           Fmt(timeout_s),
+                                           "--warp",
+                                           warp,
+                                           "--stats-json",
+                                           topside_stats,
+                                           "--state-dir",
+                                           topside_state.string()};
+  const bool serving = c.has_serve_port();
+  if (serving) {
+    topside_args.insert(topside_args.end(),
+                        {"--serve", std::to_string(c.serve_port()), "--serve-after-complete"});
+  }
+  auto topside =
+      ChildProcess::Start(bin + "/fls-topside", topside_args, (logs / "fls-topside.out").string(),
+                          (logs / "fls-topside.log").string());
   if (!topside.ok()) return topside.status();
+  if (serving) {
+    auto url = ReadConsoleUrl((logs / "fls-topside.out").string(), *topside);
+    if (!url.ok()) return url.status();
+    if (hooks.on_console_url) hooks.on_console_url(*url);
+  }
+  // With a console, fls-topside stays up after the mission; its statistics file says when the
+  // mission is complete.
+  auto topside_says_complete = [&] {
+    if (!serving || !fs::exists(topside_stats)) return false;
+    std::ifstream in(topside_stats);
+    const nlohmann::json j = nlohmann::json::parse(in, nullptr, false);
+    return !j.is_discarded() && j.value("mission_complete", false);
+  };
   auto subsea = ChildProcess::Start(
       bin + "/fls-subsea", {"--link",         "127.0.0.1:" + std::to_string(subsea_port),
                             "--frames",       std::to_string(c.frames()),
@@ -185,7 +215,7 @@ Result<MissionOutcome> RunMission(const config::DemoConfig& c) {
   const auto wall_limit = milliseconds(static_cast<int64_t>(timeout_s / c.warp() * 1000) + 30000);
   const auto deadline = std::chrono::steady_clock::now() + wall_limit;
   std::string failure;
-  while (!(topside_code = topside->Poll())) {
+  while (!(topside_code = topside->Poll()) && !topside_says_complete()) {
     for (ChildProcess* p : {&link.value(), &subsea.value()}) {
       if (auto code = p->Poll()) {
         failure =
@@ -202,7 +232,8 @@ Result<MissionOutcome> RunMission(const config::DemoConfig& c) {
   }
   const int subsea_code = subsea->Stop(milliseconds(5000));
   const int link_code = link->Stop(milliseconds(5000));
-  const int topside_rc = topside_code.value_or(topside->Stop(milliseconds(5000)));
+  const int topside_rc =
+      topside_code.value_or(serving && failure.empty() ? 0 : topside->Stop(milliseconds(5000)));
   if (failure.empty() && topside_rc != 0) {
     failure =
         "fls-topside exited with " + std::to_string(topside_rc) + "; see " + topside->stderr_path();
@@ -307,6 +338,10 @@ Result<MissionOutcome> RunMission(const config::DemoConfig& c) {
     outcome.why = "no global_mosaic.png was written";
   }
   outcome.success = outcome.why.empty();
+  if (serving && !topside_code) {
+    if (hooks.on_mission_done) hooks.on_mission_done(outcome);
+    topside->Stop(milliseconds(5000));
+  }
   return outcome;
 }
 

@@ -57,6 +57,15 @@ class Station {
   // mosaic, detections, summaries, track and command answers back. IoError naming the file.
   Status OpenLog(const std::string& path);
 
+  // Keeps the commands added with AddCommand in the append-only log at `path`, after adding
+  // back those it holds (with their ids), so a restarted station still tracks them. Call after
+  // Create and before OpenLog, so the answers replayed find their commands.
+  Status OpenCommandLog(const std::string& path);
+
+  // Queues a command from the operator (the console): its id is the next free one. Errors: the
+  // tracker's (no action), or the command log's (IoError naming the file; nothing queued).
+  Result<uint64_t> AddCommand(wire::Command command);
+
   // Sends due commands (first sends once a vehicle has been heard, resends when unanswered).
   void Tick(double now_s, Outbox* out);
 
@@ -80,6 +89,13 @@ class Station {
   const std::optional<wire::VehicleStatus>& last_status() const { return last_status_; }
   // The vehicle's poses heard (statuses and partials' poses), in time order, bounded.
   const std::vector<wire::Pose>& track() const { return track_; }
+  // The first pose heard (with a fix), and the mission time the vehicle was last heard (not
+  // set by a replayed log).
+  const std::optional<wire::Pose>& first_pose() const { return first_pose_; }
+  std::optional<double> last_heard_s() const { return last_heard_s_; }
+  // Mission time from the making of the last message received to its arrival (queueing on
+  // the vehicle and the link's delay together).
+  std::optional<double> last_message_age_s() const { return last_message_age_s_; }
   static constexpr size_t kMaxTrackPoints = 100000;
 
  private:
@@ -95,6 +111,10 @@ class Station {
   std::optional<wire::VehicleStatus> last_status_;
   std::vector<wire::Pose> track_;  // By timestamp.
   std::unique_ptr<AppendLog> log_;
+  std::unique_ptr<AppendLog> command_log_;
+  std::optional<wire::Pose> first_pose_;
+  std::optional<double> last_heard_s_;
+  std::optional<double> last_message_age_s_;
   bool replaying_ = false;
   void NoteTrack(const wire::Pose& pose);
   uint64_t next_message_id_ = 1;

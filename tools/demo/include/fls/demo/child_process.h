@@ -49,4 +49,8 @@ class ChildProcess {
 Status ReadLinkSimPorts(const std::string& path, ChildProcess& link, unsigned* subsea,
                         unsigned* topside);
 
+// Waits (up to 20 s) for fls-topside to print "console_url=URL" into the file at `path` (its
+// stdout); errors name the file and the process's log when it exits first.
+Result<std::string> ReadConsoleUrl(const std::string& path, ChildProcess& topside);
+
 }  // namespace fls::demo

@@ -2,7 +2,9 @@
 // the mission to its end, stop them cleanly, and write DIR/report.json.
 #pragma once
 
+#include <functional>
 #include <nlohmann/json.hpp>
+#include <string>
 
 #include "fls/common/status.h"
 #include "fls/proto/config.pb.h"
@@ -18,8 +20,17 @@ struct MissionOutcome {
   std::string why;        // When !success: what was missing.
 };
 
+// What the caller wants to hear while a mission runs (both optional).
+struct MissionHooks {
+  // The operator console's address, once fls-topside serves it (config.serve_port set).
+  std::function<void(const std::string& url)> on_console_url;
+  // With a console: called once the mission is complete and report.json written, while
+  // fls-topside still serves the console; returning ends it.
+  std::function<void(const MissionOutcome& outcome)> on_mission_done;
+};
+
 // Runs the mission. An error (a daemon that would not start or died, a timeout) names the
 // daemon and its log file; the report is still written when there is one to write.
-Result<MissionOutcome> RunMission(const config::DemoConfig& config);
+Result<MissionOutcome> RunMission(const config::DemoConfig& config, const MissionHooks& hooks = {});
 
 }  // namespace fls::demo

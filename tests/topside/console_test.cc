@@ -1,0 +1,417 @@
+#include "fls/topside/console.h"
+
+#include <gtest/gtest.h>
+
+#include <boost/beast/core.hpp>
+#include <boost/beast/http.hpp>
+#include <boost/beast/websocket.hpp>
+#include <future>
+#include <thread>
+
+#include "fls/common/envelope.h"
+#include "fls/common/geo.h"
+#include "fls/common/image_codec.h"
+#include "fls/testing/test_support.h"
+#include "fls/topside/console_server.h"
+
+namespace fls::topside {
+namespace {
+
+namespace asio = boost::asio;
+namespace beast = boost::beast;
+namespace http = beast::http;
+namespace websocket = beast::websocket;
+using tcp = asio::ip::tcp;
+using nlohmann::json;
+
+// A lossless partial of a constant `value`, w x h cells of 0.2 m at (col0, row0), zone 31N.
+wire::PartialMosaic Partial(uint64_t id, int64_t col0, int64_t row0, int w, int h, uint8_t value) {
+  TileMosaic m(0.2, 64);
+  m.AddRaster(col0, row0, cv::Mat(h, w, CV_8UC1, cv::Scalar(value)), cv::Mat());
+  wire::PartialMosaic p;
+  EXPECT_OK(EncodePartialImage(m, m.Bounds(), {31, true}, 100, 1, &p));
+  auto png = EncodeGrey(cv::Mat(h, w, CV_8UC1, cv::Scalar(value)), GreyCodec::kPng, 0);
+  p.set_codec(wire::CODEC_PNG);
+  p.set_image(std::string(png->begin(), png->end()));
+  p.set_id(id);
+  p.set_vehicle_id(1);
+  return p;
+}
+
+// The frame whose origin is UTM 31N (740000, 4760000).
+MapFrame Frame() {
+  auto ll = geo::UtmToLatLon({31, true, 740500.0, 4760500.0});
+  EXPECT_OK(ll);
+  auto f = MapFrame::Around(ll->lat_deg, ll->lon_deg, 31, true);
+  EXPECT_OK(f);
+  return *f;
+}
+
+TEST(MapFrame, RoundsItsOriginToAKilometreAndRoundTripsLatLonToTheMillimetre) {
+  const MapFrame f = Frame();
+  EXPECT_EQ(f.origin_easting_m(), 740000.0);
+  EXPECT_EQ(f.origin_northing_m(), 4760000.0);
+  auto ll = f.ToLatLon(123.4, -56.7);
+  ASSERT_OK(ll);
+  auto xy = f.FromLatLon(ll->first, ll->second);
+  ASSERT_OK(xy);
+  EXPECT_NEAR(xy->first, 123.4, 1e-3);
+  EXPECT_NEAR(xy->second, -56.7, 1e-3);
+  EXPECT_EQ(f.Json()["epsg"], 32631);
+}
+
+TEST(ConsoleTiles, ParsesTileTargetsAndRefusesAnythingElse) {
+  auto t = ParseTileTarget("/tiles/2/-3/17.png?v=12");
+  ASSERT_TRUE(t.has_value());
+  EXPECT_EQ(t->z, 2);
+  EXPECT_EQ(t->x, -3);
+  EXPECT_EQ(t->y, 17);
+  for (const char* bad : {"/tiles/2/3.png", "/tiles/9/0/0.png", "/tiles/-7/0/0.png",
+                          "/tiles/a/0/0.png", "/tiles/1/0/0.jpg", "/tiles/1/0/0/0.png",
+                          "/tiles/1//0.png", "/tiles/1/99999999999999/0.png", "/tile/1/0/0.png"}) {
+    EXPECT_FALSE(ParseTileTarget(bad).has_value()) << bad;
+  }
+}
+
+TEST(ConsoleTiles, ATileShowsTheMosaicCellsWhereTheyAreOnTheMap) {
+  // 30 x 20 cells of 0.2 m (6 x 4 m) whose top-left corner is the map origin: map x 0..6 m,
+  // y -4..0 m.
+  GlobalMosaic g(0);
+  ASSERT_OK(g.Add(Partial(1, 3700000, -23800000, 30, 20, 200)));
+  const MapFrame f = Frame();
+  // Zoom 2: 0.25 m per pixel, tile (0, 0) starts at the origin and runs east and south.
+  const cv::Mat t = RenderTile(g, f, {2, 0, 0});
+  ASSERT_EQ(t.type(), CV_8UC4);
+  ASSERT_EQ(t.size(), cv::Size(256, 256));
+  auto alpha = [&](int col, int row) { return t.at<cv::Vec4b>(row, col)[3]; };
+  EXPECT_EQ(alpha(12, 8), 255);
+  EXPECT_EQ(t.at<cv::Vec4b>(8, 12)[2], 200);  // Red carries the value.
+  // Edges within a pixel of 6 m (24 px) and 4 m (16 px).
+  EXPECT_EQ(alpha(22, 8), 255);
+  EXPECT_EQ(alpha(25, 8), 0);
+  EXPECT_EQ(alpha(12, 14), 255);
+  EXPECT_EQ(alpha(12, 17), 0);
+  // The tile to the west and the one to the north hold nothing.
+  EXPECT_EQ(cv::countNonZero(RenderTile(g, f, {2, -1, 0}).reshape(1) != 0), 0);
+  EXPECT_EQ(cv::countNonZero(RenderTile(g, f, {2, 0, -1}).reshape(1) != 0), 0);
+  // Zoomed out (16 m per pixel), the square is averaged into the pixel at the origin and does
+  // not vanish or spread.
+  const cv::Mat far = RenderTile(g, f, {-4, 0, 0});
+  EXPECT_GT(far.at<cv::Vec4b>(0, 0)[3], 0);
+  EXPECT_EQ(far.at<cv::Vec4b>(0, 0)[2], 200);
+  EXPECT_EQ(cv::countNonZero(far.reshape(1) != 0), 4);  // One pixel, four channels.
+  // No map frame yet: an empty tile, not an error.
+  EXPECT_EQ(cv::countNonZero(RenderTile(g, std::nullopt, {2, 0, 0}).reshape(1) != 0), 0);
+}
+
+TEST(ConsoleCommands, TurnsMapClicksIntoCommandsAtTheRightLatLon) {
+  const MapFrame f = Frame();
+  auto c =
+      CommandFromConsole({{"kind", "go_back"}, {"x", 10.0}, {"y", -20.0}, {"radius_m", 15}}, f);
+  ASSERT_OK(c);
+  ASSERT_TRUE(c->has_go_back());
+  auto expected = geo::UtmToLatLon({31, true, 740010.0, 4759980.0});
+  ASSERT_OK(expected);
+  EXPECT_NEAR(c->go_back().lat_deg(), expected->lat_deg, 1e-8);
+  EXPECT_NEAR(c->go_back().lon_deg(), expected->lon_deg, 1e-8);
+  EXPECT_EQ(c->go_back().radius_m(), 15);
+
+  auto by_ll = CommandFromConsole(
+      {{"kind", "go_back"}, {"lat", 43.1}, {"lon", 5.93}, {"radius_m", 5}}, std::nullopt);
+  ASSERT_OK(by_ll);
+  EXPECT_EQ(by_ll->go_back().lat_deg(), 43.1);
+
+  auto box = CommandFromConsole(
+      {{"kind", "request_detail"}, {"x0", 0}, {"y0", -10}, {"x1", 20}, {"y1", 0}, {"cell_m", 0.1}},
+      f);
+  ASSERT_OK(box);
+  const auto& b = box->request_detail().box();
+  // The lat/lon box holds the four corners of the map rectangle.
+  for (const auto& [x, y] : {std::pair{0.0, -10.0}, {0.0, 0.0}, {20.0, -10.0}, {20.0, 0.0}}) {
+    auto ll = f.ToLatLon(x, y);
+    ASSERT_OK(ll);
+    EXPECT_GE(ll->first, b.min_lat_deg() - 1e-12);
+    EXPECT_LE(ll->first, b.max_lat_deg() + 1e-12);
+    EXPECT_GE(ll->second, b.min_lon_deg() - 1e-12);
+    EXPECT_LE(ll->second, b.max_lon_deg() + 1e-12);
+  }
+  EXPECT_EQ(box->request_detail().cell_m(), 0.1);
+
+  auto range = CommandFromConsole({{"kind", "set_range"}, {"range_m", 30}}, f);
+  ASSERT_OK(range);
+  EXPECT_EQ(range->set_range().range_m(), 30);
+  auto tilt = CommandFromConsole({{"kind", "set_tilt"}, {"tilt_deg", 12}}, f);
+  ASSERT_OK(tilt);
+  EXPECT_EQ(tilt->set_tilt().tilt_deg(), 12);
+}
+
+TEST(ConsoleCommands, RefusesBadRequestsNamingTheField) {
+  const MapFrame f = Frame();
+  const std::vector<std::pair<json, std::string>> cases = {
+      {json::array(), "JSON object"},
+      {{{"x", 1}}, "\"kind\""},
+      {{{"kind", "self_destruct"}}, "unknown kind \"self_destruct\""},
+      {{{"kind", "go_back"}, {"x", 1}, {"radius_m", 5}}, "missing \"y\""},
+      {{{"kind", "go_back"}, {"x", "1"}, {"y", 1}, {"radius_m", 5}}, "\"x\" must be a number"},
+      {{{"kind", "go_back"}, {"x", 1}, {"y", 1}}, "missing \"radius_m\""},
+      {{{"kind", "go_back"}, {"lat", 95}, {"lon", 1}, {"radius_m", 5}}, "out of range"},
+      {{{"kind", "set_range"}}, "missing \"range_m\""},
+      {{{"kind", "set_tilt"}, {"tilt_deg", nullptr}}, "\"tilt_deg\" must be a number"},
+      {{{"kind", "request_detail"}, {"x0", 0}, {"y0", 0}, {"x1", 0}, {"y1", 5}}, "no area"},
+      {{{"kind", "request_detail"}, {"x0", 0}, {"y0", 0}, {"x1", 5}, {"y1", 5}, {"quality", 101}},
+       "quality"},
+  };
+  for (const auto& [request, want] : cases) {
+    auto c = CommandFromConsole(request, f);
+    ASSERT_FALSE(c.ok()) << request.dump();
+    EXPECT_NE(c.status().message().find(want), std::string::npos)
+        << request.dump() << " -> " << c.status().message();
+  }
+  auto no_map =
+      CommandFromConsole({{"kind", "go_back"}, {"x", 1}, {"y", 1}, {"radius_m", 5}}, std::nullopt);
+  ASSERT_FALSE(no_map.ok());
+  EXPECT_NE(no_map.status().message().find("no map yet"), std::string::npos);
+}
+
+TEST(ConsoleState, ShowsTheVehicleDetectionsMosaicCommandsAndLinkInMapCoordinates) {
+  config::TopsideConfig config;
+  config.set_out_dir(test::TempDir("console_state"));
+  config.add_command("set_range { range_m: 30 }");
+  auto created = Station::Create(config);
+  ASSERT_OK(created);
+  Station& st = *created.value();
+  auto ll = geo::UtmToLatLon({31, true, 740003.0, 4759998.0});
+  ASSERT_OK(ll);
+  wire::PartialMosaic p = Partial(1, 3700000, -23800000, 30, 20, 120);
+  p.mutable_vehicle_pose()->set_lat_deg(ll->lat_deg);
+  p.mutable_vehicle_pose()->set_lon_deg(ll->lon_deg);
+  wire::Detection* d = p.add_detections();
+  d->set_id(7);
+  d->set_lat_deg(ll->lat_deg);
+  d->set_lon_deg(ll->lon_deg);
+  d->set_score(0.8);
+  Station::Outbox out;
+  st.HandleMessage(MakeEnvelope(1, kVesselId, 1, wire::KIND_PARTIAL_MOSAIC, 5.0, p), 9.0, &out);
+  const auto frame = MapFrameFor(st);
+  ASSERT_TRUE(frame.has_value());
+  EXPECT_EQ(frame->origin_easting_m(), 740000.0);
+  EXPECT_EQ(frame->origin_northing_m(), 4759000.0);  // Of the first pose, 2 m south of 4760000.
+  const json s = ConsoleState(st, frame,
+                              {.connected = true,
+                               .bitrate_bps = 5400.0,
+                               .backlog_bytes = 10,
+                               .pending_messages = 1,
+                               .rtt_s = 3.0},
+                              12.0);
+  EXPECT_EQ(s["type"], "state");
+  EXPECT_EQ(s["detection_count"], 1);
+  EXPECT_NEAR(s["detections"][0]["xy"][0].get<double>(), 3.0, 1e-3);
+  EXPECT_NEAR(s["detections"][0]["xy"][1].get<double>(), 998.0, 1e-3);
+  EXPECT_EQ(s["mosaic"]["partials"], 1);
+  EXPECT_NEAR(s["mosaic"]["bounds"]["x1"].get<double>(), 6.0, 1e-9);
+  EXPECT_NEAR(s["mosaic"]["bounds"]["y0"].get<double>(), 996.0, 1e-9);
+  EXPECT_EQ(s["link"]["bitrate_bps"], 5400.0);
+  EXPECT_EQ(s["link"]["delay_s"], 1.5);
+  EXPECT_EQ(s["link"]["heard_ago_s"], 3.0);
+  EXPECT_EQ(s["link"]["message_age_s"], 4.0);
+  ASSERT_EQ(s["commands"].size(), 1u);
+  EXPECT_EQ(s["commands"][0]["kind"], "set_range");
+  EXPECT_EQ(s["commands"][0]["state"], "sent");  // Sent once the vehicle was heard.
+  EXPECT_EQ(s["track"].size(), 1u);
+}
+
+TEST(ConsoleCommands, AStationKeepsConsoleCommandsAcrossARestart) {
+  const std::string dir = test::TempDir("console_commands");
+  config::TopsideConfig config;
+  config.set_out_dir(dir);
+  config.add_command("set_tilt { tilt_deg: 10 }");  // Id 1, from the config.
+  {
+    auto st = Station::Create(config);
+    ASSERT_OK(st);
+    ASSERT_OK((*st)->OpenCommandLog(dir + "/console.commands"));
+    wire::Command c;
+    c.mutable_set_range()->set_range_m(40);
+    auto id = (*st)->AddCommand(c);
+    ASSERT_OK(id);
+    EXPECT_EQ(*id, 2u);
+  }
+  auto st = Station::Create(config);
+  ASSERT_OK(st);
+  ASSERT_OK((*st)->OpenCommandLog(dir + "/console.commands"));
+  ASSERT_EQ((*st)->commands().commands().size(), 2u);
+  EXPECT_EQ((*st)->commands().commands().at(2).command.set_range().range_m(), 40);
+  wire::Command empty;
+  EXPECT_FALSE((*st)->AddCommand(empty).ok());
+  EXPECT_EQ((*st)->commands().commands().size(), 2u);
+}
+
+// The server on its own thread, a real socket on loopback, Beast clients in the test.
+class ConsoleServerTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    server_.emplace(io_, ConsoleServer::Handlers{
+                             [this] {
+                               return json{{"type", "state"}, {"n", ++states_}, {"pad", pad_}};
+                             },
+                             [this](const json& c) -> Result<uint64_t> {
+                               if (c.value("kind", "") != "set_range") {
+                                 return Status::InvalidArgument("not a set_range");
+                               }
+                               return ++commands_;
+                             },
+                             [](TileKey k) {
+                               return std::vector<unsigned char>(3,
+                                                                 static_cast<unsigned char>(k.z));
+                             }});
+    ASSERT_OK(server_->Listen("127.0.0.1", 0));
+    port_ = server_->port();
+    thread_ = std::thread([this] {
+      auto guard = asio::make_work_guard(io_);
+      io_.run();
+    });
+  }
+  void TearDown() override {
+    asio::post(io_, [this] { server_->Stop(); });
+    io_.stop();
+    thread_.join();
+  }
+  http::response<http::string_body> Request(http::verb verb, const std::string& target,
+                                            const std::string& body = "") {
+    asio::io_context io;
+    beast::tcp_stream stream(io);
+    stream.connect(tcp::endpoint(asio::ip::make_address("127.0.0.1"), port_));
+    http::request<http::string_body> req{verb, target, 11};
+    req.set(http::field::host, "localhost");
+    req.body() = body;
+    req.prepare_payload();
+    http::write(stream, req);
+    beast::flat_buffer buffer;
+    http::response<http::string_body> res;
+    http::read(stream, buffer, res);
+    return res;
+  }
+  // Runs `f` on the server's thread and waits for it.
+  template <typename F>
+  void OnServer(F f) {
+    std::promise<void> done;
+    asio::post(io_, [&] {
+      f();
+      done.set_value();
+    });
+    done.get_future().wait();
+  }
+
+  asio::io_context io_;
+  std::optional<ConsoleServer> server_;
+  std::thread thread_;
+  uint16_t port_ = 0;
+  int states_ = 0;
+  uint64_t commands_ = 0;
+  std::string pad_;
+};
+
+TEST_F(ConsoleServerTest, ServesThePageLeafletTilesStateAndCommandsOverHttp) {
+  auto page = Request(http::verb::get, "/");
+  EXPECT_EQ(page.result(), http::status::ok);
+  EXPECT_EQ(page[http::field::content_type], "text/html; charset=utf-8");
+  EXPECT_NE(page.body().find("/leaflet/leaflet.js"), std::string::npos);
+  auto leaflet = Request(http::verb::get, "/leaflet/leaflet.js");
+  EXPECT_EQ(leaflet.result(), http::status::ok);
+  EXPECT_NE(leaflet.body().find("Leaflet"), std::string::npos);
+  EXPECT_GT(leaflet.body().size(), 100000u);
+  auto tile = Request(http::verb::get, "/tiles/3/1/2.png?v=4");
+  EXPECT_EQ(tile.result(), http::status::ok);
+  EXPECT_EQ(tile[http::field::content_type], "image/png");
+  EXPECT_EQ(tile.body(), std::string(3, '\3'));
+  EXPECT_EQ(Request(http::verb::get, "/tiles/3/1.png").result(), http::status::not_found);
+  EXPECT_EQ(Request(http::verb::get, "/etc/passwd").result(), http::status::not_found);
+  EXPECT_EQ(Request(http::verb::delete_, "/").result(), http::status::method_not_allowed);
+  auto state = Request(http::verb::get, "/api/state");
+  EXPECT_EQ(json::parse(state.body())["type"], "state");
+
+  auto ok = Request(http::verb::post, "/api/commands", R"({"kind": "set_range", "range_m": 30})");
+  EXPECT_EQ(ok.result(), http::status::ok);
+  EXPECT_EQ(json::parse(ok.body())["id"], 1);
+  auto refused = Request(http::verb::post, "/api/commands", R"({"kind": "set_tilt"})");
+  EXPECT_EQ(refused.result(), http::status::bad_request);
+  EXPECT_EQ(json::parse(refused.body())["error"], "not a set_range");
+  auto garbage = Request(http::verb::post, "/api/commands", "{not json");
+  EXPECT_EQ(garbage.result(), http::status::bad_request);
+  EXPECT_EQ(json::parse(garbage.body())["error"], "the body is not JSON");
+  EXPECT_EQ(server_->stats().commands_accepted, 1u);
+}
+
+TEST_F(ConsoleServerTest, AWebSocketGetsTheStateAnswersItsCommandsAndHearsBroadcasts) {
+  asio::io_context io;
+  websocket::stream<tcp::socket> ws(io);
+  ws.next_layer().connect(tcp::endpoint(asio::ip::make_address("127.0.0.1"), port_));
+  ws.handshake("localhost", "/ws");
+  beast::flat_buffer buffer;
+  auto next = [&] {
+    buffer.consume(buffer.size());
+    ws.read(buffer);
+    return json::parse(beast::buffers_to_string(buffer.data()));
+  };
+  EXPECT_EQ(next()["type"], "state");  // At once, on connecting.
+  ws.text(true);
+  ws.write(asio::buffer(std::string(
+      R"({"op": "command", "request_id": 5, "command": {"kind": "set_range", "range_m": 9}})")));
+  json answer = next();
+  EXPECT_EQ(answer["type"], "command_result");
+  EXPECT_EQ(answer["request_id"], 5);
+  EXPECT_EQ(answer["ok"], true);
+  ws.write(asio::buffer(std::string(R"({"op": "command", "request_id": 6, "command": {}})")));
+  answer = next();
+  EXPECT_EQ(answer["ok"], false);
+  EXPECT_EQ(answer["error"], "not a set_range");
+  ws.write(asio::buffer(std::string("][")));
+  EXPECT_EQ(next()["type"], "error");
+  OnServer([&] { server_->Broadcast(); });
+  EXPECT_EQ(next()["type"], "state");
+  OnServer([&] { EXPECT_EQ(server_->websocket_clients(), 1u); });
+  ws.close(websocket::close_code::normal);
+}
+
+TEST_F(ConsoleServerTest, APageThatDoesNotReadGetsOnlyTheNewestStateAndMemoryStaysBounded) {
+  asio::io_context io;
+  websocket::stream<tcp::socket> ws(io);
+  ws.next_layer().connect(tcp::endpoint(asio::ip::make_address("127.0.0.1"), port_));
+  ws.handshake("localhost", "/ws");
+  OnServer([&] { pad_.assign(200000, 'x'); });
+  // 300 states of 200 kB (60 MB) to a page that reads none of them: the socket's buffers fill,
+  // then each new state replaces the one waiting.
+  for (int i = 0; i < 300; ++i) OnServer([&] { server_->Broadcast(); });
+  uint64_t sent = 0, replaced = 0;
+  OnServer([&] {
+    sent = server_->stats().states_sent;
+    replaced = server_->stats().states_replaced;
+  });
+  EXPECT_GT(replaced, 200u);
+  EXPECT_LT(sent, 100u);
+  // Reading now, the page ends on the newest state.
+  beast::flat_buffer buffer;
+  int last = 0;
+  for (;;) {
+    buffer.consume(buffer.size());
+    ws.read(buffer);
+    last = json::parse(beast::buffers_to_string(buffer.data()))["n"].get<int>();
+    int total = 0;
+    OnServer([&] { total = states_; });
+    if (last == total) break;
+  }
+  EXPECT_EQ(last, 301);  // The first on connecting, then 300 broadcasts.
+}
+
+TEST(ConsoleServer, APortInUseIsAnErrorNamingIt) {
+  asio::io_context io;
+  ConsoleServer a(io, {}), b(io, {});
+  ASSERT_OK(a.Listen("127.0.0.1", 0));
+  const Status s = b.Listen("127.0.0.1", a.port());
+  ASSERT_FALSE(s.ok());
+  EXPECT_NE(s.message().find("127.0.0.1:" + std::to_string(a.port())), std::string::npos)
+      << s.message();
+  EXPECT_FALSE(b.Listen("not-an-address", 0).ok());
+}
+
+}  // namespace
+}  // namespace fls::topside
