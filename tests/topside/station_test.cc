@@ -63,6 +63,60 @@ TEST(Station, SendsCommandsOnceTheVehicleIsHeard) {
   EXPECT_EQ(cmd.id(), 1u);
 }
 
+TEST(Station, TheScriptedOperatorSendsOneGoBackToTheFirstDetectionEvenAcrossARestart) {
+  const std::string dir = test::TempDir("station_first_detection");
+  auto c = Config(dir);
+  c.set_go_back_first_detection_radius_m(15);
+  c.set_go_back_first_detection_min_score(0.3);
+  auto with_detection = [](uint64_t id, uint32_t det, double score, double lat) {
+    wire::PartialMosaic p = Partial(id);
+    wire::Detection* d = p.add_detections();
+    d->set_id(det);
+    d->set_lat_deg(lat);
+    d->set_lon_deg(5.93);
+    d->set_score(score);
+    return p;
+  };
+  auto go_backs = [](const Station& st) {
+    std::vector<wire::GoBack> out;
+    for (const auto& [id, t] : st.commands().commands()) {
+      if (t.command.has_go_back()) out.push_back(t.command.go_back());
+    }
+    return out;
+  };
+  {
+    auto created = Station::Create(c);
+    ASSERT_OK(created);
+    Station& st = *created.value();
+    ASSERT_OK(st.OpenCommandLog(dir + "/console.commands"));
+    ASSERT_OK(st.OpenLog(dir + "/received.frames"));
+    Station::Outbox out;
+    st.HandleMessage(FromVehicle(wire::KIND_PARTIAL_MOSAIC, with_detection(1, 1, 0.2, 43.1)), 1,
+                     &out);
+    EXPECT_TRUE(go_backs(st).empty()) << "below the score";
+    st.HandleMessage(FromVehicle(wire::KIND_PARTIAL_MOSAIC, with_detection(2, 2, 0.6, 43.2)), 2,
+                     &out);
+    st.HandleMessage(FromVehicle(wire::KIND_PARTIAL_MOSAIC, with_detection(3, 3, 0.9, 43.3)), 3,
+                     &out);
+    const auto g = go_backs(st);
+    ASSERT_EQ(g.size(), 1u);
+    EXPECT_EQ(g[0].lat_deg(), 43.2);
+    EXPECT_EQ(g[0].lon_deg(), 5.93);
+    EXPECT_EQ(g[0].radius_m(), 15);
+  }
+  auto created = Station::Create(c);
+  ASSERT_OK(created);
+  Station& st = *created.value();
+  ASSERT_OK(st.OpenCommandLog(dir + "/console.commands"));
+  ASSERT_OK(st.OpenLog(dir + "/received.frames"));
+  Station::Outbox out;
+  st.HandleMessage(FromVehicle(wire::KIND_PARTIAL_MOSAIC, with_detection(4, 4, 0.9, 43.4)), 4,
+                   &out);
+  const auto g = go_backs(st);
+  ASSERT_EQ(g.size(), 1u) << "the restarted station still has it, and sends no second one";
+  EXPECT_EQ(g[0].lat_deg(), 43.2);
+}
+
 TEST(Station, IsCompleteOnlyWhenEveryPartialIsInAndEveryCommandAnswered) {
   auto c = Config(test::TempDir("station"));
   c.add_command("set_tilt { tilt_deg: 5 }");

@@ -42,6 +42,7 @@ int main(int argc, char** argv) {
       ("serve", po::value<unsigned>(), "serve the operator console on this port (0: any free one; the URL is printed as console_url=...)")
       ("serve-address", po::value<std::string>(), "address the console listens on (default 127.0.0.1; 0.0.0.0 for the vessel's network)")
       ("serve-after-complete", "with --exit-when-complete: keep the console up after the mission, until SIGINT or SIGTERM")
+      ("go-back-first-detection", po::value<double>(), "scripted operator: GO BACK to the first detection that arrives, with this second-look radius in metres")
       ("state-dir", po::value<std::string>(), "keep the station's state here: the messages received (a restart keeps the global mosaic), the link's outgoing queue and received ids (default OUT/state)")
       ("log-level", po::value<std::string>()->default_value("info"), "trace|debug|info|warn|error|off");
   // clang-format on
@@ -82,6 +83,9 @@ int main(int argc, char** argv) {
     config.set_serve_port(port);
   }
   if (vm.count("serve-address")) config.set_serve_address(vm["serve-address"].as<std::string>());
+  if (vm.count("go-back-first-detection")) {
+    config.set_go_back_first_detection_radius_m(vm["go-back-first-detection"].as<double>());
+  }
   if (vm.count("serve-after-complete")) config.set_serve_after_complete(true);
   if (vm.count("state-dir")) config.set_state_dir(vm["state-dir"].as<std::string>());
   if (auto s = fls::topside::ValidateConfig(config); !s.ok()) {

@@ -37,6 +37,9 @@ Status ValidateConfig(const config::TopsideConfig& c) {
   if (!(c.warp() > 0)) return bad("warp must be > 0");
   if (!(c.export_interval_s() > 0)) return bad("export_interval_s must be > 0");
   if (c.has_serve_port() && c.serve_port() > 65535) return bad("serve_port must be 0..65535");
+  if (!(c.go_back_first_detection_radius_m() >= 0 && c.go_back_first_detection_radius_m() <= 500)) {
+    return bad("go_back_first_detection_radius_m must be in [0, 500]");
+  }
   if (!(c.console_push_interval_s() >= 0.05 && c.console_push_interval_s() <= 60)) {
     return bad("console_push_interval_s must be in [0.05, 60]");
   }
@@ -131,6 +134,7 @@ void Station::HandleMessage(std::span<const uint8_t> bytes, double now_s, Outbox
         if (pm.detail()) ++counters_.detail_mosaics_received;
         for (const wire::Detection& d : pm.detections()) {
           detections_.emplace(d.id(), d);
+          MaybeGoBackToFirstDetection(d);
         }
         NoteTrack(pm.vehicle_pose());
         spdlog::info("{} mosaic {} from vehicle {}: frames {}..{}, {}x{} cells, {} bytes",
@@ -237,6 +241,7 @@ Status Station::OpenCommandLog(const std::string& path) {
       if (bad.ok()) bad = Status::Corruption(path + ": a command record does not parse");
       return;
     }
+    if (c.has_go_back()) first_detection_go_back_done_ = true;  // Handled before the restart.
     if (auto id = commands_.Add(c); !id.ok() && bad.ok()) {
       bad = Status::Corruption(path + ": command " + std::to_string(c.id()) + ": " +
                                id.status().message());
@@ -249,6 +254,25 @@ Status Station::OpenCommandLog(const std::string& path) {
   command_log_ = std::move(log).value();
   if (!command_log_->replay_note().empty()) spdlog::warn("{}", command_log_->replay_note());
   return Status::Ok();
+}
+
+void Station::MaybeGoBackToFirstDetection(const wire::Detection& d) {
+  const double radius = config_.go_back_first_detection_radius_m();
+  if (!(radius > 0) || first_detection_go_back_done_ || replaying_) return;
+  if (d.score() < config_.go_back_first_detection_min_score()) return;
+  if (d.lat_deg() == 0.0 && d.lon_deg() == 0.0) return;
+  wire::Command c;
+  c.mutable_go_back()->set_lat_deg(d.lat_deg());
+  c.mutable_go_back()->set_lon_deg(d.lon_deg());
+  c.mutable_go_back()->set_radius_m(radius);
+  auto id = AddCommand(c);
+  if (!id.ok()) {
+    spdlog::error("GO BACK to the first detection not queued: {}", id.status().message());
+    return;
+  }
+  first_detection_go_back_done_ = true;
+  spdlog::info("first detection {} (score {:.2f}) at {:.6f}, {:.6f}: GO BACK queued as command {}",
+               d.id(), d.score(), d.lat_deg(), d.lon_deg(), *id);
 }
 
 Result<uint64_t> Station::AddCommand(wire::Command command) {

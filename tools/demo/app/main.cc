@@ -28,8 +28,8 @@ int main(int argc, char** argv) {
   // clang-format off
   options.add_options()
       ("out", po::value<std::string>(), "output directory (created if missing)")
-      ("scenario", po::value<std::string>(), "mission: lawnmower|circle|cross|transect|static (default transect)")
-      ("frames", po::value<unsigned>(), "sonar pings in the mission (default 120)")
+      ("scenario", po::value<std::string>(), "mcm (default: the whole MCM mission: lawnmower survey, 5,400 bps modem with 5 % loss, range change, detail request, GO BACK to the first detection) or a short scripted run over lawnmower|circle|cross|transect|static")
+      ("frames", po::value<unsigned>(), "planned sonar pings at 10 Hz (default: mcm 2210, the whole lawnmower; others 120)")
       ("bitrate-bps", po::value<double>(), "link bit rate each way (default 5400)")
       ("delay-ms", po::value<double>(), "one-way link delay (default: 1,000 m of water, 667 ms)")
       ("seed", po::value<uint64_t>(), "seed of the synthetic seabed (default 1)")
@@ -38,6 +38,7 @@ int main(int argc, char** argv) {
       ("modem", po::value<std::string>(), "run the link as modem packets over a shared half-duplex medium: micromodem-rate1|micromodem-rate5|fsk-80bps|optical|clean-5400 (its bit rate replaces --bitrate-bps)")
       ("loss", po::value<double>(), "with --modem: i.i.d. packet loss probability in [0, 1); the daemons' transport repairs it")
       ("no-go-back", "the scripted operator sends no GO BACK (shorter missions; go_back_executed is then false)")
+      ("partial-every", po::value<unsigned>(), "fls-subsea publishes a partial mosaic every N pings (default: mcm 30, others 10)")
       ("serve", po::value<unsigned>(), "serve the operator console on this port (0: any free one; printed as console_url=...)")
       ("config", po::value<std::string>(), "config file, protobuf text format (fls.config.DemoConfig)")
       ("print-config", "print the effective config and exit");
@@ -61,6 +62,7 @@ int main(int argc, char** argv) {
   if (vm.count("modem")) config.set_modem(vm["modem"].as<std::string>());
   if (vm.count("loss")) config.set_loss(vm["loss"].as<double>());
   if (vm.count("no-go-back")) config.set_go_back(false);
+  if (vm.count("partial-every")) config.set_partial_every(vm["partial-every"].as<unsigned>());
   if (vm.count("serve")) {
     if (vm["serve"].as<unsigned>() > 65535) {
       return fls::Fail(spec.program, "--serve: port must be 0..65535", fls::kExitUsage);

@@ -42,6 +42,31 @@ std::string Fmt(double v) {
 // the ASV's ~11 m turn radius: ~240 s), and for a vehicle that pings slower than 10 Hz under
 // --warp.
 constexpr double kGoBackAllowanceS = 600.0;
+// The MCM mission: the range the operator sets, and the GO BACK's second-look radius (a cross
+// of 15 m half-legs, flyable at the ASV's ~11 m turn radius).
+constexpr double kMcmRangeM = 30.0;
+constexpr double kMcmGoBackRadiusM = 15.0;
+constexpr uint32_t kMcmPartialEvery = 30;
+
+// The MCM mission's operator: one range change (further, for a wider swath), a detailed mosaic
+// of an area of the first lane; GO BACK goes to the first detection (fls-topside
+// --go-back-first-detection).
+Result<std::string> McmCommands() {
+  const config::SubseaConfig defaults;
+  auto frame = geo::LocalFrame::Create({defaults.origin_lat_deg(), defaults.origin_lon_deg()});
+  if (!frame.ok()) return frame.status();
+  auto a = frame->ToLatLon({20.0, -6.0});
+  auto b = frame->ToLatLon({32.0, 6.0});
+  if (!a.ok() || !b.ok()) return Status::InvalidArgument("demo geometry");
+  std::ostringstream s;
+  s << "# The MCM mission's scripted operator (fls.wire.CommandScript, text format); GO BACK\n"
+    << "# to the first detection is fls-topside's --go-back-first-detection.\n"
+    << "command { set_range { range_m: " << kMcmRangeM << " } }\n"
+    << "command { request_detail { box { min_lat_deg: " << Fmt(a->lat_deg)
+    << " min_lon_deg: " << Fmt(a->lon_deg) << " max_lat_deg: " << Fmt(b->lat_deg)
+    << " max_lon_deg: " << Fmt(b->lon_deg) << " } cell_m: 0.2 quality: 90 } }\n";
+  return s.str();
+}
 
 Result<std::string> DemoCommands(bool go_back) {
   // fls-subsea runs with its default mission origin.
@@ -79,10 +104,22 @@ Result<nlohmann::json> ReadJson(const std::string& path) {
 
 }  // namespace
 
-Status ValidateConfig(const config::DemoConfig& c) {
+config::DemoConfig EffectiveConfig(const config::DemoConfig& in) {
+  if (in.scenario() != "mcm") return in;
+  config::DemoConfig c = in;
+  c.set_scenario("lawnmower");
+  if (!in.has_frames()) c.set_frames(kMcmFrames);
+  if (!in.has_modem()) c.set_modem("clean-5400");
+  if (!in.has_loss()) c.set_loss(0.05);
+  if (!in.has_partial_every()) c.set_partial_every(kMcmPartialEvery);
+  return c;
+}
+
+Status ValidateConfig(const config::DemoConfig& in) {
+  const config::DemoConfig c = EffectiveConfig(in);
   if (c.out_dir().empty()) return Status::InvalidArgument("--out DIR is required");
   if (auto p = sim::ParsePattern(c.scenario()); !p.ok()) {
-    return Status::InvalidArgument("--scenario: " + p.status().message());
+    return Status::InvalidArgument("--scenario: " + p.status().message() + " (or mcm)");
   }
   if (c.frames() < 1 || c.frames() > 1000000)
     return Status::InvalidArgument("frames must be 1..1000000");
@@ -103,13 +140,15 @@ Status ValidateConfig(const config::DemoConfig& c) {
   return Status::Ok();
 }
 
-Result<MissionOutcome> RunMission(const config::DemoConfig& c, const MissionHooks& hooks) {
+Result<MissionOutcome> RunMission(const config::DemoConfig& requested, const MissionHooks& hooks) {
   const auto wall_start = std::chrono::steady_clock::now();
+  const bool mcm = requested.scenario() == "mcm";
+  const config::DemoConfig c = EffectiveConfig(requested);
   const fs::path out = c.out_dir();
   const fs::path logs = out / "logs";
   if (Status s = EnsureDirectory(logs.string()); !s.ok()) return s;
   const std::string bin = BinDir(c);
-  auto commands = DemoCommands(c.go_back());
+  auto commands = mcm ? McmCommands() : DemoCommands(c.go_back());
   if (!commands.ok()) return commands.status();
   const std::string commands_path = (out / "commands.pb.txt").string();
   if (Status s = WriteFileAtomic(commands_path, commands.value()); !s.ok()) return s;
@@ -174,6 +213,9 @@ Result<MissionOutcome> RunMission(const config::DemoConfig& c, const MissionHook
                                            topside_stats,
                                            "--state-dir",
                                            topside_state.string()};
+  if (mcm && c.go_back()) {
+    topside_args.insert(topside_args.end(), {"--go-back-first-detection", Fmt(kMcmGoBackRadiusM)});
+  }
   const bool serving = c.has_serve_port();
   if (serving) {
     topside_args.insert(topside_args.end(),
@@ -196,18 +238,23 @@ Result<MissionOutcome> RunMission(const config::DemoConfig& c, const MissionHook
     const nlohmann::json j = nlohmann::json::parse(in, nullptr, false);
     return !j.is_discarded() && j.value("mission_complete", false);
   };
-  auto subsea = ChildProcess::Start(
-      bin + "/fls-subsea", {"--link",         "127.0.0.1:" + std::to_string(subsea_port),
-                            "--frames",       std::to_string(c.frames()),
-                            "--seed",         std::to_string(c.seed()),
-                            "--scenario",     c.scenario(),
-                            "--cell-m",       Fmt(kDemoCellM),
-                            "--ping-rate-hz", Fmt(ping_rate_hz),
-                            "--warp",         warp,
-                            "--stats-json",   subsea_stats,
-                            "--truth-json",   (out / "truth.json").string(),
-                            "--state-dir",    subsea_state.string()},
-      (logs / "fls-subsea.out").string(), (logs / "fls-subsea.log").string());
+  std::vector<std::string> subsea_args = {
+      "--link",         "127.0.0.1:" + std::to_string(subsea_port),
+      "--frames",       std::to_string(c.frames()),
+      "--seed",         std::to_string(c.seed()),
+      "--scenario",     c.scenario(),
+      "--cell-m",       Fmt(kDemoCellM),
+      "--ping-rate-hz", Fmt(ping_rate_hz),
+      "--warp",         warp,
+      "--stats-json",   subsea_stats,
+      "--truth-json",   (out / "truth.json").string(),
+      "--state-dir",    subsea_state.string()};
+  if (c.has_partial_every()) {
+    subsea_args.insert(subsea_args.end(), {"--partial-every", std::to_string(c.partial_every())});
+  }
+  auto subsea =
+      ChildProcess::Start(bin + "/fls-subsea", subsea_args, (logs / "fls-subsea.out").string(),
+                          (logs / "fls-subsea.log").string());
   if (!subsea.ok()) return subsea.status();
 
   // The topside ends the mission: it exits once everything is in (or at its time limit).
@@ -274,6 +321,9 @@ Result<MissionOutcome> RunMission(const config::DemoConfig& c, const MissionHook
       std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count();
   r["warp"] = c.warp();
   r["frames_requested"] = c.frames();
+  r["scenario"] = requested.scenario();
+  r["modem"] = c.modem();
+  r["loss"] = c.loss();
   r["link"] = L;
   // Each daemon's end of the reliable transport (LinkClientJson; docs/link.md).
   r["transport"] = {{"subsea", S.value("link", nlohmann::json::object())},

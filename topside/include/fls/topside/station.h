@@ -115,6 +115,9 @@ class Station {
   std::optional<wire::Pose> first_pose_;
   std::optional<double> last_heard_s_;
   std::optional<double> last_message_age_s_;
+  // The scripted GO BACK to the first detection (config go_back_first_detection_radius_m).
+  bool first_detection_go_back_done_ = false;
+  void MaybeGoBackToFirstDetection(const wire::Detection& detection);
   bool replaying_ = false;
   void NoteTrack(const wire::Pose& pose);
   uint64_t next_message_id_ = 1;

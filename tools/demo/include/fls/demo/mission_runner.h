@@ -14,6 +14,13 @@ namespace fls::demo {
 // Checks a config before start; the message names the field.
 Status ValidateConfig(const config::DemoConfig& config);
 
+// The config a mission really runs: scenario "mcm" becomes the lawnmower survey with the
+// modem, loss and frames of the whole MCM mission, where not set explicitly; any other is
+// returned as it is.
+config::DemoConfig EffectiveConfig(const config::DemoConfig& config);
+// Pings of the mcm mission's lawnmower at 10 Hz (the planned route ends at ping 2,202).
+constexpr uint32_t kMcmFrames = 2210;
+
 struct MissionOutcome {
   nlohmann::json report;  // As written to report.json.
   bool success = false;   // Every partial sent was received, every command acknowledged.
