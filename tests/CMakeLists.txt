@@ -37,6 +37,7 @@ fls_test(subsea_test
           subsea/vehicle_registration_test.cc
   DEPS fls_subsea)
 fls_test(atr_test SOURCES subsea/atr_test.cc DEPS fls_subsea)
+fls_test(mission_executor_test SOURCES subsea/mission_executor_test.cc DEPS fls_subsea)
 fls_test(topside_test
   SOURCES topside/command_tracker_test.cc topside/global_mosaic_test.cc topside/station_test.cc
   DEPS fls_topside)

@@ -22,8 +22,10 @@ int main(int argc, char** argv) {
       "or a recording / Oculus log replayed with --input), mosaics each frame from navigation,\n"
       "publishes a georeferenced partial mosaic (JPEG + coverage mask) every N frames to the\n"
       "link, and answers the vessel's commands (GO BACK, set range, set tilt, request detail)\n"
-      "with acknowledgements. After the last ping it keeps obeying commands until SIGINT or\n"
-      "SIGTERM, then writes --stats-json.\n\n"
+      "with acknowledgements. GO BACK interrupts the planned pattern for a second look at a\n"
+      "point or a reported detection (a cross through it or a circle around it, --second-look),\n"
+      "then resumes the plan where it was left. After the last ping it keeps obeying commands\n"
+      "until SIGINT or SIGTERM, then writes --stats-json.\n\n"
       "Offline (post-mission analysis): --offline mosaics the whole --input (a recording or an\n"
       "Oculus log, told apart by its bytes; or the simulated mission without --input) as fast as\n"
       "it goes and writes DIR/mosaic.png + .pgw, DIR/partials/partial_NNNN.png + .pgw and\n"
@@ -48,6 +50,7 @@ int main(int argc, char** argv) {
       ("codec", po::value<std::string>(), "partial mosaics as jpeg (default) | webp | jpeg2000 | png (docs/compression.md)")
       ("send-threshold", po::value<unsigned>(), "ATR: objects counted in a partial to send it whole, else a summary (default 1; 0: send all)")
       ("no-atr", "no ATR: every partial is sent, without detections")
+      ("second-look", po::value<std::string>(), "GO BACK's second look when the command names none: cross (default; arms of second_look.radius_m, 15 m) | circle (clockwise, second_look.circle_laps laps); a GoBack's radius_m 0 takes second_look.radius_m")
       ("cell-m", po::value<double>(), "mosaic cell in metres (default: twice the range resolution)")
       ("offline", "mosaic the whole input now, without a link, into --out")
       ("out", po::value<std::string>(), "offline: the output directory")
@@ -95,6 +98,8 @@ int main(int argc, char** argv) {
   if (vm.count("send-threshold"))
     config.mutable_atr()->set_send_threshold(vm["send-threshold"].as<unsigned>());
   if (vm.count("no-atr")) config.mutable_atr()->set_enabled(false);
+  if (vm.count("second-look"))
+    config.mutable_second_look()->set_pattern(vm["second-look"].as<std::string>());
   if (vm.count("cell-m")) config.mutable_mosaic()->set_cell_m(vm["cell-m"].as<double>());
   if (vm.count("blend")) config.mutable_mosaic()->set_blend(vm["blend"].as<std::string>());
   if (vm.count("registration")) {

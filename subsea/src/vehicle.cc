@@ -11,8 +11,6 @@ namespace fls::subsea {
 namespace {
 
 constexpr uint64_t kMaxDetailCells = 4'000'000;
-constexpr double kMaxGoBackDistanceM = 5000.0;
-constexpr double kMaxGoBackRadiusM = 500.0;
 
 std::string Num(double v) {
   char buf[32];
@@ -53,6 +51,12 @@ PartialPolicyConfig PolicyOf(const config::PartialConfig& p, const geo::LocalFra
     c.gates.push_back(l);
   }
   return c;
+}
+
+// The simulator steers; any other source replays a track it cannot change.
+std::unique_ptr<Helm> MakeHelm(sim::Simulator* sim, const FrameSource& source) {
+  if (sim) return std::make_unique<SimulatorHelm>(sim);
+  return std::make_unique<UnsteerableHelm>(source.Describe() + " cannot be steered");
 }
 
 // A detector score (contrast: echo / background, > 1) as the wire's confidence in 0..1.
@@ -207,6 +211,7 @@ Status ValidateConfig(const config::SubseaConfig& c) {
         return bad(at + ": length_m and width_m must be > 0");
     }
   }
+  if (Status s = ValidateSecondLookConfig(c.second_look()); !s.ok()) return s;
   if (!(c.status_interval_s() > 0)) return bad("status_interval_s must be > 0");
   if (!(c.warp() > 0)) return bad("warp must be > 0");
   return Status::Ok();
@@ -247,6 +252,7 @@ Vehicle::Vehicle(const config::SubseaConfig& config, geo::LocalFrame frame,
       zone_{frame_.origin_utm().zone, frame_.origin_utm().north},
       source_(std::move(source)),
       sim_(sim),
+      executor_(MakeHelm(sim, *source_), frame_, SecondLookOptionsFrom(config.second_look())),
       pending_(std::move(first)),
       cut_{config.mosaic().near_cut_m(), config.mosaic().edge_cut_deg()},
       projector_(cell_m, cut_),
@@ -330,18 +336,13 @@ bool Vehicle::Ping(double now_s, Outbox* out) {
   const bool fresh = !frame.has_value();
   if (!frame) frame = source_->Next();
   if (!frame) {
-    source_done_ = true;
     if (!source_->status().ok()) spdlog::error("source: {}", source_->status().message());
-    if (partial_frames_ > 0) PublishPartial(now_s, out);
-    spdlog::info("mission complete after {} pings", counters_.frames_processed);
+    FinishMission(now_s, out);
     return false;
   }
   // Settings changed before this ping are now in effect.
   for (uint64_t id : fresh ? std::exchange(awaiting_next_ping_, {}) : std::vector<uint64_t>{}) {
-    wire::CommandAck ack = acks_[id];
-    ack.set_executed(true);
-    ++counters_.commands_executed;
-    SendAck(ack, now_s, out);
+    SendExecuted(id, now_s, out);
   }
   last_pose_ = LocalPose(*frame);
   frame_time_s_ = frame->timestamp_s;
@@ -380,20 +381,11 @@ bool Vehicle::Ping(double now_s, Outbox* out) {
   last_frame_s_ = now_s;
   ++counters_.frames_processed;
 
-  for (uint64_t detour : sim_ ? sim_->TakeCompletedDetours() : std::vector<uint64_t>{}) {
-    const auto it = detour_to_command_.find(detour);
-    if (it == detour_to_command_.end()) continue;
-    wire::CommandAck ack = acks_[it->second];
-    ack.set_executed(true);
-    ++counters_.commands_executed;
-    SendAck(ack, now_s, out);
-    detour_to_command_.erase(it);
-  }
+  // Second looks this ping finished.
+  for (uint64_t id : executor_.Poll()) SendExecuted(id, now_s, out);
   if (sim_ && sim_->done()) {
     // The simulator knows its last ping: finish now rather than on the next tick.
-    source_done_ = true;
-    if (partial_frames_ > 0) PublishPartial(now_s, out);
-    spdlog::info("mission complete after {} pings", counters_.frames_processed);
+    FinishMission(now_s, out);
   } else if (act.publish_after) {
     PublishPartial(now_s, out);
   }
@@ -845,7 +837,10 @@ void Vehicle::PublishPartial(double now_s, Outbox* out) {
         pm.set_end_time_s(partial_end_s_);
         pm.set_frame_count(partial_frames_);
         *pm.mutable_vehicle_pose() = CurrentPose(now_s);
-        for (wire::Detection& d : detections) *pm.add_detections() = std::move(d);
+        for (wire::Detection& d : detections) {
+          executor_.NoteReportedTarget(d.id(), {d.x_m(), d.y_m()});
+          *pm.add_detections() = std::move(d);
+        }
         out->push_back(Envelope(wire::KIND_PARTIAL_MOSAIC, now_s, pm));
         ++counters_.partial_mosaics_sent;
         counters_.detections_sent += pm.detections_size();
@@ -989,28 +984,9 @@ wire::CommandAck Vehicle::Decide(const wire::Command& c, double now_s, Outbox* o
       return Ack(c.id(), true, "from the next partial:" + note, true);
     }
     case wire::Command::kGoBack: {
-      const auto& g = c.go_back();
-      if (!sim_) return Ack(c.id(), false, source_->Describe() + " cannot be steered");
-      if (source_done_)
-        return Ack(c.id(), false, "mission complete: no pings left for a second look");
-      auto xy = frame_.ToLocal({g.lat_deg(), g.lon_deg()});
-      if (!xy.ok()) return Ack(c.id(), false, "go_back position: " + xy.status().message());
-      const double dist = (xy.value() - position()).norm();
-      if (dist > kMaxGoBackDistanceM) {
-        return Ack(c.id(), false,
-                   "go_back point is " + Num(std::round(dist)) + " m away, more than " +
-                       Num(kMaxGoBackDistanceM) + " m");
-      }
-      if (!(g.radius_m() > 0 && g.radius_m() <= kMaxGoBackRadiusM)) {
-        return Ack(
-            c.id(), false,
-            "radius_m " + Num(g.radius_m()) + " must be in (0, " + Num(kMaxGoBackRadiusM) + "]");
-      }
-      const uint64_t detour = sim_->GoBack(xy->x(), xy->y(), g.radius_m());
-      detour_to_command_[detour] = c.id();
-      return Ack(
-          c.id(), true,
-          "second look: cross of " + Num(g.radius_m()) + " m at " + Num(std::round(dist)) + " m");
+      Result<std::string> note = executor_.GoBack(c.id(), c.go_back());
+      if (!note.ok()) return Ack(c.id(), false, note.status().message());
+      return Ack(c.id(), true, *note);
     }
     case wire::Command::kRequestDetail: {
       const auto& d = c.request_detail();
@@ -1075,6 +1051,7 @@ wire::CommandAck Vehicle::Decide(const wire::Command& c, double now_s, Outbox* o
              DetectOn({values, alpha, box.col0, box.row0, mosaic_.cell_m()},
                       {},  // The frames seen from anywhere: no shadow direction.
                       &near_expected)) {
+          executor_.NoteReportedTarget(det.id(), {det.x_m(), det.y_m()});
           *pm.add_detections() = std::move(det);
         }
         counters_.detections_sent += pm.detections_size();
@@ -1099,15 +1076,38 @@ void Vehicle::SendAck(const wire::CommandAck& ack, double now_s, Outbox* out) {
   out->push_back(Envelope(wire::KIND_COMMAND_ACK, now_s, ack));
 }
 
+void Vehicle::SendExecuted(uint64_t id, double now_s, Outbox* out) {
+  wire::CommandAck& ack = acks_[id];
+  ack.set_executed(true);
+  ++counters_.commands_executed;
+  SendAck(ack, now_s, out);
+}
+
+void Vehicle::FinishMission(double now_s, Outbox* out) {
+  source_done_ = true;
+  executor_.Complete();
+  if (partial_frames_ > 0) PublishPartial(now_s, out);
+  spdlog::info("mission complete after {} pings", counters_.frames_processed);
+}
+
 std::vector<uint8_t> Vehicle::MakeStatus(double now_s, uint64_t backlog_bytes,
                                          uint32_t backlog_messages) {
   wire::VehicleStatus st;
   *st.mutable_pose() = CurrentPose(now_s);
   st.set_speed_mps(sim_ ? sim_->speed_mps() : 0.0);
-  st.set_mission_state(source_done_                      ? wire::MISSION_COMPLETE
-                       : sim_ && sim_->on_detour()       ? wire::MISSION_GOING_BACK
-                       : counters_.frames_processed == 0 ? wire::MISSION_STARTING
-                                                         : wire::MISSION_SURVEYING);
+  switch (executor_.phase()) {
+    case MissionPhase::kSecondLook:
+    case MissionPhase::kReturning:
+      st.set_mission_state(wire::MISSION_GOING_BACK);
+      break;
+    case MissionPhase::kComplete:
+      st.set_mission_state(wire::MISSION_COMPLETE);
+      break;
+    case MissionPhase::kSurveying:
+      st.set_mission_state(counters_.frames_processed == 0 ? wire::MISSION_STARTING
+                                                           : wire::MISSION_SURVEYING);
+      break;
+  }
   st.set_sonar_range_m(range_m_);
   st.set_sonar_tilt_deg(tilt_deg_);
   st.set_queue_backlog_bytes(backlog_bytes);

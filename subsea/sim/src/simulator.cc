@@ -277,10 +277,6 @@ Status Simulator::SetTilt(double tilt_deg) {
   return Status::Ok();
 }
 
-uint64_t Simulator::GoBack(double x_m, double y_m, double radius_m) {
-  return trajectory_.InsertDetour(Trajectory::SecondLookCross({x_m, y_m}, radius_m));
-}
-
 std::optional<SonarFrame> Simulator::Next() {
   if (done()) return std::nullopt;
   if (next_ping_ > 0) trajectory_.Step(1.0 / ping_rate_hz_);

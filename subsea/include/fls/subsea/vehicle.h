@@ -21,6 +21,7 @@
 #include "fls/proto/wire.pb.h"
 #include "fls/sim/simulator.h"
 #include "fls/subsea/atr.h"
+#include "fls/subsea/mission_executor.h"
 #include "fls/subsea/nav_filter.h"
 #include "fls/subsea/partial_policy.h"
 #include "fls/subsea/projector.h"
@@ -105,6 +106,8 @@ class Vehicle {
   const TileMosaic& mosaic() const { return mosaic_; }
   // The simulator when it is the source (it can fly a GO BACK), else null.
   const sim::Simulator* simulator() const { return sim_; }
+  // The mission's state and its GO BACKs.
+  const MissionExecutor& executor() const { return executor_; }
   double ping_interval_s() const;
   double range_m() const { return range_m_; }
   double tilt_deg() const { return tilt_deg_; }
@@ -162,6 +165,10 @@ class Vehicle {
   void HandleCommand(const wire::Command& command, double now_s, Outbox* out);
   wire::CommandAck Decide(const wire::Command& command, double now_s, Outbox* out);
   void SendAck(const wire::CommandAck& ack, double now_s, Outbox* out);
+  // Marks command `id`'s ack executed and sends it.
+  void SendExecuted(uint64_t id, double now_s, Outbox* out);
+  // The source is done: the last partial goes out, GO BACK is refused from now on.
+  void FinishMission(double now_s, Outbox* out);
   std::vector<uint8_t> Envelope(wire::MessageKind kind, double now_s,
                                 const google::protobuf::MessageLite& payload);
   wire::Pose CurrentPose(double now_s) const;
@@ -171,6 +178,7 @@ class Vehicle {
   GridZone zone_;
   std::unique_ptr<FrameSource> source_;
   sim::Simulator* sim_;                // source_ when it is the simulator.
+  MissionExecutor executor_;           // Steers sim_ when there is one; else refuses GO BACK.
   std::optional<SonarFrame> pending_;  // Read ahead at start to size the mosaic.
   bool source_done_ = false;
   bool has_nav_ = true;
@@ -222,9 +230,8 @@ class Vehicle {
   double last_frame_s_ = 0.0;
   uint64_t next_message_id_ = 1;
   uint64_t next_partial_id_ = 1;
-  std::map<uint64_t, wire::CommandAck> acks_;       // Last ack per command id.
-  std::vector<uint64_t> awaiting_next_ping_;        // Settings applied from the next ping.
-  std::map<uint64_t, uint64_t> detour_to_command_;  // GO BACK detour id -> command id.
+  std::map<uint64_t, wire::CommandAck> acks_;  // Last ack per command id.
+  std::vector<uint64_t> awaiting_next_ping_;   // Settings applied from the next ping.
   VehicleCounters counters_;
 };
 

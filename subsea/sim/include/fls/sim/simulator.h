@@ -9,6 +9,7 @@
 #include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "fls/common/frame_source.h"
@@ -41,10 +42,16 @@ class Simulator final : public FrameSource {
   Status SetRange(double range_m) override;
   Status SetTilt(double tilt_deg) override;
 
-  // GO BACK: a second-look cross of half-size `radius_m` at a local point, then the plan resumes.
-  uint64_t GoBack(double x_m, double y_m, double radius_m);
+  // Steering (a GO BACK's second look, planned by the mission executor in fls-subsea): the
+  // vehicle leaves the plan to fly `waypoints` (local frame), returns and resumes the plan where
+  // it left it; as Trajectory::InsertDetour, whose id it returns.
+  uint64_t InsertDetour(std::vector<Eigen::Vector2d> waypoints) {
+    return trajectory_.InsertDetour(std::move(waypoints));
+  }
   std::vector<uint64_t> TakeCompletedDetours() { return trajectory_.TakeCompletedDetours(); }
   bool on_detour() const { return trajectory_.on_detour(); }
+  // The vehicle's motion (turn radius, progress along the plan).
+  const Trajectory& trajectory() const { return trajectory_; }
 
   // `frames` pings of the planned mission; pings flown on a GO BACK detour come on top (at
   // most kMaxDetourPings in all), so a second look does not cut the survey short.
