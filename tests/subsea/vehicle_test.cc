@@ -4,6 +4,7 @@
 
 #include <cmath>
 #include <filesystem>
+#include <optional>
 
 #include "fls/common/envelope.h"
 #include "fls/common/recording.h"
@@ -70,6 +71,16 @@ wire::CommandAck OnlyAck(const Vehicle::Outbox& out) {
     EXPECT_TRUE(ParsePayload(envs.back(), &ack).ok());
   }
   return ack;
+}
+
+wire::VehicleStatus StatusOf(Vehicle& v) {
+  auto env = ParseEnvelope(v.MakeStatus(0, 0, 0));
+  EXPECT_TRUE(env.ok());
+  wire::VehicleStatus st;
+  if (env.ok()) {
+    EXPECT_TRUE(ParsePayload(*env, &st).ok());
+  }
+  return st;
 }
 
 std::unique_ptr<Vehicle> Make(const config::SubseaConfig& c) {
@@ -216,6 +227,7 @@ TEST(Vehicle, SetRangeIsAcceptedThenExecutedOnTheNextPing) {
 
 TEST(Vehicle, RejectsSettingsOutsideTheSonarsLimitsWithAReason) {
   auto v = Make(SmallMission());
+  const double tilt_deg = v->simulator()->tilt_deg();
   Vehicle::Outbox out;
   wire::Command c;
   c.set_id(1);
@@ -225,11 +237,21 @@ TEST(Vehicle, RejectsSettingsOutsideTheSonarsLimitsWithAReason) {
   EXPECT_EQ(ack.result(), wire::CommandAck::REJECTED);
   EXPECT_NE(ack.reason().find("outside"), std::string::npos) << ack.reason();
   out.clear();
+  EXPECT_EQ(ack.reason(), "range_m 500 is outside the sonar's 5..100 m");
+  out.clear();
   c.set_id(2);
   c.mutable_set_tilt()->set_tilt_deg(-40);
   v->HandleMessage(CommandBytes(c), 0, &out);
-  EXPECT_EQ(OnlyAck(out).result(), wire::CommandAck::REJECTED);
+  ack = OnlyAck(out);
+  EXPECT_EQ(ack.result(), wire::CommandAck::REJECTED);
+  EXPECT_EQ(ack.reason(), "tilt_deg -40 is outside the sonar's 0..30 deg");
+  out.clear();
+  c.set_id(3);
+  c.mutable_set_tilt()->set_tilt_deg(31);
+  v->HandleMessage(CommandBytes(c), 0, &out);
+  EXPECT_EQ(OnlyAck(out).reason(), "tilt_deg 31 is outside the sonar's 0..30 deg");
   EXPECT_EQ(v->simulator()->range_m(), 30);  // Unchanged.
+  EXPECT_EQ(v->simulator()->tilt_deg(), tilt_deg);
 }
 
 TEST(Vehicle, ExecutesACommandIdOnceAndAnswersRepeats) {
@@ -321,11 +343,12 @@ TEST(Vehicle, GoBackDetoursAndIsExecutedWhenTheSecondLookIsDone) {
   c.mutable_go_back()->set_radius_m(2);
   v->HandleMessage(CommandBytes(c), 0, &out);
   EXPECT_EQ(OnlyAck(out).result(), wire::CommandAck::ACCEPTED);
+  EXPECT_EQ(StatusOf(*v).mission_state(), wire::MISSION_GOING_BACK);
   out.clear();
-  bool executed = false;
+  int executed = 0;
   double closest_m = 1e9;
-  for (int i = 0; i < 3000 && !executed; ++i) {
-    v->Ping(i * 0.1, &out);
+  int i = 0;
+  for (; v->Ping(i * 0.1, &out); ++i) {
     const auto& truth = v->simulator()->true_pose();
     closest_m =
         std::min(closest_m, (Eigen::Vector2d(truth.x_m, truth.y_m) - Eigen::Vector2d(3, 4)).norm());
@@ -333,12 +356,24 @@ TEST(Vehicle, GoBackDetoursAndIsExecutedWhenTheSecondLookIsDone) {
       if (e.kind() != wire::KIND_COMMAND_ACK) continue;
       wire::CommandAck ack;
       ASSERT_OK(ParsePayload(e, &ack));
-      executed = ack.executed() && ack.command_id() == 7;
+      if (ack.executed() && ack.command_id() == 7) ++executed;
     }
     out.clear();
+    if (v->simulator()->on_detour()) {
+      ASSERT_EQ(StatusOf(*v).mission_state(), wire::MISSION_GOING_BACK) << "ping " << i;
+    } else if (executed > 0 && !v->mission_complete()) {
+      ASSERT_EQ(StatusOf(*v).mission_state(), wire::MISSION_SURVEYING) << "ping " << i;
+    }
   }
-  EXPECT_TRUE(executed);
+  EXPECT_EQ(executed, 1);
   EXPECT_LT(closest_m, 0.5);  // It passed the cross's northern end, 2 m north of the point.
+  EXPECT_EQ(StatusOf(*v).mission_state(), wire::MISSION_COMPLETE);
+  // The vessel repeats the command: the answer is the latest, executed, and nothing is flown.
+  v->HandleMessage(CommandBytes(c), i * 0.1, &out);
+  const wire::CommandAck repeat = OnlyAck(out);
+  EXPECT_EQ(repeat.result(), wire::CommandAck::ACCEPTED);
+  EXPECT_TRUE(repeat.executed());
+  EXPECT_FALSE(v->simulator()->on_detour());
 }
 
 TEST(Vehicle, GoBackAfterTheMissionIsRejected) {
@@ -449,6 +484,70 @@ TEST(VehicleAtr, SendsAPartialWithItsDetectionsWhenTheCountReachesTheThreshold) 
   EXPECT_GE(near, 1) << "no detection within " << kDetectionToleranceM << " m of the target";
   EXPECT_EQ(v->counters().partial_mosaics_sent + v->counters().partial_summaries_sent,
             kTargetMissionFrames / 10);
+}
+
+// The operator picks a detection the vehicle sent and sends it back by its id: the vehicle
+// looks it up and flies a second look over it (the configured default: a cross of
+// second_look.radius_m). Its pose goes with every partial mosaic and status.
+TEST(VehicleAtr, GoBackToADetectionItReportedFliesOverItAndRefusesAnUnknownId) {
+  config::SubseaConfig cfg = TargetMission(1);
+  cfg.mutable_second_look()->set_radius_m(12);
+  auto v = Make(cfg);
+  const sim::SeabedObject& target = v->simulator()->objects().front();
+  Vehicle::Outbox out;
+  std::optional<wire::Detection> found;
+  int i = 0;
+  for (; !found && v->Ping(i * 0.1, &out); ++i) {
+    for (const auto& e : Parse(out)) {
+      wire::PartialMosaic pm;
+      if (e.kind() != wire::KIND_PARTIAL_MOSAIC || !ParsePayload(e, &pm).ok()) continue;
+      EXPECT_NE(pm.vehicle_pose().lat_deg(), 0.0);
+      EXPECT_NEAR(pm.vehicle_pose().x_m(), v->position().x(), 1e-9);
+      for (const auto& d : pm.detections()) {
+        if (std::hypot(d.x_m() - target.x_m, d.y_m() - target.y_m) < kDetectionToleranceM) {
+          found = d;
+        }
+      }
+    }
+    out.clear();
+  }
+  ASSERT_TRUE(found.has_value()) << "the target was not reported";
+  const wire::VehicleStatus st = StatusOf(*v);
+  EXPECT_NEAR(st.pose().y_m(), v->position().y(), 1e-9);
+  EXPECT_NE(st.pose().lon_deg(), 0.0);
+
+  wire::Command c;
+  c.set_id(5);
+  c.mutable_go_back()->set_target_id(found->id() + 1000);
+  v->HandleMessage(CommandBytes(c), i * 0.1, &out);
+  wire::CommandAck ack = OnlyAck(out);
+  EXPECT_EQ(ack.result(), wire::CommandAck::REJECTED);
+  EXPECT_NE(ack.reason().find("unknown target " + std::to_string(found->id() + 1000)),
+            std::string::npos)
+      << ack.reason();
+  out.clear();
+  c.set_id(6);
+  c.mutable_go_back()->set_target_id(found->id());
+  v->HandleMessage(CommandBytes(c), i * 0.1, &out);
+  ack = OnlyAck(out);
+  ASSERT_EQ(ack.result(), wire::CommandAck::ACCEPTED) << ack.reason();
+  EXPECT_NE(ack.reason().find("cross of 12 m"), std::string::npos) << ack.reason();
+  EXPECT_NE(ack.reason().find("(target " + std::to_string(found->id()) + ")"), std::string::npos);
+  out.clear();
+  bool executed = false;
+  double closest_m = 1e9;
+  for (; !executed && v->Ping(i * 0.1, &out); ++i) {
+    const auto& truth = v->simulator()->true_pose();
+    closest_m = std::min(closest_m, std::hypot(truth.x_m - found->x_m(), truth.y_m - found->y_m()));
+    for (const auto& e : Parse(out)) {
+      if (e.kind() != wire::KIND_COMMAND_ACK) continue;
+      ASSERT_OK(ParsePayload(e, &ack));
+      executed = executed || (ack.command_id() == 6 && ack.executed());
+    }
+    out.clear();
+  }
+  EXPECT_TRUE(executed);
+  EXPECT_LT(closest_m, 1.0);  // Both passes of the cross run over the detection.
 }
 
 TEST(VehicleAtr, SendsOnlyASummaryWhenTheCountStaysBelowTheThreshold) {
