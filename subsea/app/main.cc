@@ -45,6 +45,7 @@ int main(int argc, char** argv) {
       ("frames", po::value<unsigned>(), "pings in the simulated mission (default 120)")
       ("ping-rate-hz", po::value<double>(), "sonar ping rate (default: the sonar model's)")
       ("seed", po::value<uint64_t>(), "seed of the simulated world (default 1)")
+      ("target-kinds", po::value<std::string>(), "simulated mine-like targets: mixed (cylinders, truncated cones, spheres; default) | cylinders")
       ("partial-every", po::value<unsigned>(), "publish a partial mosaic every N frames (default 10)")
       ("jpeg-quality", po::value<unsigned>(), "JPEG quality of partial mosaics, 1..100 (default 85)")
       ("codec", po::value<std::string>(), "partial mosaics as jpeg (default) | webp | jpeg2000 | png (docs/compression.md)")
@@ -90,6 +91,7 @@ int main(int argc, char** argv) {
   if (vm.count("frames")) sim->set_frames(vm["frames"].as<unsigned>());
   if (vm.count("ping-rate-hz")) sim->set_ping_rate_hz(vm["ping-rate-hz"].as<double>());
   if (vm.count("seed")) sim->set_seed(vm["seed"].as<uint64_t>());
+  if (vm.count("target-kinds")) sim->set_target_kinds(vm["target-kinds"].as<std::string>());
   if (vm.count("partial-every"))
     config.mutable_partials()->set_every_frames(vm["partial-every"].as<unsigned>());
   if (vm.count("jpeg-quality"))

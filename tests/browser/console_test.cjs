@@ -31,11 +31,10 @@ function check(ok, what) {
 function startDemo(dir) {
   fs.rmSync(dir, { recursive: true, force: true });
   fs.mkdirSync(dir, { recursive: true });
-  // A survey long enough (4,000 pings, ~400 s of mission time at 20x: ~20 s) for the click's
-  // second look to be flown before the planned pings run out; the scripted operator sends no
-  // GO BACK of its own.
+  // The default MCM mission (a lawnmower survey of 2,210 pings) at 20x; the scripted operator
+  // sends no GO BACK of its own (--no-go-back), the page does.
   const demo = spawn(path.join(bin, 'fls-demo'),
-    ['--out', dir, '--warp', '20', '--frames', '4000', '--no-go-back', '--serve', '0'],
+    ['--out', dir, '--warp', '20', '--no-go-back', '--serve', '0'],
     { stdio: ['ignore', 'pipe', 'pipe'], detached: true });
   // Whatever happens, the mission's processes (fls-demo's group) do not outlive the test.
   process.on('exit', () => { try { process.kill(-demo.pid, 'SIGKILL'); } catch (e) { /* gone */ } });
@@ -77,6 +76,7 @@ async function main() {
     const errors = [];
     page.on('pageerror', (e) => errors.push(String(e)));
     page.on('console', (m) => { if (m.type() === 'error') errors.push(m.text()); });
+    page.on('response', (r) => { if (r.status() >= 400) errors.push('HTTP ' + r.status() + ' ' + r.url()); });
     await page.goto(base);
     await page.waitForSelector('#socket-state.good', { timeout: 15000 });
     check(true, 'the page loads and its WebSocket is live');
@@ -143,12 +143,18 @@ async function main() {
       'GO BACK executed', 180000);
     check(true, 'GO BACK shows executed');
     await page.screenshot({ path: path.join(out, 'console-goback-executed.png') });
+    // The mission ends; fls-demo keeps the console up until it is told to stop.
+    await waitFor(() => /mission (complete|finished)/.test(output()), 'the mission to end', 240000);
+    await page.evaluate(() => {
+      const b = window.flsConsole.state().mosaic.bounds;
+      window.flsConsole.map.fitBounds([[b.y0, b.x0], [b.y1, b.x1]], { animate: false });
+    });
+    await page.waitForTimeout(2500);  // The last state and its tiles.
+    await page.screenshot({ path: path.join(out, 'console-mission-end.png') });
     check(errors.length === 0, 'no errors in the page' + (errors.length ? ': ' + errors.join('; ') : ''));
   } finally {
     await browser.close();
   }
-  // The mission ends; fls-demo keeps the console up until it is told to stop.
-  await waitFor(() => /mission (complete|finished)/.test(output()), 'the mission to end', 240000);
   demo.kill('SIGINT');
   const code = await new Promise((r) => demo.on('exit', r));
   const report = JSON.parse(fs.readFileSync(path.join(dir, 'report.json'), 'utf8'));

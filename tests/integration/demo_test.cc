@@ -15,11 +15,12 @@ namespace {
 TEST(Demo, ShortMissionDeliversEveryPartialAndEveryAck) {
   const std::string dir = test::TempDir("demo");
   std::string out;
-  const int rc = test::RunCommand(test::BinDir() +
-                                      "/fls-demo --frames 30 --bitrate-bps 1000000 --no-go-back "
-                                      "--delay-ms 100 --warp 4 --out " +
-                                      dir,
-                                  &out);
+  const int rc = test::RunCommand(
+      test::BinDir() +
+          "/fls-demo --scenario transect --frames 30 --bitrate-bps 1000000 --no-go-back "
+          "--delay-ms 100 --warp 4 --out " +
+          dir,
+      &out);
   ASSERT_EQ(rc, 0) << out;
   std::ifstream in(dir + "/report.json");
   ASSERT_TRUE(in) << "no report.json";
@@ -66,7 +67,9 @@ TEST(Demo, RunsOverAModemMediumWhenAskedTo) {
   const std::string dir = test::TempDir("demo_modem");
   std::string out;
   const int rc = test::RunCommand(
-      test::BinDir() + "/fls-demo --frames 20 --modem optical --warp 4 --no-go-back --out " + dir,
+      test::BinDir() +
+          "/fls-demo --scenario transect --frames 20 --modem optical --warp 4 --no-go-back --out " +
+          dir,
       &out);
   ASSERT_EQ(rc, 0) << out;
   std::ifstream in(dir + "/report.json");
@@ -83,7 +86,8 @@ TEST(Demo, LosesNothingOverALossyAcousticModem) {
   std::string out;
   const int rc = test::RunCommand(
       test::BinDir() +
-          "/fls-demo --frames 40 --modem micromodem-rate5 --loss 0.15 --no-go-back "
+          "/fls-demo --scenario transect --frames 40 --modem micromodem-rate5 --loss 0.15 "
+          "--no-go-back "
           "--seed 2 --warp 20 --out " +
           dir,
       &out);
@@ -104,14 +108,39 @@ TEST(Demo, LosesNothingOverALossyAcousticModem) {
   EXPECT_TRUE(std::filesystem::exists(dir + "/subsea_state/outgoing.journal"));
 }
 
-TEST(Demo, TheScriptedGoBackIsFlownAndExecutedAndTheSurveyResumes) {
-  const std::string dir = test::TempDir("demo_go_back");
+// Issue 7's acceptance run: the embedded default, a whole MCM mission (lawnmower survey of five
+// mine-like targets and clutter over a lossy 5,400 bps half-duplex modem; the operator sets the
+// range, asks for a detail and sends GO BACK to the first detection).
+TEST(Demo, TheDefaultMcmMissionFindsTheTargetsFliesTheGoBackAndWritesEveryOutput) {
+  const std::string dir = test::TempDir("demo_mcm");
   std::string out;
   ASSERT_EQ(test::RunCommand(test::BinDir() + "/fls-demo --warp 20 --out " + dir, &out), 0) << out;
   std::ifstream in(dir + "/report.json");
   const auto report = nlohmann::json::parse(in);
-  EXPECT_TRUE(report["go_back_executed"].get<bool>());
+  EXPECT_EQ(report["scenario"], "mcm");
+  EXPECT_EQ(report["modem"], "clean-5400");
+  EXPECT_GT(report["loss"].get<double>(), 0.0);
+  EXPECT_EQ(report["partial_mosaics_received"], report["partial_mosaics_sent"]);
+  EXPECT_GE(report["commands_acked"].get<int>(), 2);
   EXPECT_EQ(report["commands_acked"], report["commands_sent"]);
+  EXPECT_TRUE(report["go_back_executed"].get<bool>());
+  // At least 80 % of the true targets have a detection within 1.5 m in detections.geojson.
+  ASSERT_GE(report["targets_total"].get<int>(), 5);
+  EXPECT_GE(report["targets_found"].get<double>(), 0.8 * report["targets_total"].get<double>())
+      << report.dump(1);
+  EXPECT_EQ(report["target_found_radius_m"], 1.5);
+  bool range_changed = false;
+  for (const auto& c : report["commands"]) {
+    if (c["kind"] == "set_range" && c["state"] == "executed") range_changed = true;
+  }
+  EXPECT_TRUE(range_changed);
+  for (const char* f : {"truth.json", "detections.geojson", "track.geojson", "global_mosaic.tif",
+                        "global_mosaic.png", "global_mosaic.pgw", "global_mosaic.kml"}) {
+    EXPECT_TRUE(std::filesystem::exists(dir + "/" + f)) << f;
+  }
+  std::string info;
+  ASSERT_EQ(test::RunCommand("gdalinfo -json " + dir + "/global_mosaic.tif", &info), 0) << info;
+  EXPECT_NE(info.find("UTM zone 31N"), std::string::npos);
   // The second look came on top of the planned pings, and the plan was flown to its end.
   EXPECT_GT(report["frames_processed"].get<int>(), report["frames_requested"].get<int>());
   std::ifstream truth_in(dir + "/truth.json");
@@ -125,7 +154,9 @@ TEST(Demo, TheScriptedGoBackIsFlownAndExecutedAndTheSurveyResumes) {
 
 TEST(Demo, RefusesLossWithoutAModemAndAnUnknownModem) {
   std::string out;
-  EXPECT_EQ(test::RunCommand(test::BinDir() + "/fls-demo --loss 0.1 --out /tmp/x", &out), 2);
+  EXPECT_EQ(test::RunCommand(
+                test::BinDir() + "/fls-demo --scenario transect --loss 0.1 --out /tmp/x", &out),
+            2);
   EXPECT_NE(out.find("--modem"), std::string::npos) << out;
   EXPECT_EQ(test::RunCommand(test::BinDir() + "/fls-demo --modem tin-can --out /tmp/x", &out), 2);
   EXPECT_NE(out.find("tin-can"), std::string::npos) << out;

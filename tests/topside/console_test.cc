@@ -115,6 +115,11 @@ TEST(ConsoleCommands, TurnsMapClicksIntoCommandsAtTheRightLatLon) {
   EXPECT_NEAR(c->go_back().lat_deg(), expected->lat_deg, 1e-8);
   EXPECT_NEAR(c->go_back().lon_deg(), expected->lon_deg, 1e-8);
   EXPECT_EQ(c->go_back().radius_m(), 15);
+  EXPECT_EQ(c->go_back().pattern(), wire::GoBack::PATTERN_DEFAULT);
+  auto circle = CommandFromConsole(
+      {{"kind", "go_back"}, {"x", 1}, {"y", 1}, {"radius_m", 15}, {"pattern", "circle"}}, f);
+  ASSERT_OK(circle);
+  EXPECT_EQ(circle->go_back().pattern(), wire::GoBack::CIRCLE);
 
   auto by_ll = CommandFromConsole(
       {{"kind", "go_back"}, {"lat", 43.1}, {"lon", 5.93}, {"radius_m", 5}}, std::nullopt);
@@ -156,6 +161,8 @@ TEST(ConsoleCommands, RefusesBadRequestsNamingTheField) {
       {{{"kind", "go_back"}, {"x", 1}, {"y", 1}}, "missing \"radius_m\""},
       {{{"kind", "go_back"}, {"lat", 95}, {"lon", 1}, {"radius_m", 5}}, "out of range"},
       {{{"kind", "set_range"}}, "missing \"range_m\""},
+      {{{"kind", "go_back"}, {"x", 1}, {"y", 1}, {"radius_m", 5}, {"pattern", "zigzag"}},
+       "\"pattern\" must be cross, circle or default"},
       {{{"kind", "set_tilt"}, {"tilt_deg", nullptr}}, "\"tilt_deg\" must be a number"},
       {{{"kind", "request_detail"}, {"x0", 0}, {"y0", 0}, {"x1", 0}, {"y1", 5}}, "no area"},
       {{{"kind", "request_detail"}, {"x0", 0}, {"y0", 0}, {"x1", 5}, {"y1", 5}, {"quality", 101}},

@@ -36,10 +36,19 @@ std::string MissionStateName(wire::MissionState s) {
 std::string Summary(const wire::Command& c) {
   char buf[160];
   switch (c.action_case()) {
-    case wire::Command::kGoBack:
-      std::snprintf(buf, sizeof buf, "%.6f, %.6f, %g m", c.go_back().lat_deg(),
-                    c.go_back().lon_deg(), c.go_back().radius_m());
+    case wire::Command::kGoBack: {
+      const auto& g = c.go_back();
+      const char* pattern = g.pattern() == wire::GoBack::CIRCLE  ? " circle"
+                            : g.pattern() == wire::GoBack::CROSS ? " cross"
+                                                                 : "";
+      if (g.has_target_id()) {
+        std::snprintf(buf, sizeof buf, "target %u,%s %g m", g.target_id(), pattern, g.radius_m());
+      } else {
+        std::snprintf(buf, sizeof buf, "%.6f, %.6f,%s %g m", g.lat_deg(), g.lon_deg(), pattern,
+                      g.radius_m());
+      }
       return buf;
+    }
     case wire::Command::kSetRange:
       std::snprintf(buf, sizeof buf, "%g m", c.set_range().range_m());
       return buf;
@@ -272,6 +281,16 @@ Result<wire::Command> CommandFromConsole(const json& request,
     g->set_lat_deg(ll->first);
     g->set_lon_deg(ll->second);
     g->set_radius_m(*r);
+    if (const auto p = request.find("pattern"); p != request.end() && !p->is_null()) {
+      const std::string name = p->is_string() ? p->get<std::string>() : "";
+      if (name == "cross") {
+        g->set_pattern(wire::GoBack::CROSS);
+      } else if (name == "circle") {
+        g->set_pattern(wire::GoBack::CIRCLE);
+      } else if (name != "default") {
+        return Status::InvalidArgument("go_back: \"pattern\" must be cross, circle or default");
+      }
+    }
   } else if (kind == "request_detail") {
     double v[4];
     const char* keys[4] = {"x0", "y0", "x1", "y1"};

@@ -106,6 +106,9 @@ Status ValidateSimulatorConfig(const config::SimulatorConfig& c) {
   }
   if (c.targets() > 200 || c.clutter() > 2000)
     return bad("at most 200 targets and 2000 clutter objects");
+  if (c.target_kinds() != "mixed" && c.target_kinds() != "cylinders") {
+    return bad("target_kinds '" + c.target_kinds() + "' is not mixed or cylinders");
+  }
   return Status::Ok();
 }
 
@@ -195,10 +198,27 @@ Result<std::unique_ptr<Simulator>> Simulator::Create(const config::SimulatorConf
   for (uint32_t n = static_cast<uint32_t>(objects.size()), tries = 0;
        n < c.targets() && tries < 10000; ++tries) {
     const Eigen::Vector2d& p = path[static_cast<size_t>(u(rng) * path.size()) % path.size()];
-    const double a = u(rng) * 2 * std::numbers::pi, d = (0.3 + 0.7 * u(rng)) * swath_m;
-    const double x = p.x() + d * std::cos(a), y = p.y() + d * std::sin(a);
+    double x = 0, y = 0;
+    if (pattern == Pattern::kLawnmower) {
+      // A surveyed mine field: beside a lane the vehicle flies (east from x = 0, lanes stacked
+      // south), between it and the next, so the forward-looking sonar passes over it; never
+      // off the ends of the lanes, where the vehicle only turns.
+      const double spacing = t.lane_spacing_m, length = t.lane_length_m;
+      const double lane = std::round(-p.y() / spacing);
+      if (std::abs(p.y() + lane * spacing) > 0.5 || p.x() < 0.15 * length ||
+          p.x() > 0.85 * length) {
+        continue;
+      }
+      const double side = u(rng) < 0.5 ? -1.0 : 1.0;
+      x = p.x();
+      y = -lane * spacing + side * (0.1 + 0.35 * u(rng)) * spacing;
+    } else {
+      const double a = u(rng) * 2 * std::numbers::pi, d = (0.3 + 0.7 * u(rng)) * swath_m;
+      x = p.x() + d * std::cos(a);
+      y = p.y() + d * std::sin(a);
+    }
     if (!far_from_all(x, y, 8.0)) continue;
-    objects.push_back(MineLike(id++, n, x, y, rng));
+    objects.push_back(MineLike(id++, c.target_kinds() == "cylinders" ? 0 : n, x, y, rng));
     ++n;
   }
   for (uint32_t n = 0, tries = 0; n < c.clutter() && tries < 20000; ++tries) {

@@ -47,6 +47,9 @@ constexpr double kGoBackAllowanceS = 600.0;
 constexpr double kMcmRangeM = 30.0;
 constexpr double kMcmGoBackRadiusM = 15.0;
 constexpr uint32_t kMcmPartialEvery = 30;
+// The mine field: cylindrical ground mines, the elongated echo the crude ATR (the paper's)
+// looks for; it does not find spheres or truncated cones (docs/atr.md).
+constexpr const char* kMcmTargetKinds = "cylinders";
 
 // The MCM mission's operator: one range change (further, for a wider swath), a detailed mosaic
 // of an area of the first lane; GO BACK goes to the first detection (fls-topside
@@ -249,6 +252,7 @@ Result<MissionOutcome> RunMission(const config::DemoConfig& requested, const Mis
       "--stats-json",   subsea_stats,
       "--truth-json",   (out / "truth.json").string(),
       "--state-dir",    subsea_state.string()};
+  if (mcm) subsea_args.insert(subsea_args.end(), {"--target-kinds", kMcmTargetKinds});
   if (c.has_partial_every()) {
     subsea_args.insert(subsea_args.end(), {"--partial-every", std::to_string(c.partial_every())});
   }
@@ -324,6 +328,7 @@ Result<MissionOutcome> RunMission(const config::DemoConfig& requested, const Mis
   r["scenario"] = requested.scenario();
   r["modem"] = c.modem();
   r["loss"] = c.loss();
+  if (mcm) r["target_kinds"] = kMcmTargetKinds;
   r["link"] = L;
   // Each daemon's end of the reliable transport (LinkClientJson; docs/link.md).
   r["transport"] = {{"subsea", S.value("link", nlohmann::json::object())},

@@ -9,7 +9,7 @@
     crs: L.CRS.Simple,
     minZoom: -6,
     maxZoom: 6,
-    zoomSnap: 0.25,
+    zoomSnap: 1,  // Whole zooms only: Leaflet 1.9's redraw() asks fractional tile zooms otherwise.
     attributionControl: false,
     center: [0, 0],
     zoom: -1,
@@ -97,8 +97,9 @@
     if (mode !== 'go_back') return;
     const radius = Number($('goback-radius').value);
     const x = e.latlng.lng, y = e.latlng.lat;
-    showPending({ kind: 'go_back', x: x, y: y, radius_m: radius },
-      'GO BACK to x ' + x.toFixed(1) + ' m, y ' + y.toFixed(1) + ' m, second look ' + radius + ' m',
+    const pattern = $('goback-pattern').value;
+    showPending({ kind: 'go_back', x: x, y: y, radius_m: radius, pattern: pattern },
+      'GO BACK to x ' + x.toFixed(1) + ' m, y ' + y.toFixed(1) + ' m, second look: ' + pattern + ' of ' + radius + ' m',
       L.circle([y, x], { radius: radius, color: '#ffca28', dashArray: '6 4', fill: false }));
   });
   map.on('mousedown', (e) => {
@@ -204,8 +205,9 @@
       m.on('click', () => {
         if (mode === 'go_back') return;  // The map's click places the point.
         const radius = Number($('goback-radius').value);
-        showPending({ kind: 'go_back', lat: d.lat, lon: d.lon, radius_m: radius },
-          'GO BACK to detection #' + d.id + ' (' + ll(d.lat, d.lon) + '), second look ' + radius + ' m',
+        const pattern = $('goback-pattern').value;
+        showPending({ kind: 'go_back', lat: d.lat, lon: d.lon, radius_m: radius, pattern: pattern },
+          'GO BACK to detection #' + d.id + ' (' + ll(d.lat, d.lon) + '), second look: ' + pattern + ' of ' + radius + ' m',
           L.circle([y, x], { radius: radius, color: '#ffca28', dashArray: '6 4', fill: false }));
       });
       m.addTo(detectionLayer);

@@ -68,7 +68,8 @@ constexpr size_t kConsoleTrackPoints = 2000;
 nlohmann::json ConsoleState(const Station& station, const std::optional<MapFrame>& frame,
                             const ConsoleLinkStatus& link, double now_s);
 
-// A command from the page: {"kind": "go_back", "x", "y", "radius_m"[, "pattern"]},
+// A command from the page: {"kind": "go_back", "x", "y", "radius_m"[, "pattern": "cross" |
+// "circle" | "default"]},
 // {"kind": "request_detail", "x0", "y0", "x1", "y1"[, "cell_m", "quality"]},
 // {"kind": "set_range", "range_m"}, {"kind": "set_tilt", "tilt_deg"}; positions in map
 // coordinates, or "lat"/"lon" for go_back. InvalidArgument names the missing or bad field. The
