@@ -24,18 +24,9 @@ namespace websocket = beast::websocket;
 using tcp = asio::ip::tcp;
 using nlohmann::json;
 
-// A lossless partial of a constant `value`, w x h cells of 0.2 m at (col0, row0), zone 31N.
-wire::PartialMosaic Partial(uint64_t id, int64_t col0, int64_t row0, int w, int h, uint8_t value) {
-  TileMosaic m(0.2, 64);
-  m.AddRaster(col0, row0, cv::Mat(h, w, CV_8UC1, cv::Scalar(value)), cv::Mat());
-  wire::PartialMosaic p;
-  EXPECT_OK(EncodePartialImage(m, m.Bounds(), {31, true}, 100, 1, &p));
-  auto png = EncodeGrey(cv::Mat(h, w, CV_8UC1, cv::Scalar(value)), GreyCodec::kPng, 0);
-  p.set_codec(wire::CODEC_PNG);
-  p.set_image(std::string(png->begin(), png->end()));
-  p.set_id(id);
-  p.set_vehicle_id(1);
-  return p;
+wire::PartialMosaic Partial(uint64_t id, int64_t col0, int64_t row0, int w, int h, uint8_t value,
+                            double cell_m = 0.2) {
+  return test::ConstantPartial(id, col0, row0, w, h, value, cell_m);
 }
 
 // The frame whose origin is UTM 31N (740000, 4760000).

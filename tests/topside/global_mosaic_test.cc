@@ -13,19 +13,9 @@ namespace {
 
 constexpr double kCellM = 0.2;
 
-// A partial mosaic of a constant `value` over a w x h box at (col0, row0), PNG so lossless.
 wire::PartialMosaic Partial(uint64_t id, int64_t col0, int64_t row0, int w, int h, uint8_t value,
-                            double cell_m = kCellM) {
-  TileMosaic m(cell_m, 64);
-  m.AddRaster(col0, row0, cv::Mat(h, w, CV_8UC1, cv::Scalar(value)), cv::Mat());
-  wire::PartialMosaic p;
-  EXPECT_OK(EncodePartialImage(m, m.Bounds(), {31, true}, 100, 1, &p));
-  auto png = EncodeGrey(cv::Mat(h, w, CV_8UC1, cv::Scalar(value)), GreyCodec::kPng, 0);
-  p.set_codec(wire::CODEC_PNG);
-  p.set_image(std::string(png->begin(), png->end()));
-  p.set_id(id);
-  p.set_vehicle_id(1);
-  return p;
+                            double cell_m = 0.2) {
+  return test::ConstantPartial(id, col0, row0, w, h, value, cell_m);
 }
 
 cv::Mat Rendered(const GlobalMosaic& g) {

@@ -6,6 +6,11 @@
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <opencv2/core.hpp>
+
+#include "fls/common/image_codec.h"
+#include "fls/common/partial_codec.h"
+#include "fls/common/tile_mosaic.h"
 
 namespace fls::test {
 
@@ -47,6 +52,22 @@ int RunCommand(const std::string& command, std::string* output) {
   while ((n = std::fread(buf.data(), 1, buf.size(), pipe)) > 0) output->append(buf.data(), n);
   const int status = ::pclose(pipe);
   return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+}
+
+wire::PartialMosaic ConstantPartial(uint64_t id, int64_t col0, int64_t row0, int w, int h,
+                                    uint8_t value, double cell_m) {
+  TileMosaic m(cell_m, 64);
+  const cv::Mat raster(h, w, CV_8UC1, cv::Scalar(value));
+  m.AddRaster(col0, row0, raster, cv::Mat());
+  wire::PartialMosaic p;
+  EXPECT_OK(EncodePartialImage(m, m.Bounds(), {31, true}, 100, 1, &p));
+  auto png = EncodeGrey(raster, GreyCodec::kPng, 0);
+  EXPECT_OK(png);
+  p.set_codec(wire::CODEC_PNG);
+  p.set_image(std::string(png->begin(), png->end()));
+  p.set_id(id);
+  p.set_vehicle_id(1);
+  return p;
 }
 
 }  // namespace fls::test

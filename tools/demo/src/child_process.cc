@@ -101,48 +101,46 @@ int ChildProcess::Stop(std::chrono::milliseconds grace) {
   return WaitFor(std::chrono::milliseconds(5000)).value_or(255);
 }
 
-Status ReadLinkSimPorts(const std::string& path, ChildProcess& link, unsigned* subsea,
-                        unsigned* topside) {
-  const std::regex re("subsea_port=([0-9]+) topside_port=([0-9]+)");
+namespace {
+
+// Waits up to 20 s for a line of the file at `path` (a child's stdout) that matches `re`; its
+// groups, or Unavailable naming `what` and the child's log if it exits first or stays silent.
+Result<std::vector<std::string>> WaitForLine(const std::string& path, ChildProcess& child,
+                                             const std::regex& re, const std::string& what) {
   const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(20);
   while (std::chrono::steady_clock::now() < deadline) {
     std::ifstream in(path);
     std::string line;
     std::smatch m;
     while (std::getline(in, line)) {
-      if (std::regex_search(line, m, re)) {
-        *subsea = static_cast<unsigned>(std::stoul(m[1]));
-        *topside = static_cast<unsigned>(std::stoul(m[2]));
-        return Status::Ok();
-      }
+      if (std::regex_search(line, m, re)) return std::vector<std::string>(m.begin(), m.end());
     }
-    if (auto code = link.Poll()) {
-      return Status::Unavailable("fls-link-sim exited with " + std::to_string(*code) +
-                                 " before listening; see " + link.stderr_path());
+    if (auto code = child.Poll()) {
+      return Status::Unavailable(child.name() + " exited with " + std::to_string(*code) +
+                                 " before " + what + "; see " + child.stderr_path());
     }
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
   }
-  return Status::Unavailable("fls-link-sim did not report its ports within 20 s; see " +
-                             link.stderr_path());
+  return Status::Unavailable(child.name() + " did not report " + what + " within 20 s; see " +
+                             child.stderr_path());
+}
+
+}  // namespace
+
+Status ReadLinkSimPorts(const std::string& path, ChildProcess& link, unsigned* subsea,
+                        unsigned* topside) {
+  auto m = WaitForLine(path, link, std::regex("subsea_port=([0-9]+) topside_port=([0-9]+)"),
+                       "its ports");
+  if (!m.ok()) return m.status();
+  *subsea = static_cast<unsigned>(std::stoul((*m)[1]));
+  *topside = static_cast<unsigned>(std::stoul((*m)[2]));
+  return Status::Ok();
 }
 
 Result<std::string> ReadConsoleUrl(const std::string& path, ChildProcess& topside) {
-  const std::regex re("console_url=(\\S+)");
-  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(20);
-  while (std::chrono::steady_clock::now() < deadline) {
-    std::ifstream in(path);
-    std::string line;
-    std::smatch m;
-    while (std::getline(in, line)) {
-      if (std::regex_search(line, m, re)) return m[1].str();
-    }
-    if (auto code = topside.Poll()) {
-      return Status::Unavailable("fls-topside exited with " + std::to_string(*code) +
-                                 " before serving its console; see " + topside.stderr_path());
-    }
-    std::this_thread::sleep_for(std::chrono::milliseconds(20));
-  }
-  return Status::Unavailable("fls-topside did not report its console within 20 s; see " + path);
+  auto m = WaitForLine(path, topside, std::regex("console_url=(\\S+)"), "its console");
+  if (!m.ok()) return m.status();
+  return (*m)[1];
 }
 
 }  // namespace fls::demo

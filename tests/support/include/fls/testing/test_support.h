@@ -7,6 +7,7 @@
 #include <string>
 
 #include "fls/common/status.h"
+#include "fls/proto/wire.pb.h"
 
 namespace fls::test {
 
@@ -22,6 +23,11 @@ std::optional<std::string> OculusCapturePath(const std::string& name);
 
 // Runs a shell command; returns its exit status (0..255) and captures stdout+stderr.
 int RunCommand(const std::string& command, std::string* output);
+
+// A lossless (PNG) partial mosaic of a constant `value` over w x h cells of `cell_m` whose
+// top-left cell is (col0, row0), in UTM zone 31N, from vehicle 1.
+wire::PartialMosaic ConstantPartial(uint64_t id, int64_t col0, int64_t row0, int w, int h,
+                                    uint8_t value, double cell_m = 0.2);
 
 }  // namespace fls::test
 
@@ -52,4 +58,9 @@ template <typename T>
 std::string Msg(const Result<T>& r) {
   return r.status().ToString();
 }
+// A lossless (PNG) partial mosaic of a constant `value` over w x h cells of `cell_m` whose
+// top-left cell is (col0, row0), in UTM zone 31N, from vehicle 1.
+wire::PartialMosaic ConstantPartial(uint64_t id, int64_t col0, int64_t row0, int w, int h,
+                                    uint8_t value, double cell_m = 0.2);
+
 }  // namespace fls::testing_detail
