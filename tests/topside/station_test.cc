@@ -335,6 +335,13 @@ TEST(TopsideConfig, ValidationNamesTheField) {
   c.set_out_dir("x");
   c.set_command_retry_s(0);
   EXPECT_NE(ValidateConfig(c).message().find("command_retry_s"), std::string::npos);
+  c.set_command_retry_s(30);
+  c.set_serve_address("1.2.3.999");
+  EXPECT_NE(ValidateConfig(c).message().find("serve_address '1.2.3.999'"), std::string::npos);
+  c.set_serve_address("::1");
+  c.set_go_back_first_detection_radius_m(-1);
+  EXPECT_NE(ValidateConfig(c).message().find("go_back_first_detection_radius_m"),
+            std::string::npos);
 }
 
 }  // namespace

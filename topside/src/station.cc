@@ -1,5 +1,6 @@
 #include "fls/topside/station.h"
 
+#include <arpa/inet.h>
 #include <google/protobuf/text_format.h>
 
 #include <algorithm>
@@ -37,6 +38,10 @@ Status ValidateConfig(const config::TopsideConfig& c) {
   if (!(c.warp() > 0)) return bad("warp must be > 0");
   if (!(c.export_interval_s() > 0)) return bad("export_interval_s must be > 0");
   if (c.has_serve_port() && c.serve_port() > 65535) return bad("serve_port must be 0..65535");
+  if (in6_addr a6; inet_pton(AF_INET, c.serve_address().c_str(), &a6) != 1 &&
+                   inet_pton(AF_INET6, c.serve_address().c_str(), &a6) != 1) {
+    return bad("serve_address '" + c.serve_address() + "' is not an IPv4 or IPv6 address");
+  }
   if (!(c.go_back_first_detection_radius_m() >= 0 && c.go_back_first_detection_radius_m() <= 500)) {
     return bad("go_back_first_detection_radius_m must be in [0, 500]");
   }
