@@ -8,6 +8,9 @@ endif()
 
 option(FLS_BUILD_TESTS "Build the GoogleTest suites" ON)
 option(FLS_WERROR "Treat warnings in our own code as errors" ON)
+# libFuzzer targets (tests/fuzz, docs/fuzzing.md): needs clang; every library of the build is then
+# instrumented for the fuzzer and compiled with ASan and UBSan, so use a build folder of its own.
+option(FLS_FUZZ "Build the libFuzzer targets with ASan and UBSan (clang only)" OFF)
 
 set(CMAKE_CXX_STANDARD 20)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
@@ -31,6 +34,18 @@ add_library(geotiff::geotiff UNKNOWN IMPORTED)
 set_target_properties(geotiff::geotiff PROPERTIES IMPORTED_LOCATION "${GEOTIFF_LIBRARY}"
                       INTERFACE_INCLUDE_DIRECTORIES "${GEOTIFF_INCLUDE_DIR}"
                       INTERFACE_LINK_LIBRARIES TIFF::TIFF)
+
+if(FLS_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "FLS_FUZZ needs clang (libFuzzer): configure a build folder of its own "
+                        "with -DCMAKE_CXX_COMPILER=clang++, as scripts/fuzz does")
+  endif()
+  # Every target, generated code included: coverage for the fuzzer, and sanitizers that stop at
+  # the first error so that the fuzzer reports it as a crash.
+  add_compile_options(-fsanitize=address,undefined,fuzzer-no-link -fno-sanitize-recover=all
+                      -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
+endif()
 
 list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
 include(FlsHelpers)

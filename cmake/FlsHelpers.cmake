@@ -2,8 +2,11 @@
 
 # Warnings for our own code only (never for generated or third-party code).
 function(fls_warnings target)
-  # -Wno-restrict: GCC 12 reports a false overlap in std::string's operator+ at -O2 (PR105651).
-  target_compile_options(${target} PRIVATE -Wall -Wextra -Wpedantic -Wno-restrict)
+  target_compile_options(${target} PRIVATE -Wall -Wextra -Wpedantic)
+  if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+    # GCC 12 reports a false overlap in std::string's operator+ at -O2 (PR105651).
+    target_compile_options(${target} PRIVATE -Wno-restrict)
+  endif()
   if(FLS_WERROR)
     target_compile_options(${target} PRIVATE -Werror)
   endif()
@@ -35,10 +38,17 @@ function(fls_test name)
   add_executable(${name} ${ARG_SOURCES})
   target_link_libraries(${name} PRIVATE ${ARG_DEPS} fls_test_support GTest::gtest GTest::gtest_main)
   set_target_properties(${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/tests)
-  fls_warnings(${name})
-  # GCC 12 reports false array-bounds and stringop-overflow/overread
-  # errors inside libstdc++ for test code that builds vectors of computed sizes.
-  target_compile_options(${name} PRIVATE -Wno-array-bounds -Wno-stringop-overflow
-                         -Wno-stringop-overread)
+  fls_test_warnings(${name})
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 30)
+endfunction()
+
+# The warnings of test code (suites, fuzz targets): ours, but for false ones of GCC's.
+function(fls_test_warnings target)
+  fls_warnings(${target})
+  if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+    # GCC 12 reports false array-bounds and stringop-overflow/overread
+    # errors inside libstdc++ for test code that builds vectors of computed sizes.
+    target_compile_options(${target} PRIVATE -Wno-array-bounds -Wno-stringop-overflow
+                           -Wno-stringop-overread)
+  endif()
 endfunction()
