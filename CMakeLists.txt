@@ -60,5 +60,7 @@ add_subdirectory(tools)
 if(FLS_BUILD_TESTS)
   find_package(GTest REQUIRED)
   enable_testing()
-  add_subdirectory(tests)
+  add_subdirectory(tests)  # With tests/fuzz.
+elseif(FLS_FUZZ)
+  add_subdirectory(tests/fuzz)
 endif()

@@ -57,6 +57,9 @@ add_dependencies(link_client_test fls-link-sim)
 fls_test(topside_restart_test SOURCES integration/topside_restart_test.cc DEPS fls_common fls_demo)
 add_dependencies(topside_restart_test fls-link-sim fls-topside fls-subsea)
 
+# The fuzz targets' corpus replays (and, with FLS_FUZZ, the libFuzzer binaries).
+add_subdirectory(fuzz)
+
 # The operator console in Debian's headless Chromium, driven by playwright-core (npm, installed
 # by scripts/install-deps; no browser is downloaded): a whole mission with fls-demo --serve.
 find_program(FLS_NODE node)
