@@ -9,8 +9,6 @@
 namespace fls {
 namespace {
 
-int64_t CeilDiv(int64_t a, int64_t b) { return -FloorDiv(-a, b); }
-
 wire::ImageCodec WireCodec(GreyCodec codec) {
   switch (codec) {
     case GreyCodec::kJpeg:

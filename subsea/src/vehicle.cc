@@ -10,7 +10,12 @@
 namespace fls::subsea {
 namespace {
 
+// Detail mosaics: cells sent, the coarsest cell (in mosaic cells) and the mosaic cells rendered
+// to make one (the box grown to whole detail cells, averaged down after), each bounded before
+// anything is allocated.
 constexpr uint64_t kMaxDetailCells = 4'000'000;
+constexpr double kMaxDetailScale = 256;
+constexpr uint64_t kMaxDetailRenderedCells = 16'000'000;
 
 std::string Num(double v) {
   char buf[32];
@@ -1008,12 +1013,27 @@ wire::CommandAck Vehicle::Decide(const wire::Command& c, double now_s, Outbox* o
       const CellBox box = want.Intersect(mosaic_.Bounds());
       if (box.empty()) return Ack(c.id(), false, "box is outside the mosaic");
       const double cell = d.cell_m() > 0 ? d.cell_m() : mosaic_.cell_m();
+      if (!(cell <= kMaxDetailScale * mosaic_.cell_m())) {  // Also refuses an infinite cell.
+        return Ack(c.id(), false,
+                   "cell_m " + Num(cell) + " is more than " + Num(kMaxDetailScale) +
+                       " times the mosaic's " + Num(mosaic_.cell_m()) + " m cell");
+      }
       const int scale = std::max(1, static_cast<int>(std::lround(cell / mosaic_.cell_m())));
-      const uint64_t cells = static_cast<uint64_t>(box.width()) * box.height() / (scale * scale);
+      const int64_t s = scale;
+      const uint64_t cells = static_cast<uint64_t>(box.width()) * box.height() / (s * s);
       if (cells > kMaxDetailCells) {
         return Ack(c.id(), false,
                    "box holds " + std::to_string(cells) + " cells, more than " +
                        std::to_string(kMaxDetailCells) + "; ask a coarser cell_m");
+      }
+      // As EncodePartialImage renders it: grown to whole cells of the detail's grid.
+      const uint64_t rendered =
+          static_cast<uint64_t>(CeilDiv(box.col1, s) - FloorDiv(box.col0, s)) *
+          static_cast<uint64_t>(CeilDiv(box.row1, s) - FloorDiv(box.row0, s)) * (s * s);
+      if (rendered > kMaxDetailRenderedCells) {
+        return Ack(c.id(), false,
+                   "box needs " + std::to_string(rendered) + " mosaic cells rendered, more than " +
+                       std::to_string(kMaxDetailRenderedCells) + "; ask a smaller box");
       }
       const auto [q_min, q_max] = QualityRange(codec_);
       if (d.quality() > 0 && q_max > 0 &&

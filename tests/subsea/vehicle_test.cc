@@ -4,6 +4,7 @@
 
 #include <cmath>
 #include <filesystem>
+#include <limits>
 #include <optional>
 
 #include "fls/common/envelope.h"
@@ -328,6 +329,101 @@ TEST(Vehicle, RequestDetailAnswersWithADetailMosaicOrRejectsOutside) {
   const wire::CommandAck rejected = OnlyAck(out);
   EXPECT_EQ(rejected.result(), wire::CommandAck::REJECTED);
   EXPECT_NE(rejected.reason().find("outside the mosaic"), std::string::npos);
+}
+
+// A request_detail of the box (x0, y0)..(x1, y1) in the local frame of the default origin.
+wire::Command DetailRequest(uint64_t id, double x0, double y0, double x1, double y1,
+                            double cell_m) {
+  auto frame = geo::LocalFrame::Create({43.095, 5.93});
+  EXPECT_TRUE(frame.ok());
+  const auto a = frame->ToLatLon({x0, y0});
+  const auto b = frame->ToLatLon({x1, y1});
+  EXPECT_TRUE(a.ok() && b.ok());
+  wire::Command c;
+  c.set_id(id);
+  auto* box = c.mutable_request_detail()->mutable_box();
+  box->set_min_lat_deg(a->lat_deg);
+  box->set_min_lon_deg(a->lon_deg);
+  box->set_max_lat_deg(b->lat_deg);
+  box->set_max_lon_deg(b->lon_deg);
+  c.mutable_request_detail()->set_cell_m(cell_m);
+  return c;
+}
+
+// Caught by the vehicle_command fuzz target under the sanitizers (its corpus keeps the inputs,
+// regression-detail-cell-*): a cell of kilometres made the cell count overflow an int
+// (undefined behaviour; a division by zero at 65,536 mosaic cells), or the rendering of the
+// box, grown to whole detail cells, take gigabytes.
+TEST(Vehicle, RequestDetailRefusesACellFarCoarserThanTheMosaicsBeforeRendering) {
+  auto v = Make(SmallMission());
+  Vehicle::Outbox out;
+  for (int i = 0; i < 5; ++i) v->Ping(i * 0.1, &out);
+  out.clear();
+  uint64_t id = 10;
+  for (const double cell_m : {1e6, 13107.2, 1e4, std::numeric_limits<double>::infinity()}) {
+    v->HandleMessage(CommandBytes(DetailRequest(id++, 8, -4, 16, 4, cell_m)), 0.5, &out);
+    const wire::CommandAck ack = OnlyAck(out);
+    EXPECT_EQ(ack.result(), wire::CommandAck::REJECTED) << "cell_m " << cell_m;
+    EXPECT_NE(ack.reason().find("times the mosaic's"), std::string::npos) << ack.reason();
+    out.clear();
+  }
+  // As coarse as allowed: one cell of 256 mosaic cells.
+  const double coarsest_m = 256 * v->mosaic().cell_m();
+  v->HandleMessage(CommandBytes(DetailRequest(id++, 8, -4, 16, 4, coarsest_m)), 0.5, &out);
+  const auto envs = Parse(out);
+  ASSERT_EQ(envs.size(), 2u);
+  wire::PartialMosaic pm;
+  ASSERT_OK(ParsePayload(envs[0], &pm));
+  EXPECT_NEAR(pm.georef().cell_m(), coarsest_m, 1e-9);
+}
+
+// The mosaic cells rendered for a detail are bounded too: a mosaic spread over kilometres (two
+// pings far apart) and a detail of all of it at 8 mosaic cells, 0.56 M cells sent but 36 M
+// rendered first, is refused.
+TEST(Vehicle, RequestDetailRefusesABoxTooLargeToRender) {
+  const std::string path = test::TempDir("vehicle") + "/far_apart.flsrec";
+  {
+    RecordingHeader header;
+    header.writer = "vehicle_test";
+    auto writer = RecordingWriter::Create(path, header);
+    ASSERT_OK(writer);
+    auto frame = geo::LocalFrame::Create({43.095, 5.93});
+    ASSERT_OK(frame);
+    for (const double at_m : {0.0, 3000.0}) {
+      SonarFrame f;
+      f.ping_id = static_cast<uint64_t>(at_m);
+      f.image = cv::Mat(64, 32, CV_8UC1, cv::Scalar(120));
+      for (int b = 0; b < 32; ++b) f.bearings_deg.push_back(-31 + 2 * b);
+      f.range_resolution_m = 0.25;  // Mosaic cells of 0.5 m.
+      f.settings.range_m = 16;
+      const auto ll = frame->ToLatLon({at_m, at_m});
+      ASSERT_OK(ll);
+      NavSample n;
+      n.lat_deg = ll->lat_deg;
+      n.lon_deg = ll->lon_deg;
+      n.x_m = at_m;
+      n.y_m = at_m;
+      n.altitude_m = 2;
+      n.source = NavSource::kDgps;
+      f.nav = n;
+      ASSERT_OK(writer->Append(f));
+    }
+    ASSERT_OK(writer->Close());
+  }
+  config::SubseaConfig c;
+  c.set_input(path);
+  c.mutable_nav_filter()->set_enabled(false);  // The 4 km step is the point.
+  auto v = Make(c);
+  ASSERT_NE(v, nullptr);
+  Vehicle::Outbox out;
+  while (v->Ping(0, &out)) {
+  }
+  out.clear();
+  ASSERT_NEAR(v->mosaic().cell_m(), 0.5, 1e-12);
+  v->HandleMessage(CommandBytes(DetailRequest(1, -20, -20, 3020, 3020, 4.0)), 1.0, &out);
+  const wire::CommandAck ack = OnlyAck(out);
+  EXPECT_EQ(ack.result(), wire::CommandAck::REJECTED);
+  EXPECT_NE(ack.reason().find("mosaic cells rendered"), std::string::npos) << ack.reason();
 }
 
 TEST(Vehicle, GoBackDetoursAndIsExecutedWhenTheSecondLookIsDone) {

@@ -189,10 +189,11 @@ class TileMosaic {
   std::unique_ptr<Spill> spill_;
 };
 
-// Floor division for signed grid indices.
+// Floor and ceiling division for signed grid indices.
 inline int64_t FloorDiv(int64_t a, int64_t b) {
   const int64_t q = a / b;
   return (a % b != 0 && ((a < 0) != (b < 0))) ? q - 1 : q;
 }
+inline int64_t CeilDiv(int64_t a, int64_t b) { return -FloorDiv(-a, b); }
 
 }  // namespace fls
