@@ -64,6 +64,19 @@ TEST(ConsoleTiles, ParsesTileTargetsAndRefusesAnythingElse) {
   }
 }
 
+// Seen while writing the console_input fuzz target (its corpus keeps the input,
+// regression-tile-int64-min): the index limit took std::abs of the most negative int64, which
+// is undefined (optimisers happen to turn it into the right test).
+TEST(ConsoleTiles, RefusesTheMostNegativeIndexAndAcceptsTheLimits) {
+  EXPECT_FALSE(ParseTileTarget("/tiles/0/-9223372036854775808/0.png").has_value());
+  EXPECT_FALSE(ParseTileTarget("/tiles/0/0/-9223372036854775808.png").has_value());
+  EXPECT_FALSE(ParseTileTarget("/tiles/0/-4294967297/0.png").has_value());
+  const auto t = ParseTileTarget("/tiles/0/-4294967296/4294967296.png");
+  ASSERT_TRUE(t.has_value());
+  EXPECT_EQ(t->x, -4294967296);
+  EXPECT_EQ(t->y, 4294967296);
+}
+
 TEST(ConsoleTiles, ATileShowsTheMosaicCellsWhereTheyAreOnTheMap) {
   // 30 x 20 cells of 0.2 m (6 x 4 m) whose top-left corner is the map origin: map x 0..6 m,
   // y -4..0 m.
@@ -156,6 +169,11 @@ TEST(ConsoleCommands, RefusesBadRequestsNamingTheField) {
        "\"pattern\" must be cross, circle or default"},
       {{{"kind", "set_tilt"}, {"tilt_deg", nullptr}}, "\"tilt_deg\" must be a number"},
       {{{"kind", "request_detail"}, {"x0", 0}, {"y0", 0}, {"x1", 0}, {"y1", 5}}, "no area"},
+      // Caught by the console_input fuzz target's invariants (its corpus keeps the input,
+      // regression-detail-no-area): corners apart on the map but not in degrees, a box the
+      // vehicle would refuse.
+      {{{"kind", "request_detail"}, {"x0", 0}, {"y0", 0}, {"x1", 1e-300}, {"y1", 1e-300}},
+       "no area"},
       {{{"kind", "request_detail"}, {"x0", 0}, {"y0", 0}, {"x1", 5}, {"y1", 5}, {"quality", 101}},
        "quality"},
   };

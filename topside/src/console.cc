@@ -311,7 +311,9 @@ Result<wire::Command> CommandFromConsole(const json& request,
       lon0 = std::min(lon0, ll->second);
       lon1 = std::max(lon1, ll->second);
     }
-    if (!(std::abs(v[2] - v[0]) > 0 && std::abs(v[3] - v[1]) > 0)) {
+    // Corners a hair apart on the map can meet in degrees, and the vehicle refuses such a box.
+    if (!(std::abs(v[2] - v[0]) > 0 && std::abs(v[3] - v[1]) > 0) ||
+        !(lat0 < lat1 && lon0 < lon1)) {
       return Status::InvalidArgument("request_detail: the box has no area");
     }
     auto* d = c.mutable_request_detail();
@@ -366,7 +368,10 @@ std::optional<TileKey> ParseTileTarget(std::string_view target) {
   if (v[0] < kMinTileZoom || v[0] > kMaxTileZoom) return std::nullopt;
   // Beyond +-2^40 pixels the tile is off any earthly map.
   constexpr int64_t kMaxIndex = int64_t{1} << 32;
-  if (std::abs(v[1]) > kMaxIndex || std::abs(v[2]) > kMaxIndex) return std::nullopt;
+  // Compared without std::abs, whose value for the most negative int64 is undefined.
+  for (const int64_t index : {v[1], v[2]}) {
+    if (index < -kMaxIndex || index > kMaxIndex) return std::nullopt;
+  }
   return TileKey{static_cast<int>(v[0]), v[1], v[2]};
 }
 
