@@ -14,7 +14,7 @@ namespace {
 constexpr double kCellM = 0.2;
 
 wire::PartialMosaic Partial(uint64_t id, int64_t col0, int64_t row0, int w, int h, uint8_t value,
-                            double cell_m = 0.2) {
+                            double cell_m = kCellM) {
   return test::ConstantPartial(id, col0, row0, w, h, value, cell_m);
 }
 
