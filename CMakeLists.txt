@@ -26,6 +26,10 @@ find_package(zstd REQUIRED)
 find_package(Threads REQUIRED)
 find_package(spdlog REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
+# libsodium: ChaCha20-Poly1305 and BLAKE2b for the link's security (common/link/seal.h), a
+# well-audited library instead of hand-written cryptography. Debian ships no CMake package.
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(sodium REQUIRED IMPORTED_TARGET libsodium>=1.0.18)
 # GeoTIFF exports (libgeotiff over libtiff; Debian ships no CMake config for libgeotiff).
 find_package(TIFF REQUIRED)
 find_path(GEOTIFF_INCLUDE_DIR geotiffio.h PATH_SUFFIXES geotiff REQUIRED)

@@ -8,14 +8,14 @@ fls_library(fls_codecs
     src/envelope.cc
     src/framing.cc
     src/image_codec.cc
-    src/link/arq.cc src/link/fragmenter.cc src/link/packet.cc
+    src/link/arq.cc src/link/fragmenter.cc src/link/packet.cc src/link/seal.cc
     src/oculus_reader.cc
     src/recording.cc
     src/status.cc
   PUBLIC_DEPS
     fls_proto Eigen3::Eigen opencv_core nlohmann_json::nlohmann_json
   PRIVATE_DEPS
-    opencv_imgproc opencv_imgcodecs zstd::libzstd_shared)
+    opencv_imgproc opencv_imgcodecs zstd::libzstd_shared PkgConfig::sodium)
 
 # Everything else both sides share: the frame model, geodesy, the link client and its
 # transport, the tile mosaic, configs, the clock, logging and the command line.
@@ -31,7 +31,8 @@ fls_library(fls_common
     src/geo.cc
     src/gis_export.cc
     src/link_client.cc
-    src/link/priority_queue.cc src/link/queue_journal.cc src/link/transport.cc
+    src/link/key_store.cc src/link/priority_queue.cc src/link/queue_journal.cc
+    src/link/transport.cc
     src/log.cc
     src/mosaic_export.cc
     src/partial_codec.cc

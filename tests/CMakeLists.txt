@@ -22,6 +22,7 @@ fls_test(common_test
   DEPS fls_common)
 fls_test(geo_test SOURCES common/geo_test.cc DEPS fls_common)
 fls_test(link_queue_test SOURCES common/link_queue_test.cc DEPS fls_common)
+fls_test(seal_test SOURCES common/seal_test.cc DEPS fls_common PkgConfig::sodium)
 fls_test(oculus_reader_test SOURCES common/oculus_reader_test.cc DEPS fls_common)
 fls_test(recording_test SOURCES common/recording_test.cc DEPS fls_common)
 fls_test(link_sim_test SOURCES link_sim/channel_test.cc link_sim/relay_test.cc DEPS fls_link_sim)
@@ -56,6 +57,8 @@ fls_test(link_client_test SOURCES integration/link_client_test.cc DEPS fls_commo
 add_dependencies(link_client_test fls-link-sim)
 fls_test(topside_restart_test SOURCES integration/topside_restart_test.cc DEPS fls_common fls_demo)
 add_dependencies(topside_restart_test fls-link-sim fls-topside fls-subsea)
+fls_test(link_security_test SOURCES integration/link_security_test.cc DEPS fls_common fls_demo)
+add_dependencies(link_security_test fls-link-sim fls-topside fls-subsea fls-key)
 
 # The fuzz targets' corpus replays (and, with FLS_FUZZ, the libFuzzer binaries).
 add_subdirectory(fuzz)

@@ -1,5 +1,6 @@
 add_subdirectory(demo)
 add_subdirectory(inspect)
+add_subdirectory(key)
 add_subdirectory(sim)
 add_subdirectory(bench)
 add_subdirectory(linkbudget)

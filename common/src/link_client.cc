@@ -45,8 +45,8 @@ link::MessageClass ClassOfEnvelope(std::span<const uint8_t> bytes) {
 
 }  // namespace
 
-LinkClient::Options LinkClient::FromConfig(const config::LinkEndpoint& link,
-                                           const std::string& state_dir) {
+Result<LinkClient::Options> LinkClient::FromConfig(const config::LinkEndpoint& link,
+                                                   const std::string& state_dir, link::Role role) {
   Options o;
   o.host = link.host();
   o.port = link.port();
@@ -54,6 +54,23 @@ LinkClient::Options LinkClient::FromConfig(const config::LinkEndpoint& link,
   o.max_payload_bytes = link.max_frame_bytes();
   o.transport.state_dir = state_dir;
   o.transport.fec_group = link.fec_group();
+  o.transport.role = role;
+  o.transport.tag_bytes = link.tag_bytes();
+  if (link.tag_bytes() < link::kMinTagBytes || link.tag_bytes() > link::kMaxTagBytes) {
+    return Status::InvalidArgument("link.tag_bytes " + std::to_string(link.tag_bytes()) +
+                                   " is outside " + std::to_string(link::kMinTagBytes) + ".." +
+                                   std::to_string(link::kMaxTagBytes));
+  }
+  if (!link.key_file().empty()) {
+    if (state_dir.empty()) {
+      return Status::InvalidArgument(
+          "link.key_file needs a state directory (--state-dir): the link's counters and replay "
+          "window must survive a restart");
+    }
+    Result<link::LinkKey> key = link::ReadKeyFile(link.key_file());
+    if (!key.ok()) return key.status();
+    o.transport.key = *key;
+  }
   return o;
 }
 
@@ -71,6 +88,16 @@ Status LinkClient::Start(Handlers handlers) {
   handlers_ = std::move(handlers);
   auto transport = link::Transport::Open(options_.transport, clock_.Now());
   if (!transport.ok()) return transport.status();
+  if (options_.transport.key) {
+    spdlog::info(
+        "link: authenticated and encrypted (ChaCha20-Poly1305, {}-byte tags) as the {}, key {}",
+        options_.transport.tag_bytes, link::RoleName(options_.transport.role),
+        link::KeyFingerprint(*options_.transport.key));
+  } else {
+    spdlog::warn(
+        "link: NOT authenticated or encrypted (no link.key_file / --key-file): anyone on "
+        "the channel can read the traffic and send commands");
+  }
   transport_ = std::move(transport).value();
   if (!transport_->replay_note().empty()) spdlog::warn("link: {}", transport_->replay_note());
   if (transport_->stats().messages_restored > 0) {
@@ -158,8 +185,17 @@ void LinkClient::OnConnected(std::shared_ptr<FramedConnection> connection) {
   grants_ = 0;
   const uint64_t serial = ++connection_serial_;
   connection_->Start({[this](std::vector<uint8_t> payload) {
-                        // A whole message: the frame channel's way (or a legacy peer's).
-                        if (handlers_.on_payload) handlers_.on_payload(std::move(payload));
+                        // A whole message: the frame channel's way (or a legacy peer's),
+                        // opened by the transport when the link is sealed.
+                        if (transport_->sealer() == nullptr) {
+                          if (handlers_.on_payload) handlers_.on_payload(std::move(payload));
+                          return;
+                        }
+                        if (Status s = transport_->OnFrame(clock_.Now(), std::move(payload));
+                            !s.ok()) {
+                          NoteRefused(s);
+                        }
+                        Pump();
                       },
                       handlers_.on_bad_frame,
                       [this, serial](const std::string& why) {
@@ -192,7 +228,11 @@ void LinkClient::OnFlagged(uint8_t flags, std::vector<uint8_t> payload) {
       return;
     }
     if (Status s = transport_->OnPacket(clock_.Now(), payload); !s.ok()) {
-      spdlog::debug("link: packet refused: {}", s.message());
+      if (transport_->sealer() != nullptr) {
+        NoteRefused(s);
+      } else {
+        spdlog::debug("link: packet refused: {}", s.message());
+      }
     }
     Pump();
     return;
@@ -244,6 +284,20 @@ void LinkClient::OnHello(const wire::ModemHello& hello) {
   if (position_) ReportPosition(position_->x_m(), position_->y_m(), position_->depth_m());
   if (handlers_.on_connected) handlers_.on_connected();
   Pump();
+}
+
+void LinkClient::NoteRefused(const Status& why) {
+  ++refused_since_log_;
+  const double now_s = clock_.Now().count();
+  if (now_s - last_refused_log_s_ < 10.0) return;
+  const link::SealStats& s = transport_->sealer()->stats();
+  spdlog::warn(
+      "link: refused {} packet(s) since the last report, none acted upon: {}; in all {} failed "
+      "authentication, {} replays, {} plaintext, {} malformed",
+      refused_since_log_, why.message(), s.refused_forged, s.refused_replayed, s.refused_plain,
+      s.refused_malformed);
+  last_refused_log_s_ = now_s;
+  refused_since_log_ = 0;
 }
 
 void LinkClient::SendControl(const wire::ModemControl& control) {
@@ -316,6 +370,21 @@ nlohmann::json LinkClientJson(const LinkClient& link) {
   j["packets_in"] = s.packets_in;
   j["packets_refused"] = s.packets_refused;
   j["journal_errors"] = s.journal_errors;
+  if (const link::Sealer* sealer = t->sealer()) {
+    const link::SealStats& ss = sealer->stats();
+    j["security"] = {{"sealed", true},
+                     {"tag_bytes", sealer->tag_bytes()},
+                     {"key_fingerprint", link::KeyFingerprint(*link.options().transport.key)},
+                     {"sealed_out", ss.sealed},
+                     {"opened", ss.opened},
+                     {"refused_forged", ss.refused_forged},
+                     {"refused_replayed", ss.refused_replayed},
+                     {"refused_plain", ss.refused_plain},
+                     {"refused_malformed", ss.refused_malformed},
+                     {"persist_errors", ss.persist_errors}};
+  } else {
+    j["security"] = {{"sealed", false}};
+  }
   if (const link::ArqSender* a = t->sender()) {
     const link::ArqSenderStats& as = a->stats();
     j["arq"] = {{"packet_bytes", t->packet_bytes()},

@@ -65,6 +65,9 @@ int main(int argc, char** argv) {
       ("seed", po::value<uint64_t>(), "with --modem: seed of every random outcome (default 1)")
       ("live-distance", "with --modem: the range follows the positions the daemons report "
        "(until both are known, --distance-m or the preset's)")
+      ("inject", po::value<std::vector<std::string>>()->composing(), "with --modem: an attacker on the channel, repeatable: forged[:N] (N forged commands to the vehicle, default 100), replay[:N] (N captured packets sent again, default 100), corrupt[:P] (flips bits of a fraction P of the packets in flight and fixes their CRC, default 0.05); docs/security.md")
+      ("inject-start-s", po::value<double>(), "mission time of the attacker's first transmission (default 20)")
+      ("inject-every-s", po::value<double>(), "mission time between the attacker's transmissions (default 1; one forged and one replay each)")
       ("stats-json", po::value<std::string>(), "write statistics here at exit")
       ("live-stats", po::value<double>(), "a line of live statistics on stderr every this many "
        "wall seconds when it is a terminal (default 1; 0: none)")
@@ -122,6 +125,19 @@ int main(int argc, char** argv) {
   if (vm.count("reorder-delay-s")) imp()->set_reorder_delay_s(vm["reorder-delay-s"].as<double>());
   if (vm.count("seed")) config.set_seed(vm["seed"].as<uint64_t>());
   if (vm.count("live-distance")) config.set_live_distance(true);
+  if (vm.count("inject")) {
+    for (const std::string& spec_text : vm["inject"].as<std::vector<std::string>>()) {
+      if (auto s = fls::link_sim::ParseInjectSpec(spec_text, config.mutable_inject()); !s.ok()) {
+        return fls::Fail(spec.program, "--inject: " + s.message(), fls::kExitUsage);
+      }
+    }
+  }
+  if (vm.count("inject-start-s")) {
+    config.mutable_inject()->set_start_s(vm["inject-start-s"].as<double>());
+  }
+  if (vm.count("inject-every-s")) {
+    config.mutable_inject()->set_interval_s(vm["inject-every-s"].as<double>());
+  }
   if (vm.count("warp")) config.set_warp(vm["warp"].as<double>());
   if (vm.count("stats-json")) config.set_stats_json(vm["stats-json"].as<std::string>());
   if (vm.count("live-stats")) config.set_live_stats_interval_s(vm["live-stats"].as<double>());

@@ -59,12 +59,15 @@ Status ValidateConfig(const config::LinkSimConfig& c) {
   if (c.max_queued_frames() < 1) return Status::InvalidArgument("max_queued_frames must be >= 1");
   if (!(c.warp() > 0.0)) return Status::InvalidArgument("warp must be > 0");
   if (c.modem().empty()) {
-    if (UsesModemFields(c) || c.live_distance()) {
+    if (UsesModemFields(c) || c.live_distance() || AttackRequested(c)) {
       return Status::InvalidArgument(
-          "impairments, full_duplex and modem_* apply only with modem set (a preset named in "
-          "--help, e.g. clean-5400)");
+          "impairments, full_duplex, modem_*, live_distance and inject apply only with modem set "
+          "(a preset named in --help, e.g. clean-5400)");
     }
     return Status::Ok();
+  }
+  if (c.has_inject()) {
+    if (Status s = ValidateAttackConfig(c.inject()); !s.ok()) return s;
   }
   Result<MediumSettings> settings = MediumSettingsFromConfig(c);
   return settings.ok() ? Status::Ok() : settings.status();
@@ -76,7 +79,7 @@ Seconds OneWayDelay(const config::LinkSimConfig& c) {
 }
 
 Relay::Relay(asio::io_context& io, const Clock& clock, config::LinkSimConfig config)
-    : io_(io), clock_(clock), config_(std::move(config)), modem_timer_(io) {
+    : io_(io), clock_(clock), config_(std::move(config)), modem_timer_(io), attack_timer_(io) {
   subsea_ = std::make_unique<Side>(io_, "subsea", config_);
   topside_ = std::make_unique<Side>(io_, "topside", config_);
   subsea_->peer = topside_.get();
@@ -90,6 +93,9 @@ Relay::Relay(asio::io_context& io, const Clock& clock, config::LinkSimConfig con
         ModemLink::Create(*settings, config_.max_frame_bytes(), config_.max_queued_frames());
     assert(link.ok());
     modem_ = std::make_unique<ModemLink>(std::move(*link));
+    if (AttackRequested(config_)) {
+      attacker_ = std::make_unique<Attacker>(config_.inject(), config_.seed());
+    }
   }
 }
 
@@ -114,6 +120,7 @@ Status Relay::Start() {
     }
     Accept(*side);
   }
+  if (attacker_) ScheduleAttack();
   return Status::Ok();
 }
 
@@ -123,6 +130,7 @@ void Relay::Stop() {
     side->acceptor.close(ignored);
     side->timer.cancel();
     modem_timer_.cancel();
+    attack_timer_.cancel();
     if (side->connection) side->connection->Close();
     side->connection.reset();
   }
@@ -327,6 +335,9 @@ void Relay::OnModemTimer() {
   const Seconds now = clock_.Now();
   for (Side* to : {topside_.get(), subsea_.get()}) {
     for (auto& arrival : modem_->TakeFrames(now, to->end)) {
+      if (attacker_ && arrival.flags == kFrameModemPacket) {
+        (void)attacker_->OnPacket(Other(to->end), &arrival.payload);
+      }
       DeliverPayload(*to, std::move(arrival.payload), modem_->mutable_frame_stats(Other(to->end)),
                      arrival.flags);
     }
@@ -334,6 +345,32 @@ void Relay::OnModemTimer() {
   MaybeGrant(*subsea_);
   MaybeGrant(*topside_);
   ScheduleModem();
+}
+
+void Relay::ScheduleAttack() {
+  const std::optional<Seconds> next = attacker_->NextEvent();
+  if (!next) return;
+  attack_timer_.expires_after(clock_.ToWall(std::max(Seconds(0), *next - clock_.Now())));
+  attack_timer_.async_wait([this](boost::system::error_code ec) {
+    if (!ec) OnAttackTimer();
+  });
+}
+
+void Relay::OnAttackTimer() {
+  auto up = [](const Side& s) { return s.connection && s.connection->open(); };
+  if (!up(*subsea_) || !up(*topside_)) {
+    // Nobody to attack (or to capture from): try again in a second of mission time.
+    attack_timer_.expires_after(clock_.ToWall(Seconds(1.0)));
+    attack_timer_.async_wait([this](boost::system::error_code ec) {
+      if (!ec) OnAttackTimer();
+    });
+    return;
+  }
+  for (Attacker::Injection& i : attacker_->Due(clock_.Now(), modem_->modem().packet_bytes)) {
+    Side& to = i.to == End::kSubsea ? *subsea_ : *topside_;
+    to.connection->Send(i.bytes, kFrameModemPacket);
+  }
+  ScheduleAttack();
 }
 
 nlohmann::json Relay::StatsJson() const {
@@ -375,6 +412,7 @@ nlohmann::json Relay::StatsJson() const {
                                     {"subsea_packets_refused", subsea_->packets_refused},
                                     {"topside_packets_refused", topside_->packets_refused}};
   }
+  if (attacker_) stats["inject"] = attacker_->StatsJson();
   return stats;
 }
 

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <array>
+#include <cassert>
 #include <cmath>
 #include <map>
 #include <memory>
@@ -48,11 +49,21 @@ TransportRunResult RunTransport(Medium& medium, const std::vector<TransportMessa
   to.ack_delay_s = options.ack_delay_s;
   to.fec_group = options.fec_group;
   to.received_ids_window = 1 << 16;
+  to.key = options.key;
+  to.tag_bytes = options.tag_bytes;
   std::array<std::unique_ptr<link::Transport>, 2> ends;
   std::array<uint64_t, 2> backlog_bytes{};
-  for (auto& e : ends) {
-    e = std::move(link::Transport::Open(to, Seconds(0))).value();  // Memory only: cannot fail.
-    (void)e->SetModem(Seconds(0), medium.modem().packet_bytes);
+  for (size_t i = 0; i < ends.size(); ++i) {
+    to.role = static_cast<End>(i) == End::kSubsea ? link::Role::kVehicle : link::Role::kVessel;
+    auto t = link::Transport::Open(to, Seconds(0));
+    assert(t.ok() && "memory only, with the caller's tag length");
+    ends[i] = std::move(t).value();
+    if (Status s = ends[i]->SetModem(Seconds(0), medium.modem().packet_bytes); !s.ok()) {
+      TransportRunResult unusable;
+      unusable.setup_error = s.message();
+      unusable.outcomes.resize(messages.size());
+      return unusable;
+    }
   }
   auto end_of = [&](End e) -> link::Transport& { return *ends[static_cast<size_t>(e)]; };
 

@@ -60,7 +60,10 @@ int main(int argc, char** argv) {
       ("blend", po::value<std::string>(), "mean (running mean, default) | average (of mosaic and new frame) | new_only")
       ("warp", po::value<double>(), "run mission time this many times faster than the wall clock")
       ("stats-json", po::value<std::string>(), "write counters here at exit")
+      ("stats-every", po::value<double>(), "also write --stats-json every this many seconds of mission time (default: only at exit)")
       ("truth-json", po::value<std::string>(), "write the simulator's ground truth here at exit")
+      ("key-file", po::value<std::string>(), "the vehicle's pre-shared link key (64 hex digits, mode 0600; fls-key generate FILE): every packet authenticated and encrypted, forged and replayed ones dropped; needs --state-dir (docs/security.md)")
+      ("tag-bytes", po::value<unsigned>(), "bytes of the authentication tag per packet, 8..16 (default 16; both ends the same; docs/security.md)")
       ("state-dir", po::value<std::string>(), "keep the link's outgoing queue and received ids here, so a restart loses nothing queued (default: memory only)")
       ("log-level", po::value<std::string>()->default_value("info"), "trace|debug|info|warn|error|off");
   // clang-format on
@@ -84,6 +87,8 @@ int main(int argc, char** argv) {
   }
   if (vm.count("vehicle-id")) config.set_vehicle_id(vm["vehicle-id"].as<unsigned>());
   if (vm.count("state-dir")) config.set_state_dir(vm["state-dir"].as<std::string>());
+  if (vm.count("key-file")) config.mutable_link()->set_key_file(vm["key-file"].as<std::string>());
+  if (vm.count("tag-bytes")) config.mutable_link()->set_tag_bytes(vm["tag-bytes"].as<unsigned>());
   if (vm.count("input")) config.set_input(vm["input"].as<std::string>());
   auto* sim = config.mutable_sim();
   if (vm.count("scenario")) sim->set_scenario(vm["scenario"].as<std::string>());
@@ -120,6 +125,7 @@ int main(int argc, char** argv) {
   }
   if (vm.count("warp")) config.set_warp(vm["warp"].as<double>());
   if (vm.count("stats-json")) config.set_stats_json(vm["stats-json"].as<std::string>());
+  if (vm.count("stats-every")) config.set_stats_every_s(vm["stats-every"].as<double>());
   if (vm.count("truth-json")) config.set_truth_json(vm["truth-json"].as<std::string>());
   if (auto s = fls::subsea::ValidateConfig(config); !s.ok()) {
     return fls::Fail(spec.program, "config: " + s.message(), fls::kExitUsage);

@@ -18,9 +18,12 @@ Status SubseaApp::Run() {
   if (!created.ok()) return created.status();
   Vehicle& vehicle = *created.value();
 
+  auto link_options =
+      LinkClient::FromConfig(config_.link(), config_.state_dir(), link::Role::kVehicle);
+  if (!link_options.ok()) return link_options.status();
   asio::io_context io;
   WarpedClock clock(config_.warp());
-  LinkClient link(io, clock, LinkClient::FromConfig(config_.link(), config_.state_dir()));
+  LinkClient link(io, clock, std::move(link_options).value());
   uint64_t send_errors = 0;
   auto send = [&](std::vector<uint8_t> bytes) {
     if (Status s = link.Send(std::move(bytes)); !s.ok()) {
@@ -90,12 +93,55 @@ Status SubseaApp::Run() {
   };
   schedule_status();
 
+  auto make_stats = [&] {
+    const VehicleCounters& c = vehicle.counters();
+    return nlohmann::json({{"vehicle_id", config_.vehicle_id()},
+                           {"link", LinkClientJson(link)},
+                           {"link_send_errors", send_errors},
+                           {"frames_processed", c.frames_processed},
+                           {"partial_mosaics_sent", c.partial_mosaics_sent},
+                           {"partial_bytes_sent", c.partial_bytes_sent},
+                           {"partials_adapted", c.partials_adapted},
+                           {"partials_over_budget", c.partials_over_budget},
+                           {"messages_sent", c.messages_sent},
+                           {"commands_received", c.commands_received},
+                           {"commands_duplicate", c.commands_duplicate},
+                           {"commands_accepted", c.commands_accepted},
+                           {"commands_rejected", c.commands_rejected},
+                           {"commands_executed", c.commands_executed},
+                           {"messages_bad", c.messages_bad},
+                           {"messages_ignored", c.messages_ignored},
+                           {"nav_repaired", c.nav_repaired},
+                           {"partial_summaries_sent", c.partial_summaries_sent},
+                           {"objects_detected", c.objects_detected},
+                           {"detections_sent", c.detections_sent},
+                           {"mission_complete", vehicle.mission_complete()},
+                           {"mission_time_s", clock.Now().count()},
+                           {"mosaic_cell_m", vehicle.mosaic().cell_m()}});
+  };
+  // With stats_every_s, --stats-json is also written as the mission goes, so a vehicle killed
+  // with SIGKILL leaves figures behind.
+  asio::steady_timer stats_timer(io);
+  std::function<void()> schedule_stats = [&] {
+    if (config_.stats_every_s() <= 0 || config_.stats_json().empty()) return;
+    stats_timer.expires_after(clock.ToWall(Seconds(config_.stats_every_s())));
+    stats_timer.async_wait([&](boost::system::error_code ec) {
+      if (ec) return;
+      if (Status s = WriteJsonFile(config_.stats_json(), make_stats()); !s.ok()) {
+        spdlog::error("{}", s.message());
+      }
+      schedule_stats();
+    });
+  };
+  schedule_stats();
+
   asio::signal_set signals(io, SIGINT, SIGTERM);
   signals.async_wait([&](boost::system::error_code ec, int signo) {
     if (ec) return;
     spdlog::info("signal {}: stopping after {} pings", signo, vehicle.counters().frames_processed);
     ping_timer.cancel();
     status_timer.cancel();
+    stats_timer.cancel();
     link.Stop();
     io.stop();
   });
@@ -107,30 +153,7 @@ Status SubseaApp::Run() {
     }
   }
   if (config_.stats_json().empty()) return Status::Ok();
-  const VehicleCounters& c = vehicle.counters();
-  return WriteJsonFile(config_.stats_json(), {{"vehicle_id", config_.vehicle_id()},
-                                              {"link", LinkClientJson(link)},
-                                              {"link_send_errors", send_errors},
-                                              {"frames_processed", c.frames_processed},
-                                              {"partial_mosaics_sent", c.partial_mosaics_sent},
-                                              {"partial_bytes_sent", c.partial_bytes_sent},
-                                              {"partials_adapted", c.partials_adapted},
-                                              {"partials_over_budget", c.partials_over_budget},
-                                              {"messages_sent", c.messages_sent},
-                                              {"commands_received", c.commands_received},
-                                              {"commands_duplicate", c.commands_duplicate},
-                                              {"commands_accepted", c.commands_accepted},
-                                              {"commands_rejected", c.commands_rejected},
-                                              {"commands_executed", c.commands_executed},
-                                              {"messages_bad", c.messages_bad},
-                                              {"messages_ignored", c.messages_ignored},
-                                              {"nav_repaired", c.nav_repaired},
-                                              {"partial_summaries_sent", c.partial_summaries_sent},
-                                              {"objects_detected", c.objects_detected},
-                                              {"detections_sent", c.detections_sent},
-                                              {"mission_complete", vehicle.mission_complete()},
-                                              {"mission_time_s", clock.Now().count()},
-                                              {"mosaic_cell_m", vehicle.mosaic().cell_m()}});
+  return WriteJsonFile(config_.stats_json(), make_stats());
 }
 
 }  // namespace fls::subsea

@@ -3,6 +3,7 @@
 // the priority rules. Every expectation is checked against what was sent.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <functional>
@@ -37,6 +38,24 @@ TransportOptions Options(const std::string& state_dir = "") {
   return o;
 }
 
+LinkKey KeyOf(uint8_t seed) {
+  LinkKey k{};
+  for (size_t i = 0; i < k.size(); ++i) k[i] = static_cast<uint8_t>(seed + 7 * i);
+  return k;
+}
+
+// A sealed end: the subsea one is the vehicle, the topside one the vessel.
+TransportOptions Sealed(End e, const std::string& state_dir = "", uint8_t key_seed = 1) {
+  TransportOptions o = Options(state_dir);
+  o.key = KeyOf(key_seed);
+  o.role = e == End::kSubsea ? Role::kVehicle : Role::kVessel;
+  return o;
+}
+
+bool Contains(const std::vector<uint8_t>& hay, const std::vector<uint8_t>& needle) {
+  return std::search(hay.begin(), hay.end(), needle.begin(), needle.end()) != hay.end();
+}
+
 // Two transports over one Medium, driven in virtual time as fls-link-sim drives the daemons:
 // an end hands the modem a packet only when the modem's queue is empty. An end that is down
 // (nullptr) loses what arrives for it.
@@ -57,7 +76,15 @@ class TwoEnds {
   std::unique_ptr<Transport>& end(End e) { return ends_[static_cast<size_t>(e)]; }
   std::vector<DeliveredMessage>& got(End e) { return got_[static_cast<size_t>(e)]; }
   std::vector<TransportEvent>& events(End e) { return events_[static_cast<size_t>(e)]; }
+  // Every packet end `e` put on the air, as an eavesdropper hears it.
+  std::vector<std::vector<uint8_t>>& on_air(End e) { return on_air_[static_cast<size_t>(e)]; }
   Seconds now() const { return now_; }
+  // An attacker's packet straight to end `to`; what it delivers is collected as usual.
+  Status Inject(End to, const std::vector<uint8_t>& bytes) {
+    Status s = end(to)->OnPacket(now_, bytes);
+    for (auto& d : end(to)->TakeDelivered()) got(to).push_back(std::move(d));
+    return s;
+  }
 
   // Runs until `done` or `limit_s` of mission time from now; true if `done`.
   bool RunUntil(const std::function<bool()>& done, double limit_s) {
@@ -78,6 +105,8 @@ class TwoEnds {
       for (End e : {End::kSubsea, End::kTopside}) {
         if (!end(e) || medium_.queued(e) != 0) continue;
         if (auto p = end(e)->NextPacket(now_)) {
+          on_air(e).push_back(*p);
+          EXPECT_LE(p->size(), medium_.modem().packet_bytes);
           (void)medium_.Offer(now_, e, std::move(*p));
           take(now_);
         }
@@ -104,6 +133,7 @@ class TwoEnds {
   std::array<std::unique_ptr<Transport>, 2> ends_;
   std::array<std::vector<DeliveredMessage>, 2> got_;
   std::array<std::vector<TransportEvent>, 2> events_;
+  std::array<std::vector<std::vector<uint8_t>>, 2> on_air_;
   Seconds now_{0};
 };
 
@@ -405,7 +435,11 @@ TEST(RepairPacket, RoundTripsAndRefusesAGroupOutsideItsMessage) {
   ASSERT_TRUE(ack.has_value());
   EXPECT_EQ(ack->kind, PacketHeader::Kind::kAck);
   EXPECT_FALSE(PeekPacketHeader(std::vector<uint8_t>{0x40, 1}).has_value());  // Too short.
-  EXPECT_FALSE(PeekPacketHeader(std::vector<uint8_t>(8, 0x80)).has_value());  // Version 2.
+  EXPECT_FALSE(PeekPacketHeader(std::vector<uint8_t>(8, 0xC0)).has_value());  // Version 3.
+  const auto sealed = PeekPacketHeader(std::vector<uint8_t>(8, 0xA4));        // Version 2: sealed.
+  ASSERT_TRUE(sealed.has_value());
+  EXPECT_TRUE(sealed->sealed);
+  EXPECT_EQ(sealed->kind, PacketHeader::Kind::kRepair);
   // A repair's header is at most kRepairExtraBytes longer than its group's last data packet.
   const DataPacket last{.message_id = r.message_id,
                         .fragment_index = 10,
@@ -492,6 +526,153 @@ TEST(ArqFec, CommandsGetNoRepairsAndTwoLossesInAGroupFallBackToTheArq) {
   EXPECT_GT(link.end(End::kSubsea)->sender()->stats().repair_packets_sent, 0u);
   EXPECT_GT(link.end(End::kTopside)->receiver()->stats().fragments_repaired, 0u);
   EXPECT_GT(link.end(End::kSubsea)->sender()->stats().fragments_retransmitted, 0u);
+}
+
+}  // namespace
+}  // namespace fls::link
+
+namespace fls::link {
+namespace {
+
+// ---------------------------------------------------------------------------------------------
+// The sealed link (issue 8, item 1)
+
+TEST(SecureTransport, DeliversEveryMessageExactlyOnceThroughLossAndAnEavesdropperReadsNone) {
+  ImpairmentConfig loss;
+  loss.loss = link_sim::IidLoss{.loss_probability = 0.1};
+  TwoEnds link(loss, 3);
+  link.Open(End::kSubsea, Sealed(End::kSubsea));
+  link.Open(End::kTopside, Sealed(End::kTopside));
+  std::map<uint64_t, std::vector<uint8_t>> up, down;
+  for (uint32_t i = 0; i < 4; ++i) {
+    auto b = Bytes(9000, 10 + i);
+    up[*link.end(End::kSubsea)->Send(link.now(), MessageClass::kPartialMosaic, b)] = b;
+    auto c = Bytes(60, 20 + i);
+    down[*link.end(End::kTopside)->Send(link.now(), MessageClass::kCommand, c)] = c;
+  }
+  ASSERT_TRUE(link.RunUntil(
+      [&] {
+        return link.end(End::kSubsea)->pending_messages() == 0 &&
+               link.end(End::kTopside)->pending_messages() == 0;
+      },
+      3600));
+  EXPECT_EQ(ById(link.got(End::kTopside)), up);
+  EXPECT_EQ(ById(link.got(End::kSubsea)), down);
+  EXPECT_EQ(link.got(End::kTopside).size(), up.size());
+  EXPECT_EQ(link.got(End::kSubsea).size(), down.size());
+  // Nothing an eavesdropper heard holds 16 bytes of any message in the clear.
+  for (End e : {End::kSubsea, End::kTopside}) {
+    for (const auto& packet : link.on_air(e)) {
+      for (const auto& [id, m] : e == End::kSubsea ? up : down) {
+        for (size_t at = 0; at + 16 <= m.size(); at += 512) {
+          EXPECT_FALSE(Contains(packet, std::vector(m.begin() + at, m.begin() + at + 16)));
+        }
+      }
+    }
+  }
+  const SealStats& s = link.end(End::kTopside)->sealer()->stats();
+  EXPECT_GT(s.opened, 0u);
+  EXPECT_EQ(s.refused_forged + s.refused_replayed + s.refused_plain, 0u);
+}
+
+TEST(SecureTransport, ForgedAndReplayedPacketsAreRefusedCountedAndNeverDelivered) {
+  TwoEnds link;
+  link.Open(End::kSubsea, Sealed(End::kSubsea));
+  link.Open(End::kTopside, Sealed(End::kTopside));
+  const auto command = Bytes(40, 5);
+  ASSERT_TRUE(link.end(End::kTopside)->Send(link.now(), MessageClass::kCommand, command).ok());
+  ASSERT_TRUE(link.RunUntil([&] { return link.end(End::kTopside)->pending_messages() == 0; }, 600));
+  ASSERT_EQ(link.got(End::kSubsea).size(), 1u);
+  const size_t heard = link.on_air(End::kTopside).size();
+  ASSERT_GT(heard, 0u);
+
+  // Replays of everything the vessel sent.
+  for (const auto& p : std::vector(link.on_air(End::kTopside))) {
+    EXPECT_FALSE(link.Inject(End::kSubsea, p).ok());
+  }
+  // A forged command: a well-formed plaintext packet, checksum and all.
+  const auto forged_plain = EncodePacket(DataPacket{.message_id = 999,
+                                                    .fragment_index = 0,
+                                                    .fragment_count = 1,
+                                                    .poll_id = 1,
+                                                    .payload = Bytes(40, 6),
+                                                    .rank = 0});
+  EXPECT_FALSE(link.Inject(End::kSubsea, forged_plain).ok());
+  // Sealed-looking forgeries: a captured packet with its counter changed, and random bytes.
+  std::vector<uint8_t> bumped = link.on_air(End::kTopside)[0];
+  bumped[1] ^= 0x02;  // Another counter, fresh (0x01 could make it 0, which is malformed).
+  EXPECT_FALSE(link.Inject(End::kSubsea, bumped).ok());
+  std::vector<uint8_t> noise = Bytes(80, 7);
+  noise[0] = static_cast<uint8_t>((kSealedVersion << 6) | (noise[0] & 0x0F));
+  noise[1] = 0x05;
+  EXPECT_FALSE(link.Inject(End::kSubsea, noise).ok());
+
+  EXPECT_EQ(link.got(End::kSubsea).size(), 1u);  // Still only the genuine command.
+  const SealStats& s = link.end(End::kSubsea)->sealer()->stats();
+  EXPECT_EQ(s.refused_replayed, heard);
+  EXPECT_EQ(s.refused_plain, 1u);
+  EXPECT_EQ(s.refused_forged, 2u);
+  EXPECT_EQ(link.end(End::kSubsea)->stats().packets_refused, heard + 3);
+  // The link still works after the attack.
+  ASSERT_TRUE(link.end(End::kTopside)->Send(link.now(), MessageClass::kCommand, Bytes(30, 8)).ok());
+  ASSERT_TRUE(link.RunUntil([&] { return link.got(End::kSubsea).size() == 2; }, 600));
+}
+
+TEST(SecureTransport, AReplayIsRefusedAfterTheReceiverRestartsAndARestartedSenderIsHeard) {
+  const std::string dir = test::TempDir("secure_transport_restart");
+  const std::string vehicle = dir + "/vehicle", vessel = dir + "/vessel";
+  TwoEnds link;
+  link.Open(End::kSubsea, Sealed(End::kSubsea, vehicle));
+  link.Open(End::kTopside, Sealed(End::kTopside, vessel));
+  ASSERT_TRUE(link.end(End::kTopside)->Send(link.now(), MessageClass::kCommand, Bytes(40, 1)).ok());
+  ASSERT_TRUE(link.RunUntil([&] { return link.end(End::kTopside)->pending_messages() == 0; }, 600));
+  const auto captured = link.on_air(End::kTopside);
+
+  // Both ends crash and come back from their state directories.
+  link.Crash(End::kSubsea);
+  link.Crash(End::kTopside);
+  link.Open(End::kSubsea, Sealed(End::kSubsea, vehicle));
+  link.Open(End::kTopside, Sealed(End::kTopside, vessel));
+  for (const auto& p : captured) EXPECT_FALSE(link.Inject(End::kSubsea, p).ok());
+  EXPECT_EQ(link.end(End::kSubsea)->sealer()->stats().refused_replayed, captured.size());
+  EXPECT_EQ(link.got(End::kSubsea).size(), 1u);
+  // The restarted vessel's counters continue above its old ones: its new command is taken.
+  const auto second = Bytes(40, 2);
+  ASSERT_TRUE(link.end(End::kTopside)->Send(link.now(), MessageClass::kCommand, second).ok());
+  ASSERT_TRUE(link.RunUntil([&] { return link.got(End::kSubsea).size() == 2; }, 600));
+  EXPECT_EQ(link.got(End::kSubsea)[1].bytes, second);
+}
+
+TEST(SecureTransport, EndsWithDifferentKeysOrOnlyOneSealedDeliverNothing) {
+  for (bool one_plain : {false, true}) {
+    TwoEnds link;
+    link.Open(End::kSubsea, Sealed(End::kSubsea, "", 1));
+    link.Open(End::kTopside, one_plain ? Options() : Sealed(End::kTopside, "", 2));
+    ASSERT_TRUE(link.end(End::kSubsea)->Send(link.now(), MessageClass::kStatus, Bytes(50, 1)).ok());
+    ASSERT_TRUE(
+        link.end(End::kTopside)->Send(link.now(), MessageClass::kCommand, Bytes(50, 2)).ok());
+    link.RunUntil([] { return false; }, 300);
+    EXPECT_TRUE(link.got(End::kSubsea).empty()) << one_plain;
+    EXPECT_TRUE(link.got(End::kTopside).empty()) << one_plain;
+    EXPECT_GT(link.end(End::kSubsea)->stats().packets_refused, 0u);
+  }
+}
+
+TEST(SecureTransport, FrameModeSealsWholeMessagesAndRefusesPlainOnes) {
+  auto vehicle = Transport::Open(Sealed(End::kSubsea), Seconds(0)).value();
+  auto vessel = Transport::Open(Sealed(End::kTopside), Seconds(0)).value();
+  const auto m = Bytes(500, 3);
+  ASSERT_TRUE(vehicle->Send(Seconds(0), MessageClass::kStatus, m).ok());
+  auto frames = vehicle->TakeForFrames(Seconds(0));
+  ASSERT_EQ(frames.size(), 1u);
+  EXPECT_FALSE(Contains(frames[0], std::vector(m.begin(), m.begin() + 16)));
+  EXPECT_EQ(vehicle->pending_bytes(), 0u);
+  ASSERT_TRUE(vessel->OnFrame(Seconds(1), frames[0]).ok());
+  EXPECT_FALSE(vessel->OnFrame(Seconds(1), frames[0]).ok());  // A replay.
+  EXPECT_FALSE(vessel->OnFrame(Seconds(1), m).ok());          // Plaintext.
+  auto got = vessel->TakeDelivered();
+  ASSERT_EQ(got.size(), 1u);
+  EXPECT_EQ(got[0].bytes, m);
 }
 
 }  // namespace

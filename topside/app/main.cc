@@ -44,6 +44,9 @@ int main(int argc, char** argv) {
       ("serve-address", po::value<std::string>(), "address the console listens on (default 127.0.0.1; 0.0.0.0 for the vessel's network)")
       ("serve-after-complete", "with --exit-when-complete: keep the console up after the mission, until SIGINT or SIGTERM")
       ("go-back-first-detection", po::value<double>(), "scripted operator: GO BACK to the first detection that arrives, with this second-look radius in metres")
+      ("stats-every", po::value<double>(), "also write --stats-json every this many seconds of mission time (default: only at exit)")
+      ("key-file", po::value<std::string>(), "the vehicle's pre-shared link key (64 hex digits, mode 0600; fls-key generate FILE): every packet authenticated and encrypted, forged and replayed ones dropped; its counters and replay window live in the state directory (docs/security.md)")
+      ("tag-bytes", po::value<unsigned>(), "bytes of the authentication tag per packet, 8..16 (default 16; both ends the same; docs/security.md)")
       ("state-dir", po::value<std::string>(), "keep the station's state here: the messages received (a restart keeps the global mosaic), the link's outgoing queue and received ids (default OUT/state)")
       ("log-level", po::value<std::string>()->default_value("info"), "trace|debug|info|warn|error|off");
   // clang-format on
@@ -89,6 +92,9 @@ int main(int argc, char** argv) {
   }
   if (vm.count("serve-after-complete")) config.set_serve_after_complete(true);
   if (vm.count("state-dir")) config.set_state_dir(vm["state-dir"].as<std::string>());
+  if (vm.count("stats-every")) config.set_stats_every_s(vm["stats-every"].as<double>());
+  if (vm.count("key-file")) config.mutable_link()->set_key_file(vm["key-file"].as<std::string>());
+  if (vm.count("tag-bytes")) config.mutable_link()->set_tag_bytes(vm["tag-bytes"].as<unsigned>());
   if (auto s = fls::topside::ValidateConfig(config); !s.ok()) {
     return fls::Fail(spec.program, "config: " + s.message(), fls::kExitUsage);
   }

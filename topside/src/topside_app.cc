@@ -32,9 +32,11 @@ Status TopsideApp::Run() {
   if (Status s = station.OpenCommandLog(state_dir + "/console.commands"); !s.ok()) return s;
   if (Status s = station.OpenLog(state_dir + "/received.frames"); !s.ok()) return s;
 
+  auto link_options = LinkClient::FromConfig(config_.link(), state_dir, link::Role::kVessel);
+  if (!link_options.ok()) return link_options.status();
   asio::io_context io;
   WarpedClock clock(config_.warp());
-  LinkClient link(io, clock, LinkClient::FromConfig(config_.link(), state_dir));
+  LinkClient link(io, clock, std::move(link_options).value());
   Status result;
   bool stopping = false;
   double last_export_s = -1e9;
@@ -172,6 +174,26 @@ Status TopsideApp::Run() {
                   nullptr, [](const std::string& why) { spdlog::warn("link down: {}", why); }});
   if (!started.ok()) return started;
 
+  auto make_stats = [&] {
+    nlohmann::json stats = station.StatsJson();
+    stats["mission_time_s"] = clock.Now().count();
+    stats["link"] = LinkClientJson(link);
+    stats["mission_complete"] = station.Complete();
+    if (console) {
+      const ConsoleServerStats& cs = console->stats();
+      stats["console"] = {{"port", console->port()},
+                          {"http_requests", cs.http_requests},
+                          {"tiles_served", cs.tiles_served},
+                          {"websocket_sessions", cs.websocket_sessions},
+                          {"states_sent", cs.states_sent},
+                          {"states_replaced", cs.states_replaced},
+                          {"commands_accepted", cs.commands_accepted},
+                          {"commands_refused", cs.commands_refused},
+                          {"bad_requests", cs.bad_requests}};
+    }
+    return stats;
+  };
+  double last_stats_s = 0.0;
   std::function<void()> tick = [&] {
     tick_timer.expires_after(clock.ToWall(Seconds(1.0)));
     tick_timer.async_wait([&](boost::system::error_code ec) {
@@ -180,6 +202,14 @@ Status TopsideApp::Run() {
       station.Tick(clock.Now().count(), &out);
       send_all(out);
       check_complete();
+      // A crash (kill -9) leaves the last of these: what a soak reads of a killed station.
+      if (config_.stats_every_s() > 0 && !config_.stats_json().empty() &&
+          clock.Now().count() - last_stats_s >= config_.stats_every_s()) {
+        last_stats_s = clock.Now().count();
+        if (Status s = WriteJsonFile(config_.stats_json(), make_stats()); !s.ok()) {
+          spdlog::error("{}", s.message());
+        }
+      }
       if (!stopping && config_.max_runtime_s() > 0 &&
           clock.Now().count() >= config_.max_runtime_s()) {
         const auto& st = station.last_status();
@@ -202,23 +232,9 @@ Status TopsideApp::Run() {
   io.run();
 
   if (!config_.stats_json().empty()) {
-    nlohmann::json stats = station.StatsJson();
-    stats["mission_time_s"] = clock.Now().count();
-    stats["link"] = LinkClientJson(link);
-    stats["mission_complete"] = station.Complete();
-    if (console) {
-      const ConsoleServerStats& cs = console->stats();
-      stats["console"] = {{"port", console->port()},
-                          {"http_requests", cs.http_requests},
-                          {"tiles_served", cs.tiles_served},
-                          {"websocket_sessions", cs.websocket_sessions},
-                          {"states_sent", cs.states_sent},
-                          {"states_replaced", cs.states_replaced},
-                          {"commands_accepted", cs.commands_accepted},
-                          {"commands_refused", cs.commands_refused},
-                          {"bad_requests", cs.bad_requests}};
+    if (Status s = WriteJsonFile(config_.stats_json(), make_stats()); !s.ok() && result.ok()) {
+      result = s;
     }
-    if (Status s = WriteJsonFile(config_.stats_json(), stats); !s.ok() && result.ok()) result = s;
   }
   return result;
 }

@@ -171,8 +171,13 @@ std::vector<uint8_t> EncodePacket(const Packet& packet) {
 }
 
 std::optional<PacketHeader> PeekPacketHeader(std::span<const uint8_t> bytes) {
-  if (bytes.size() < 1 + kPacketCrcBytes || (bytes[0] >> 6) != kPacketVersion) return std::nullopt;
+  // A sealed packet (seal.h, version 2) keeps byte 0's other bits readable.
+  const uint8_t version = bytes.empty() ? 0 : bytes[0] >> 6;
+  if (bytes.size() < 1 + kPacketCrcBytes || (version != kPacketVersion && version != 2)) {
+    return std::nullopt;
+  }
   PacketHeader h;
+  h.sealed = version == 2;
   switch ((bytes[0] >> 4) & 0x3) {
     case kKindData:
       h.kind = PacketHeader::Kind::kData;

@@ -408,6 +408,7 @@ Result<QueueState> ScanQueue(const std::string& path, bool* exists) {
         if (Status s = DecodePush(body, &m); !s.ok()) return s;
         st.replay.max_id = std::max(st.replay.max_id, m.message.id);
         st.replay.last_at_s = m.pushed_at_s;
+        st.replay.history[m.message.id].message_class = m.message.message_class;
         if (st.order_of_id.count(m.message.id)) break;  // A repeated push changes nothing.
         st.live_bytes += PushRecordBytes(m);
         st.order_of_id[m.message.id] = st.next_order;
@@ -421,6 +422,9 @@ Result<QueueState> ScanQueue(const std::string& path, bool* exists) {
         if (Status s = DecodeIdAt(body, &id, &at_s); !s.ok()) return s;
         st.replay.last_at_s = at_s;
         ++(type == kDone ? st.replay.done : st.replay.expired);
+        if (auto h = st.replay.history.find(id); h != st.replay.history.end()) {
+          (type == kDone ? h->second.done : h->second.expired) = true;
+        }
         auto it = st.order_of_id.find(id);
         if (it == st.order_of_id.end()) break;
         st.live_bytes -= PushRecordBytes(st.pending.at(it->second));

@@ -56,10 +56,30 @@ Result<std::unique_ptr<Transport>> Transport::Open(TransportOptions options, Sec
                       .count();
   t->next_id_ = static_cast<uint64_t>(std::max<int64_t>(1, ms));
   const std::string& dir = t->options_.state_dir;
+  if (!dir.empty()) {
+    std::error_code ec;
+    std::filesystem::create_directories(dir, ec);
+    if (ec) return Status::IoError("state directory " + dir + ": " + ec.message());
+  }
+  if (t->options_.key) {
+    SealState initial;
+    Sealer::Persist persist;
+    if (!dir.empty()) {
+      auto file = SealStateFile::Open(dir + "/seal.state",
+                                      t->options_.journal.fsync != FsyncPolicy::kNever);
+      if (!file.ok()) return file.status();
+      t->seal_file_ = std::move(file).value();
+      initial = t->seal_file_->initial();
+      persist = [f = t->seal_file_.get()](const SealState& s) { return f->Write(s); };
+    }
+    auto sealer = Sealer::Create(
+        *t->options_.key,
+        Sealer::Options{.self = t->options_.role, .tag_bytes = t->options_.tag_bytes}, initial,
+        std::move(persist));
+    if (!sealer.ok()) return sealer.status();
+    t->sealer_ = std::move(sealer).value();
+  }
   if (dir.empty()) return t;
-  std::error_code ec;
-  std::filesystem::create_directories(dir, ec);
-  if (ec) return Status::IoError("state directory " + dir + ": " + ec.message());
   auto journal = QueueJournal::Open(dir + "/outgoing.journal", t->options_.journal);
   if (!journal.ok()) return journal.status();
   t->journal_ = std::move(journal).value();
@@ -108,7 +128,8 @@ Result<uint64_t> Transport::Send(Seconds now, MessageClass message_class,
   const uint64_t id = next_id_;
   if (sender_ != nullptr) {
     // Refuse what the modem cannot carry before anything is journaled.
-    if (bytes.size() > static_cast<size_t>(MaxFragmentCount(packet_bytes_)) * packet_bytes_) {
+    if (bytes.size() >
+        static_cast<size_t>(MaxFragmentCount(arq_packet_bytes_)) * arq_packet_bytes_) {
       return Status::InvalidArgument("transport: " + std::to_string(bytes.size()) +
                                      "-byte message is too large for " +
                                      std::to_string(packet_bytes_) + "-byte modem packets");
@@ -152,10 +173,18 @@ Status Transport::SetModem(Seconds now, size_t packet_bytes) {
     sender_.reset();
     receiver_.reset();
     packet_bytes_ = 0;
+    arq_packet_bytes_ = 0;
     return Status::Ok();
   }
   if (sender_ != nullptr && packet_bytes == packet_bytes_) return Status::Ok();
-  const ArqSenderConfig sc{.packet_bytes = packet_bytes,
+  const size_t overhead = sealer_ ? sealer_->overhead_bytes() : 0;
+  if (packet_bytes <= overhead) {
+    return Status::InvalidArgument("transport: " + std::to_string(packet_bytes) +
+                                   "-byte packets leave nothing after the seal's " +
+                                   std::to_string(overhead) + " bytes");
+  }
+  const size_t arq_bytes = packet_bytes - overhead;
+  const ArqSenderConfig sc{.packet_bytes = arq_bytes,
                            .batch_packets = options_.batch_packets,
                            .initial_rto_s = 30.0,
                            .min_rto_s = 4.0,
@@ -165,7 +194,7 @@ Status Transport::SetModem(Seconds now, size_t packet_bytes) {
                            .max_messages = options_.max_messages,
                            .fec_group = options_.fec_group,
                            .fec_min_rank = kRankPartialMosaic};
-  const ArqReceiverConfig rc{.packet_bytes = packet_bytes,
+  const ArqReceiverConfig rc{.packet_bytes = arq_bytes,
                              .ack_delay_s = options_.ack_delay_s,
                              .dedup_window = options_.received_ids_window,
                              .reassembly = ReassemblerConfig{}};
@@ -174,6 +203,7 @@ Status Transport::SetModem(Seconds now, size_t packet_bytes) {
   sender_ = std::make_unique<ArqSender>(sc);
   receiver_ = std::make_unique<ArqReceiver>(rc);
   packet_bytes_ = packet_bytes;
+  arq_packet_bytes_ = arq_bytes;
   ack_turn_ = true;
   ExpireWithoutArq(now);
   std::vector<uint64_t> refused;
@@ -189,6 +219,16 @@ Status Transport::OnPacket(Seconds now, std::span<const uint8_t> bytes) {
   if (sender_ == nullptr) {
     ++stats_.packets_refused;
     return Status::Unavailable("transport: a packet before the modem's hello");
+  }
+  std::vector<uint8_t> opened;
+  if (sealer_) {
+    Result<std::vector<uint8_t>> plain = sealer_->OpenPacket(bytes);
+    if (!plain.ok()) {
+      ++stats_.packets_refused;
+      return plain.status();
+    }
+    opened = std::move(plain).value();
+    bytes = opened;
   }
   // Routed by byte 0 alone; the ARQ side decodes and checks the whole packet once.
   const std::optional<PacketHeader> header = PeekPacketHeader(bytes);
@@ -223,11 +263,31 @@ std::optional<std::vector<uint8_t>> Transport::NextPacket(Seconds now) {
     p = sender_->NextPacket(now);
     if (!p) p = receiver_->NextPacket(now);
   }
-  if (p) {
-    ack_turn_ = !ack_turn_;
-    ++stats_.packets_out;
+  if (!p) return p;
+  ack_turn_ = !ack_turn_;
+  if (sealer_) {
+    // A packet that cannot be sealed (its counter not persisted) is not sent: the ARQ takes it
+    // as lost and sends it again.
+    Result<std::vector<uint8_t>> sealed = sealer_->SealPacket(*p);
+    if (!sealed.ok()) return std::nullopt;
+    p = std::move(sealed).value();
   }
+  ++stats_.packets_out;
   return p;
+}
+
+Status Transport::OnFrame(Seconds now, std::vector<uint8_t> bytes) {
+  if (sealer_) {
+    Result<std::vector<uint8_t>> plain = sealer_->OpenMessage(bytes);
+    if (!plain.ok()) {
+      ++stats_.packets_refused;
+      return plain.status();
+    }
+    bytes = std::move(plain).value();
+  }
+  ++stats_.messages_delivered;
+  delivered_.push_back(DeliveredMessage{.id = 0, .at = now, .bytes = std::move(bytes)});
+  return Status::Ok();
 }
 
 std::optional<Seconds> Transport::NextTimer(Seconds now) const {
@@ -272,13 +332,25 @@ std::vector<std::vector<uint8_t>> Transport::TakeForFrames(Seconds now) {
             [&](const auto& a, const auto& b) { return key(*a.second) < key(*b.second); });
   std::vector<std::vector<uint8_t>> out;
   out.reserve(order.size());
+  size_t taken = 0;
   for (auto& [id, p] : order) {
+    const size_t plain_bytes = p->bytes.size();
+    std::vector<uint8_t> bytes;
+    if (sealer_) {
+      // One that cannot be sealed (its counter not persisted) stays pending, with those after it.
+      Result<std::vector<uint8_t>> sealed = sealer_->SealMessage(p->bytes);
+      if (!sealed.ok()) break;
+      bytes = std::move(sealed).value();
+    } else {
+      bytes = std::move(p->bytes);
+    }
     if (journal_ && !journal_->RecordDone(JournalTime(now), id).ok()) ++stats_.journal_errors;
-    out.push_back(std::move(p->bytes));
+    taken += plain_bytes;
+    out.push_back(std::move(bytes));
     ++stats_.messages_framed;
   }
-  pending_.clear();
-  pending_bytes_ = 0;
+  for (size_t i = 0; i < out.size(); ++i) pending_.erase(order[i].first);
+  pending_bytes_ -= taken;
   return out;
 }
 

@@ -32,7 +32,13 @@ int main(int argc, char** argv) {
       "  registration  simulated transects (feature_rich, featureless, dgps_jumps) mosaicked\n"
       "          with nav_only, ncc, phase and auto: position errors against the truth\n"
       "  sim   the simulator's rendering rate for 512 beams x 1024 samples on one core,\n"
-      "        against the floor of writing the same bytes (median of --repetitions runs).\n"
+      "        against the floor of writing the same bytes (median of --repetitions runs)\n"
+      "  soak  issue 8: one mission twice through the real daemons over a sealed clean-5400\n"
+      "        modem, fault-free and through 30 % bursty loss, a 120 s outage, SIGKILL and\n"
+      "        restart of fls-subsea with a partial mosaic in transfer, of fls-topside, and\n"
+      "        100 forged + 100 replayed packets: nothing lost or duplicated, the mosaic\n"
+      "        pixel-identical, every command executed once, no attack accepted (--warp,\n"
+      "        --soak-frames, --keep-dir; docs/security.md).\n"
       "With --json the last line of stdout is one JSON object."};
   po::options_description options("Options");
   // clang-format off
@@ -82,6 +88,10 @@ int main(int argc, char** argv) {
       ("out-dir", po::value<std::string>(),
        "reduction: write NAME_mosaic.png, NAME_sent_psnrF.png (decoded) and 500 x 500-cell "
        "close-ups there")
+      ("warp", po::value<double>()->default_value(40.0), "soak: mission time per wall second")
+      ("soak-frames", po::value<int>()->default_value(500), "soak: pings of the mission (2 Hz)")
+      ("keep-dir", po::value<std::string>(), "soak: run the two missions in this directory and "
+       "keep their logs, state and outputs (default: a temporary one, removed)")
       ("memory-budget-mb", po::value<int>()->default_value(256),
        "mosaic: tiles kept in memory, the rest spilled to a temp dir; 0: no limit");
   // clang-format on
@@ -107,7 +117,8 @@ int main(int argc, char** argv) {
     return fls::Fail(spec.program, e.what(), fls::kExitUsage);
   }
   if (!vm.count("suite"))
-    return fls::Fail(spec.program, "name a SUITE (atr, mosaic, reduction, registration, sim)",
+    return fls::Fail(spec.program,
+                     "name a SUITE (atr, link, mosaic, reduction, registration, sim, soak)",
                      fls::kExitUsage);
   const std::string suite = vm["suite"].as<std::string>();
   if ((vm.count("frames") && vm["frames"].as<int>() < 1) || vm["repetitions"].as<int>() < 1) {
@@ -115,7 +126,7 @@ int main(int argc, char** argv) {
   }
   fls::Result<nlohmann::json> result = fls::Status::InvalidArgument(
       "unknown suite '" + suite +
-      "' (this build has: atr, link, mosaic, reduction, registration, sim)");
+      "' (this build has: atr, link, mosaic, reduction, registration, sim, soak)");
   if (suite == "mosaic") {
     fls::bench::MosaicBenchOptions o;
     if (vm.count("frames")) o.frames = vm["frames"].as<int>();
@@ -180,6 +191,21 @@ int main(int argc, char** argv) {
     }
     if (vm.count("no-processes") == 0) o.bin_dir = fls::ExecutableDir();
     result = fls::bench::RunLinkBench(o);
+  } else if (suite == "soak") {
+    fls::bench::SoakOptions o;
+    o.bin_dir = fls::ExecutableDir();
+    o.seed = vm["seed"].as<uint64_t>();
+    o.warp = vm["warp"].as<double>();
+    o.frames = vm["soak-frames"].as<int>();
+    if (!(o.warp >= 1 && o.warp <= 200)) {
+      return fls::Fail(spec.program, "--warp must be in [1, 200]", fls::kExitUsage);
+    }
+    if (o.frames < 200) {
+      return fls::Fail(spec.program, "--soak-frames must be >= 200 (the faults need 150 s)",
+                       fls::kExitUsage);
+    }
+    if (vm.count("keep-dir")) o.work_dir = vm["keep-dir"].as<std::string>();
+    result = fls::bench::RunSoakBench(o);
   } else if (suite == "sim") {
     fls::bench::SimBenchOptions o;
     if (vm.count("frames")) o.frames = vm["frames"].as<int>();

@@ -255,6 +255,76 @@ Result<nlohmann::json> RunLinkBench(const LinkBenchOptions& o) {
                             {"fragments_repaired", run.fragments_repaired},
                             {"fragments_retransmitted", run.fragments_retransmitted}});
   }
+  // The seal's cost (issue 8, item 1): the same traffic plaintext, sealed with the full 16-byte
+  // tag, and with an 8-byte tag, on a large-packet and two small-packet modems. Efficiency is
+  // application bytes over the bits the modem could carry in the time taken.
+  std::printf("  security: efficiency of the same traffic, plaintext and sealed\n");
+  std::printf("  %-17s %7s %8s %10s %9s %12s\n", "modem", "packet", "tag_B", "efficiency",
+              "vs_plain", "overhead_B");
+  out["security"] = nlohmann::json::array();
+  for (const char* preset_name : {"clean-5400", "micromodem-rate1", "fsk-80bps"}) {
+    auto m = link_sim::ModemPreset(preset_name);
+    if (!m.ok()) return m.status();
+    // About 20 minutes of the modem's air time, in messages a few packets long (two on the
+    // smallest packets, whose ACK bitmap holds only a few fragments a message).
+    const size_t bytes = m->packet_bytes * (m->packet_bytes < 64 ? 2 : 6);
+    const int count = std::max(3, static_cast<int>(1200.0 * m->bitrate_bps / 8.0 / bytes));
+    std::mt19937 rng(static_cast<uint32_t>(o.seed));
+    std::vector<TransportMessage> messages;
+    for (int i = 0; i < count; ++i) {
+      messages.push_back({End::kSubsea, static_cast<uint64_t>(1 + i), 0.0, 1e7,
+                          RandomBytes(bytes, rng), link::kRankPartialMosaic});
+    }
+    double plain_efficiency = 0.0;
+    for (size_t tag : {size_t{0}, size_t{16}, size_t{8}}) {
+      auto medium = Medium::Create(*m, {}, o.seed);
+      if (!medium.ok()) return medium.status();
+      link_sim::TransportRunOptions ro;
+      if (tag > 0) {
+        ro.key = link::LinkKey{};
+        ro.key->fill(0x5A);
+        ro.tag_bytes = tag;
+      }
+      const link_sim::TransportRunResult run = link_sim::RunTransport(*medium, messages, ro);
+      if (!run.setup_error.empty()) {
+        std::printf("  %-17s %7zu %8s   unusable: %s\n", preset_name, m->packet_bytes,
+                    std::to_string(tag).c_str(), run.setup_error.c_str());
+        out["security"].push_back({{"modem", preset_name},
+                                   {"packet_bytes", m->packet_bytes},
+                                   {"tag_bytes", tag},
+                                   {"sealed", tag > 0},
+                                   {"usable", false},
+                                   {"why", run.setup_error}});
+        continue;
+      }
+      size_t delivered = 0;
+      for (const auto& oc : run.outcomes) delivered += oc.delivered ? 1 : 0;
+      if (delivered != messages.size()) {
+        return Status::Unavailable(
+            std::string("security case ") + preset_name + " tag " + std::to_string(tag) +
+            ": delivered " + std::to_string(delivered) + " of " + std::to_string(messages.size()));
+      }
+      const double elapsed = run.last_delivery_s - run.first_offer_s;
+      const double efficiency =
+          elapsed > 0 ? 8.0 * static_cast<double>(run.app_bytes) / (m->bitrate_bps * elapsed) : 0;
+      if (tag == 0) plain_efficiency = efficiency;
+      const size_t overhead = tag == 0 ? 0 : tag + link::kCounterBudgetBytes - 4;
+      std::printf("  %-17s %7zu %8s %10.3f %9.3f %12zu\n", preset_name, m->packet_bytes,
+                  tag == 0 ? "plain" : std::to_string(tag).c_str(), efficiency,
+                  efficiency / plain_efficiency, overhead);
+      out["security"].push_back({{"modem", preset_name},
+                                 {"packet_bytes", m->packet_bytes},
+                                 {"tag_bytes", tag},
+                                 {"sealed", tag > 0},
+                                 {"usable", true},
+                                 {"messages", messages.size()},
+                                 {"message_bytes", bytes},
+                                 {"efficiency", efficiency},
+                                 {"vs_plain", efficiency / plain_efficiency},
+                                 {"max_overhead_bytes_per_packet", overhead}});
+    }
+  }
+
   out["command_latency_bound_s"] = propagation_s + 2 * packet_s + 0.5;
   std::printf("  command latency bound (propagation + 2 packet times + 0.5 s): %.2f s\n",
               propagation_s + 2 * packet_s + 0.5);

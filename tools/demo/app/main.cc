@@ -37,6 +37,7 @@ int main(int argc, char** argv) {
       ("timeout-s", po::value<double>(), "give up after this much mission time (default: from frames and bit rate)")
       ("modem", po::value<std::string>(), "run the link as modem packets over a shared half-duplex medium: micromodem-rate1|micromodem-rate5|fsk-80bps|optical|clean-5400 (its bit rate replaces --bitrate-bps)")
       ("loss", po::value<double>(), "with --modem: i.i.d. packet loss probability in [0, 1); the daemons' transport repairs it")
+      ("insecure-link", "run the link in plaintext, unauthenticated (default: sealed under a key generated for the mission, OUT/link.key; docs/security.md)")
       ("no-go-back", "the scripted operator sends no GO BACK (shorter missions; go_back_executed is then false)")
       ("partial-every", po::value<unsigned>(), "fls-subsea publishes a partial mosaic every N pings (default: mcm 30, others 10)")
       ("serve", po::value<unsigned>(), "serve the operator console on this port (0: any free one; printed as console_url=...)")
@@ -62,6 +63,7 @@ int main(int argc, char** argv) {
   if (vm.count("modem")) config.set_modem(vm["modem"].as<std::string>());
   if (vm.count("loss")) config.set_loss(vm["loss"].as<double>());
   if (vm.count("no-go-back")) config.set_go_back(false);
+  if (vm.count("insecure-link")) config.set_insecure_link(true);
   if (vm.count("partial-every")) config.set_partial_every(vm["partial-every"].as<unsigned>());
   if (vm.count("serve")) {
     if (vm["serve"].as<unsigned>() > 65535) {

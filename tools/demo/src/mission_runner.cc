@@ -12,6 +12,7 @@
 
 #include "fls/common/files.h"
 #include "fls/common/geo.h"
+#include "fls/common/link/key_store.h"
 #include "fls/demo/child_process.h"
 #include "fls/link_sim/medium.h"
 #include "fls/sim/trajectory.h"
@@ -181,6 +182,19 @@ Result<MissionOutcome> RunMission(const config::DemoConfig& requested, const Mis
     fs::remove_all(d, ec);
     if (ec) return Status::IoError(d.string() + ": cannot remove: " + ec.message());
   }
+  // A new key for each mission, private to this user: the counters of an earlier mission's
+  // key are gone with its state, so its key must not be used again (docs/security.md).
+  const fs::path key_file = out / "link.key";
+  std::vector<std::string> key_args;
+  {
+    std::error_code ec;
+    fs::remove(key_file, ec);
+    if (ec) return Status::IoError(key_file.string() + ": cannot remove: " + ec.message());
+  }
+  if (!c.insecure_link()) {
+    if (auto key = link::CreateKeyFile(key_file.string()); !key.ok()) return key.status();
+    key_args = {"--key-file", key_file.string()};
+  }
 
   std::vector<std::string> link_args = {
       "--subsea-port", "0",  "--topside-port", "0",       "--bitrate-bps", Fmt(c.bitrate_bps()),
@@ -216,6 +230,7 @@ Result<MissionOutcome> RunMission(const config::DemoConfig& requested, const Mis
                                            topside_stats,
                                            "--state-dir",
                                            topside_state.string()};
+  topside_args.insert(topside_args.end(), key_args.begin(), key_args.end());
   if (mcm && c.go_back()) {
     topside_args.insert(topside_args.end(), {"--go-back-first-detection", Fmt(kMcmGoBackRadiusM)});
   }
@@ -252,6 +267,7 @@ Result<MissionOutcome> RunMission(const config::DemoConfig& requested, const Mis
       "--stats-json",   subsea_stats,
       "--truth-json",   (out / "truth.json").string(),
       "--state-dir",    subsea_state.string()};
+  subsea_args.insert(subsea_args.end(), key_args.begin(), key_args.end());
   if (mcm) subsea_args.insert(subsea_args.end(), {"--target-kinds", kMcmTargetKinds});
   if (c.has_partial_every()) {
     subsea_args.insert(subsea_args.end(), {"--partial-every", std::to_string(c.partial_every())});
@@ -328,6 +344,7 @@ Result<MissionOutcome> RunMission(const config::DemoConfig& requested, const Mis
   r["scenario"] = requested.scenario();
   r["modem"] = c.modem();
   r["loss"] = c.loss();
+  r["link_sealed"] = !c.insecure_link();
   if (mcm) r["target_kinds"] = kMcmTargetKinds;
   r["link"] = L;
   // Each daemon's end of the reliable transport (LinkClientJson; docs/link.md).

@@ -51,8 +51,11 @@ class LinkClient {
     std::function<void(const link::TransportEvent&)> on_event = nullptr;
   };
 
-  // The options a daemon's config gives: its `link` endpoint and its state directory.
-  static Options FromConfig(const config::LinkEndpoint& link, const std::string& state_dir);
+  // The options a daemon's config gives: its `link` endpoint, its state directory and which
+  // end it is. Reads the key file if there is one: an error names it and says why (others
+  // may read it, it is no key, there is no state directory for its counters).
+  static Result<Options> FromConfig(const config::LinkEndpoint& link, const std::string& state_dir,
+                                    link::Role role);
 
   // `io` and `clock` must outlive this client.
   LinkClient(boost::asio::io_context& io, const Clock& clock, Options options);
@@ -79,6 +82,7 @@ class LinkClient {
   size_t pending_messages() const;
   const link::Transport* transport() const { return transport_.get(); }
   std::optional<double> modem_bitrate_bps() const { return bitrate_bps_; }
+  const Options& options() const { return options_; }
 
  private:
   void Connect();
@@ -88,6 +92,8 @@ class LinkClient {
   void OnHello(const wire::ModemHello& hello);
   void Pump();  // Delivers, reports events, fills granted slots, rearms the timer.
   void SendControl(const wire::ModemControl& control);
+  // Logs refused packets: the first at once, then at most a line per 10 s with the counts.
+  void NoteRefused(const Status& why);
 
   boost::asio::io_context& io_;
   const Clock& clock_;
@@ -108,10 +114,14 @@ class LinkClient {
   bool stopped_ = false;
   bool warned_ = false;
   uint64_t connection_serial_ = 0;
+  double last_refused_log_s_ = -1e300;
+  uint64_t refused_since_log_ = 0;
 };
 
 // The client's link figures for a daemon's --stats-json: "mode", "pending_messages",
-// "backlog_bytes", and the transport's and ARQ's counters (docs/link.md).
+// "backlog_bytes", the transport's and ARQ's counters (docs/link.md), and "security": whether
+// the link is sealed, the key's fingerprint, and what was sealed, opened and refused
+// (docs/security.md).
 nlohmann::json LinkClientJson(const LinkClient& link);
 
 }  // namespace fls

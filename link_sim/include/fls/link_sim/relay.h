@@ -12,6 +12,7 @@
 #include "fls/common/clock.h"
 #include "fls/common/framed_connection.h"
 #include "fls/common/status.h"
+#include "fls/link_sim/attacker.h"
 #include "fls/link_sim/channel.h"
 #include "fls/link_sim/modem_link.h"
 #include "fls/proto/config.pb.h"
@@ -62,6 +63,9 @@ class Relay {
   // Modem mode: the timer that drives the medium.
   void ScheduleModem();
   void OnModemTimer();
+  // --inject: the attacker's transmissions, while both daemons are connected.
+  void ScheduleAttack();
+  void OnAttackTimer();
 
   boost::asio::io_context& io_;
   const Clock& clock_;
@@ -70,6 +74,8 @@ class Relay {
   std::unique_ptr<Side> topside_;
   std::unique_ptr<ModemLink> modem_;  // Null without a modem.
   boost::asio::steady_timer modem_timer_;
+  std::unique_ptr<Attacker> attacker_;  // Null without --inject.
+  boost::asio::steady_timer attack_timer_;
 };
 
 }  // namespace fls::link_sim

@@ -9,8 +9,11 @@
 #pragma once
 
 #include <cstdint>
+#include <optional>
+#include <string>
 #include <vector>
 
+#include "fls/common/link/seal.h"
 #include "fls/link_sim/medium.h"
 
 namespace fls::link_sim {
@@ -48,6 +51,9 @@ struct TransportRunResult {
   uint64_t fragments_retransmitted = 0;
   double first_offer_s = 0, last_delivery_s = 0;
   std::vector<BacklogSample> backlog;  // Every `sample_every_s` (when > 0).
+  // Not empty when the transport cannot run on this modem (e.g. sealed packets too small for
+  // an ACK entry); nothing was sent then.
+  std::string setup_error;
 };
 
 struct TransportRunOptions {
@@ -56,6 +62,9 @@ struct TransportRunOptions {
   size_t fec_group = 0;      // ARQ: a repair packet per this many mosaic fragments (0: none).
   double sample_every_s = 0;
   double until_s = 1e7;  // Give up at this mission time.
+  // Both ends sealed under this key (link/seal.h) with tags of tag_bytes; none: plaintext.
+  std::optional<link::LinkKey> key;
+  size_t tag_bytes = link::kMaxTagBytes;
 };
 
 // The `p` quantile (0..1) of `values`, interpolated linearly between ranks; NaN when empty.

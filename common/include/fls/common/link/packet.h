@@ -101,13 +101,15 @@ size_t AckBytes(uint32_t echo_poll_id, uint32_t hold_ms, size_t entry_count, siz
 // received non-empty unless complete, at most kMaxFragmentCount); a bad one is a bug (asserts).
 std::vector<uint8_t> EncodePacket(const Packet& packet);
 
-// What byte 0 says, read without checking the rest (no checksum, no copy): for routing a
-// packet to the ARQ sender or receiver, and for a modem's per-class statistics. nullopt if the
-// packet is too short or of another version. The full DecodePacket still judges it.
+// What byte 0 says (of a plain packet or a sealed one), read without checking the rest (no
+// checksum, no copy): for routing a packet to the ARQ sender or receiver, and for a modem's
+// per-class statistics. nullopt if the packet is too short or of another version. The full
+// DecodePacket still judges it.
 struct PacketHeader {
   enum class Kind { kData, kAck, kRepair, kUnknown };
   Kind kind = Kind::kUnknown;
-  uint8_t rank = 0;  // Data and repair packets: the message's rank.
+  uint8_t rank = 0;     // Data and repair packets: the message's rank.
+  bool sealed = false;  // Authenticated and encrypted (seal.h): byte 0 is still readable.
 };
 std::optional<PacketHeader> PeekPacketHeader(std::span<const uint8_t> bytes);
 

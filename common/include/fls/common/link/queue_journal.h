@@ -69,6 +69,14 @@ struct JournaledMessage {
 };
 
 struct QueueReplay {
+  // Every message whose push the file still holds (all of them until a compaction), and what
+  // became of it: for audits such as fls-bench soak's.
+  struct History {
+    MessageClass message_class = MessageClass::kStatus;
+    bool done = false;
+    bool expired = false;
+  };
+  std::map<uint64_t, History> history;
   std::vector<JournaledMessage> pending;  // In push order.
   size_t records = 0;                     // Good records read.
   size_t done = 0;

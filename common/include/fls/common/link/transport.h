@@ -24,7 +24,14 @@
 // delivered twice.
 //
 // Frame mode (a link without a modem, where frames are not lost): TakeForFrames() hands out the
-// pending messages whole, best first, and records them done.
+// pending messages whole, best first, and records them done; OnFrame() takes one from the far
+// end.
+//
+// Security (issue 8; seal.h, docs/security.md): with a key, every packet NextPacket hands out
+// and every framed message is sealed (ChaCha20-Poly1305, this end's role choosing the
+// direction's key), and only authentic packets that are not replays reach the ARQ: the rest
+// are refused and counted (sealer()->stats()). The ARQ works with packets smaller by the
+// seal's overhead. The counters and the replay window live in STATE/seal.state.
 #pragma once
 
 #include <array>
@@ -39,8 +46,10 @@
 
 #include "fls/common/clock.h"
 #include "fls/common/link/arq.h"
+#include "fls/common/link/key_store.h"
 #include "fls/common/link/priority_queue.h"
 #include "fls/common/link/queue_journal.h"
+#include "fls/common/link/seal.h"
 #include "fls/common/status.h"
 
 namespace fls::link {
@@ -57,6 +66,11 @@ struct TransportOptions {
   size_t max_messages = 4096;         // Pending outgoing messages; beyond, Send is Unavailable.
   size_t received_ids_window = 4096;  // Received ids remembered per peer.
   size_t fec_group = 0;  // ARQ: a repair packet per this many fragments of a mosaic (0: none).
+  // Authenticated encryption: none without a key. The far end must have the same key and
+  // tag_bytes, and the other role.
+  std::optional<LinkKey> key;
+  Role role = Role::kVehicle;
+  size_t tag_bytes = kMaxTagBytes;
 };
 
 struct TransportEvent {
@@ -78,7 +92,7 @@ struct TransportStats {
   uint64_t messages_duplicate = 0;  // Incoming, already delivered before a restart.
   uint64_t packets_out = 0;
   uint64_t packets_in = 0;
-  uint64_t packets_refused = 0;  // Incoming packets that were not good (checksum, format).
+  uint64_t packets_refused = 0;  // Incoming packets that were not good (checksum, format, seal).
   uint64_t journal_errors = 0;   // Failed journal writes (IoError; the message is refused).
 };
 
@@ -105,8 +119,12 @@ class Transport {
   bool has_modem() const { return sender_ != nullptr; }
   size_t packet_bytes() const { return packet_bytes_; }
 
-  // A packet from the far end (ACK or data). Bad ones are counted and refused with the reason.
+  // A packet from the far end (ACK or data). Bad ones are counted and refused with the reason
+  // (Corruption; IoError if the replay window could not be persisted).
   Status OnPacket(Seconds now, std::span<const uint8_t> bytes);
+  // Frame mode: a whole message from the far end, delivered through TakeDelivered (with id 0)
+  // once it is opened. Without a key it is delivered as it is.
+  Status OnFrame(Seconds now, std::vector<uint8_t> bytes);
   // The next packet for the modem, or nullopt. Needs SetModem.
   std::optional<std::vector<uint8_t>> NextPacket(Seconds now);
   // When NextPacket or the expiry of a TTL next needs a call without other input.
@@ -127,6 +145,7 @@ class Transport {
   const TransportStats& stats() const { return stats_; }
   const ArqSender* sender() const { return sender_.get(); }
   const ArqReceiver* receiver() const { return receiver_.get(); }
+  const Sealer* sealer() const { return sealer_.get(); }  // Null without a key.
   // What Open() found in the journal, for the log ("" when it was clean or absent).
   const std::string& replay_note() const { return replay_note_; }
 
@@ -150,7 +169,10 @@ class Transport {
   std::unique_ptr<ReceivedIds> received_;  // Null without a state dir.
   std::unique_ptr<ArqSender> sender_;      // Null until SetModem.
   std::unique_ptr<ArqReceiver> receiver_;
-  size_t packet_bytes_ = 0;
+  std::unique_ptr<SealStateFile> seal_file_;  // Null without a key or a state dir.
+  std::unique_ptr<Sealer> sealer_;            // Null without a key.
+  size_t packet_bytes_ = 0;                   // The modem's.
+  size_t arq_packet_bytes_ = 0;               // The ARQ's: the modem's less the seal's overhead.
   bool ack_turn_ = true;
   std::map<uint64_t, Pending> pending_;
   size_t pending_bytes_ = 0;

@@ -4,6 +4,7 @@
 #pragma once
 
 #include <nlohmann/json.hpp>
+#include <string>
 
 #include "fls/common/status.h"
 #include "fls/subsea/atr.h"
@@ -130,5 +131,32 @@ struct LinkBenchOptions {
 // time, cases clean / loss10 / burst30: messages delivered, efficiency, command latency while
 // mosaics are in transfer; then fls-link-sim as a process: throttle fidelity and relay ceiling.
 Result<nlohmann::json> RunLinkBench(const LinkBenchOptions& options);
+
+struct SoakOptions {
+  std::string bin_dir;   // Where the daemons are.
+  std::string work_dir;  // Where the two missions run; kept. "": a temporary folder, removed.
+  uint64_t seed = 1;
+  double warp = 40.0;
+  int frames = 500;  // The mission's pings, at ping_rate_hz along a straight transect.
+  double ping_rate_hz = 2.0;
+  int partial_every = 20;
+  double cell_m = 0.5;
+  double burst_loss = 0.30;  // Long-run loss of the Gilbert-Elliott bursts (3 packets long).
+  double outage_start_s = 110.0;
+  double outage_s = 120.0;
+  double kill_subsea_at_s = 240.0;  // Mission time: after the outage, the backlog in transfer.
+  double subsea_down_s = 5.0;
+  double restart_topside_at_s = 280.0;
+  int forged = 100;
+  int replayed = 100;
+};
+// issue 8's soak: the same mission twice over fls-link-sim's clean-5400 modem with a sealed
+// link, once without faults and once through burst_loss bursty loss, an outage, a SIGKILL and
+// restart of fls-subsea while its backlog is in transfer, a SIGKILL and restart of fls-topside,
+// and an attacker sending forged commands and replayed packets. Keys (contract): sent,
+// delivered, lost, duplicates, expired, forged_tried, forged_accepted, replayed_tried,
+// replayed_accepted, subsea_restarts, topside_restarts, mosaic_identical,
+// commands_executed_once; and how each was measured (docs/security.md).
+Result<nlohmann::json> RunSoakBench(const SoakOptions& options);
 
 }  // namespace fls::bench
