@@ -5,7 +5,9 @@
 //   sent, delivered, lost, expired   every message either end queued, from its outgoing journal
 //       (QueueJournal::Replay keeps each push and whether it was confirmed or expired), checked
 //       against the far end's received-ids file (ReceivedIds::Check): delivered if the far end
-//       took it, expired if not but its TTL was reported passed, lost otherwise.
+//       took it; else expired if its TTL was reported passed; else pending_at_end if it is
+//       still in the journal when the mission ends (a restart would send it: the vehicle's
+//       last statuses); else lost (confirmed, yet never taken).
 //   duplicates   partial mosaics the station applied twice (its partial_mosaics_duplicate, which
 //       its restart's replay of the received log counts again) plus deliveries of one message
 //       twice (impossible by the received ids, counted anyway as the received log's repeats).
@@ -119,6 +121,31 @@ Status PostCommand(const std::string& url, const std::string& body) {
   return Status::Ok();
 }
 
+// A port free on loopback now (the daemons are told it before fls-link-sim binds it).
+Result<unsigned> FreePort() {
+  try {
+    boost::asio::io_context io;
+    boost::asio::ip::tcp::acceptor a(
+        io, boost::asio::ip::tcp::endpoint(boost::asio::ip::make_address("127.0.0.1"), 0));
+    return static_cast<unsigned>(a.local_endpoint().port());
+  } catch (const std::exception& e) {
+    return Status::Unavailable(std::string("no free port: ") + e.what());
+  }
+}
+
+// Waits until `path` holds `text` (a daemon's log line), or the process ends, or 60 s.
+Status WaitForLine(const std::string& path, const std::string& text, ChildProcess& p) {
+  const auto until = SteadyClock::now() + std::chrono::seconds(60);
+  while (SteadyClock::now() < until) {
+    if (ReadText(path).find(text) != std::string::npos) return Status::Ok();
+    if (auto c = p.Poll()) {
+      return Status::Unavailable(p.name() + " exited with " + std::to_string(*c) + "; see " + path);
+    }
+    std::this_thread::sleep_for(milliseconds(20));
+  }
+  return Status::Unavailable("no '" + text + "' in " + path + " within 60 s");
+}
+
 struct Mission {
   bool faulted = false;
   std::string dir, out, subsea_state, key;
@@ -129,10 +156,12 @@ struct Mission {
   double wall_s = 0;
 };
 
-std::string LinkConfig(const SoakOptions& o, bool faulted, const std::string& stats) {
+std::string LinkConfig(const SoakOptions& o, bool faulted, const std::string& stats,
+                       unsigned subsea_port, unsigned topside_port) {
   std::ostringstream c;
-  c << "subsea_port: 0\ntopside_port: 0\nmodem: \"clean-5400\"\nwarp: " << o.warp
-    << "\nseed: " << o.seed << "\nstats_json: \"" << stats << "\"\nlive_stats_interval_s: 0\n";
+  c << "subsea_port: " << subsea_port << "\ntopside_port: " << topside_port
+    << "\nmodem: \"clean-5400\"\nwarp: " << o.warp << "\nseed: " << o.seed << "\nstats_json: \""
+    << stats << "\"\nlive_stats_interval_s: 0\n";
   if (!faulted) return c.str();
   // Bursts of 3 packets on average; p_good_to_bad sets the long-run loss.
   const double p_bg = 1.0 / 3.0;
@@ -166,30 +195,25 @@ Result<Mission> RunMission(const SoakOptions& o, bool faulted, const std::string
     return s;
   }
   mission.link_stats = dir + "/logs/link.json";
-  if (Status s = WriteFileAtomic(dir + "/link.pb.txt", LinkConfig(o, faulted, mission.link_stats));
-      !s.ok()) {
-    return s;
-  }
   const std::string logs = dir + "/logs/";
-  const auto t0 = SteadyClock::now();
-  auto link = ChildProcess::Start(o.bin_dir + "/fls-link-sim", {"--config", dir + "/link.pb.txt"},
-                                  logs + "link.out", logs + "link.log");
-  if (!link.ok()) return link.status();
-  unsigned subsea_port = 0, topside_port = 0;
-  if (Status s = demo::ReadLinkSimPorts(logs + "link.out", *link, &subsea_port, &topside_port);
+  // The daemons start first and reconnect until the link is there: the simulator takes seconds
+  // to build its seabed, which at this warp would be minutes of the link's mission time. The
+  // link's clock (and with it the outage and the attack) starts once the vehicle is ready.
+  auto subsea_port = FreePort(), topside_port = FreePort();
+  if (!subsea_port.ok()) return subsea_port.status();
+  if (!topside_port.ok()) return topside_port.status();
+  if (Status s = WriteFileAtomic(dir + "/link.pb.txt", LinkConfig(o, faulted, mission.link_stats,
+                                                                  *subsea_port, *topside_port));
       !s.ok()) {
     return s;
   }
   const double mission_s = o.frames / o.ping_rate_hz;
-  auto mission_now = [&] {
-    return std::chrono::duration<double>(SteadyClock::now() - t0).count() * o.warp;
-  };
   auto start_topside = [&]() -> Result<ChildProcess> {
     const std::string n = std::to_string(mission.topside_stats.size() + 1);
     mission.topside_stats.push_back(logs + "topside" + n + ".json");
     return ChildProcess::Start(
         o.bin_dir + "/fls-topside",
-        {"--link", "127.0.0.1:" + std::to_string(topside_port), "--out", mission.out,
+        {"--link", "127.0.0.1:" + std::to_string(*topside_port), "--out", mission.out,
          "--commands-file", commands, "--exit-when-complete", "--max-runtime-s",
          Fmt(mission_s * 20 + 3600), "--warp", Fmt(o.warp), "--stats-json",
          mission.topside_stats.back(), "--stats-every", Fmt(kStatsEveryS), "--key-file",
@@ -201,7 +225,7 @@ Result<Mission> RunMission(const SoakOptions& o, bool faulted, const std::string
     mission.subsea_stats.push_back(logs + "subsea" + n + ".json");
     mission.subsea_logs.push_back(logs + "subsea" + n + ".log");
     return ChildProcess::Start(o.bin_dir + "/fls-subsea",
-                               {"--link",           "127.0.0.1:" + std::to_string(subsea_port),
+                               {"--link",           "127.0.0.1:" + std::to_string(*subsea_port),
                                 "--frames",         std::to_string(o.frames),
                                 "--seed",           std::to_string(o.seed),
                                 "--scenario",       "transect",
@@ -222,17 +246,40 @@ Result<Mission> RunMission(const SoakOptions& o, bool faulted, const std::string
   if (!url.ok()) return url.status();
   auto subsea = start_subsea();
   if (!subsea.ok()) return subsea.status();
+  if (Status s = WaitForLine(mission.subsea_logs.back(), "link: authenticated", *subsea); !s.ok()) {
+    return s;
+  }
+  const auto t0 = SteadyClock::now();
+  auto link = ChildProcess::Start(o.bin_dir + "/fls-link-sim", {"--config", dir + "/link.pb.txt"},
+                                  logs + "link.out", logs + "link.log");
+  if (!link.ok()) return link.status();
+  auto link_now = [&] {
+    return std::chrono::duration<double>(SteadyClock::now() - t0).count() * o.warp;
+  };
 
-  // The timeline, in mission time. Both runs get the console's command; only the faulted one
-  // is killed.
-  const double command_at = o.kill_subsea_at_s - 10.0;
+  // The timeline, in the link's mission time. Both runs get the console's command; only the
+  // faulted one is killed: fls-subsea once the outage is over and a partial mosaic is in
+  // transfer (its journal holds one not yet confirmed), fls-topside a while after.
+  const double outage_end = o.outage_start_s + o.outage_s;
+  const double command_at = outage_end - 5.0;
+  double killed_at = 0;
   bool commanded = false, killed = false, restarted = false, topside_restarted = false;
   const auto deadline =
       t0 + milliseconds(static_cast<int64_t>(1000 * (mission_s * 20 + 600) / o.warp));
   std::optional<int> code;
   std::string failure;
+  auto pending_partials = [&](size_t* messages) {
+    size_t partials = 0;
+    auto replay = link::QueueJournal::Replay(mission.subsea_state + "/outgoing.journal");
+    if (!replay.ok()) return partials;
+    *messages = replay->pending.size();
+    for (const auto& p : replay->pending) {
+      if (p.message.message_class == link::MessageClass::kPartialMosaic) ++partials;
+    }
+    return partials;
+  };
   while (SteadyClock::now() < deadline) {
-    const double now = mission_now();
+    const double now = link_now();
     if (!commanded && now >= command_at) {
       commanded = true;
       if (Status s = PostCommand(*url, R"({"kind": "set_range", "range_m": 40})"); !s.ok()) {
@@ -240,27 +287,24 @@ Result<Mission> RunMission(const SoakOptions& o, bool faulted, const std::string
         break;
       }
     }
-    if (faulted && !killed && now >= o.kill_subsea_at_s) {
-      killed = true;
-      subsea->Signal(SIGKILL);
-      (void)subsea->WaitFor(milliseconds(5000));
-      // What the killed vehicle left queued: a partial in transfer is the point of the kill.
-      auto replay = link::QueueJournal::Replay(mission.subsea_state + "/outgoing.journal");
-      if (replay.ok()) {
-        mission.messages_pending_at_kill = replay->pending.size();
-        for (const auto& p : replay->pending) {
-          if (p.message.message_class == link::MessageClass::kPartialMosaic) {
-            ++mission.partials_pending_at_kill;
-          }
-        }
+    if (faulted && !killed && now >= outage_end + 5.0) {
+      size_t messages = 0;
+      const size_t partials = pending_partials(&messages);
+      if (partials > 0 || now >= outage_end + 120.0) {
+        killed = true;
+        killed_at = now;
+        subsea->Signal(SIGKILL);
+        (void)subsea->WaitFor(milliseconds(5000));
+        // What the killed vehicle left queued, read again now that it cannot write.
+        mission.partials_pending_at_kill = pending_partials(&mission.messages_pending_at_kill);
       }
     }
-    if (faulted && killed && !restarted && now >= o.kill_subsea_at_s + o.subsea_down_s) {
+    if (faulted && killed && !restarted && now >= killed_at + o.subsea_down_s) {
       restarted = true;
       subsea = start_subsea();
       if (!subsea.ok()) return subsea.status();
     }
-    if (faulted && !topside_restarted && now >= o.restart_topside_at_s) {
+    if (faulted && restarted && !topside_restarted && now >= killed_at + o.topside_after_s) {
       topside_restarted = true;
       topside->Signal(SIGKILL);
       (void)topside->WaitFor(milliseconds(5000));
@@ -298,8 +342,9 @@ Result<std::unique_ptr<link::ReceivedIds>> OpenReceived(const std::string& path,
 }
 
 struct Audit {
-  uint64_t sent = 0, delivered = 0, expired = 0, lost = 0;
-  std::map<std::string, std::array<uint64_t, 4>> by_class;  // sent, delivered, expired, lost
+  uint64_t sent = 0, delivered = 0, expired = 0, pending = 0, lost = 0;
+  // sent, delivered, expired, pending, lost
+  std::map<std::string, std::array<uint64_t, 5>> by_class;
 };
 
 Status AuditDirection(const std::string& journal, const std::string& received,
@@ -318,9 +363,14 @@ Status AuditDirection(const std::string& journal, const std::string& received,
     } else if (h.expired) {
       ++a->expired;
       ++c[2];
-    } else {
-      ++a->lost;
+    } else if (!h.done) {
+      // Still in the journal when the mission ended (the vehicle's last statuses): a restart
+      // would send it. Not lost, and not delivered either.
+      ++a->pending;
       ++c[3];
+    } else {
+      ++a->lost;  // Confirmed to the sender, yet the far end never took it.
+      ++c[4];
     }
   }
   return Status::Ok();
@@ -371,13 +421,17 @@ Result<nlohmann::json> RunSoakBench(const SoakOptions& o) {
   const auto t0 = SteadyClock::now();
   std::printf(
       "soak: %d pings at %.1f Hz, warp %.0f, clean-5400 sealed; faults: %.0f %% bursty "
-      "loss, a %.0f s outage at %.0f s, SIGKILL of fls-subsea at %.0f s (back %.0f s "
-      "later), of fls-topside at %.0f s, %d forged and %d replayed packets\n",
+      "loss, a %.0f s outage at %.0f s, SIGKILL of fls-subsea after it with a partial mosaic "
+      "in transfer (back %.0f s later), of fls-topside %.0f s after that, %d forged and %d "
+      "replayed packets\n",
       o.frames, o.ping_rate_hz, o.warp, 100 * o.burst_loss, o.outage_s, o.outage_start_s,
-      o.kill_subsea_at_s, o.subsea_down_s, o.restart_topside_at_s, o.forged, o.replayed);
-  auto reference = RunMission(o, false, work + "/reference");
-  if (!reference.ok()) return reference.status();
+      o.subsea_down_s, o.topside_after_s, o.forged, o.replayed);
+  // The two missions run side by side: they share nothing but the machine.
+  Result<Mission> reference = Status::Unavailable("not run");
+  std::thread fault_free([&] { reference = RunMission(o, false, work + "/reference"); });
   auto faulted = RunMission(o, true, work + "/faulted");
+  fault_free.join();
+  if (!reference.ok()) return reference.status();
   if (!faulted.ok()) return faulted.status();
   const Mission& f = *faulted;
 
@@ -443,7 +497,11 @@ Result<nlohmann::json> RunSoakBench(const SoakOptions& o) {
 
   nlohmann::json by_class = nlohmann::json::object();
   for (const auto& [name, c] : audit.by_class) {
-    by_class[name] = {{"sent", c[0]}, {"delivered", c[1]}, {"expired", c[2]}, {"lost", c[3]}};
+    by_class[name] = {{"sent", c[0]},
+                      {"delivered", c[1]},
+                      {"expired", c[2]},
+                      {"pending_at_end", c[3]},
+                      {"lost", c[4]}};
   }
   const double wall_s = std::chrono::duration<double>(SteadyClock::now() - t0).count();
   nlohmann::json out = {
@@ -452,6 +510,7 @@ Result<nlohmann::json> RunSoakBench(const SoakOptions& o) {
       {"lost", audit.lost},
       {"duplicates", duplicates},
       {"expired", audit.expired},
+      {"pending_at_end", audit.pending},
       {"forged_tried", forged_sent},
       {"forged_accepted", forged_accepted},
       {"replayed_tried", replayed_sent},
@@ -476,9 +535,9 @@ Result<nlohmann::json> RunSoakBench(const SoakOptions& o) {
       {"faulted_wall_s", f.wall_s},
       {"wall_s", wall_s},
       {"work_dir", temporary ? "" : work}};
-  std::printf("  sent %" PRIu64 ", delivered %" PRIu64 ", expired %" PRIu64 ", lost %" PRIu64
-              ", duplicates %" PRIu64 "\n",
-              audit.sent, audit.delivered, audit.expired, audit.lost, duplicates);
+  std::printf("  sent %" PRIu64 ", delivered %" PRIu64 ", expired %" PRIu64
+              ", pending at the end %" PRIu64 ", lost %" PRIu64 ", duplicates %" PRIu64 "\n",
+              audit.sent, audit.delivered, audit.expired, audit.pending, audit.lost, duplicates);
   std::printf("  forged %" PRIu64 " tried, %" PRIu64 " accepted; replayed %" PRIu64
               " tried, %" PRIu64 " accepted\n",
               forged_sent, forged_accepted, replayed_sent, replayed_accepted);

@@ -144,9 +144,11 @@ struct SoakOptions {
   double burst_loss = 0.30;  // Long-run loss of the Gilbert-Elliott bursts (3 packets long).
   double outage_start_s = 110.0;
   double outage_s = 120.0;
-  double kill_subsea_at_s = 240.0;  // Mission time: after the outage, the backlog in transfer.
+  // fls-subsea is killed once the outage is over and a partial mosaic is in transfer, and
+  // started again this much later; fls-topside is killed and started again this long after
+  // fls-subsea's kill (mission time).
   double subsea_down_s = 5.0;
-  double restart_topside_at_s = 280.0;
+  double topside_after_s = 40.0;
   int forged = 100;
   int replayed = 100;
 };
