@@ -40,6 +40,7 @@ fls_fuzz_target(reassembler QUICK DEPS fls_codecs)
 fls_fuzz_target(recording_reader QUICK DEPS fls_codecs)
 fls_fuzz_target(oculus_reader QUICK DEPS fls_codecs)
 fls_fuzz_target(command_decoder QUICK DEPS fls_codecs)
+fls_fuzz_target(seal_open QUICK DEPS fls_codecs)
 fls_fuzz_target(console_input DEPS fls_topside)
 fls_fuzz_target(vehicle_command DEPS fls_subsea)
 

@@ -18,6 +18,7 @@
 #include "fls/common/framing.h"
 #include "fls/common/link/arq.h"
 #include "fls/common/link/packet.h"
+#include "fls/common/link/seal.h"
 #include "fls/common/recording.h"
 #include "fls/testing/oculus_ping.h"
 #include "fuzz_support.h"
@@ -336,6 +337,36 @@ void VehicleSeeds(Writer& w) {
 }  // namespace
 }  // namespace fls
 
+namespace fls {
+namespace {
+
+// Genuine packets and messages sealed by the vehicle under seal_open_fuzz.cc's key.
+void SealSeeds(Writer& w) {
+  link::LinkKey key{};
+  for (size_t i = 0; i < key.size(); ++i) key[i] = static_cast<uint8_t>(0xA5 ^ (i * 29));
+  auto vehicle =
+      link::Sealer::Create(key, {.self = link::Role::kVehicle, .tag_bytes = 16}, {}, nullptr);
+  FLS_FUZZ_CHECK(vehicle.ok(), vehicle.status().message());
+  const std::vector<Bytes> packets = SenderPackets({Text("a command, sealed")}, 48, 0);
+  Bytes in_order, replayed, message;
+  for (const Bytes& p : packets) {
+    const Bytes sealed = (*vehicle)->SealPacket(p).value();
+    fuzz::AppendChunk(&in_order, sealed);
+    fuzz::AppendChunk(&replayed, sealed);
+    fuzz::AppendChunk(&replayed, sealed);
+  }
+  fuzz::AppendChunk(&message, (*vehicle)->SealMessage(Text("a whole message")).value());
+  w.Write("seal_open", "in_order", in_order);
+  w.Write("seal_open", "replayed", replayed);
+  w.Write("seal_open", "message", message);
+  Bytes plain;
+  for (const Bytes& p : packets) fuzz::AppendChunk(&plain, p);
+  w.Write("seal_open", "plaintext", plain);
+}
+
+}  // namespace
+}  // namespace fls
+
 int main(int argc, char** argv) {
   if (argc != 2) {
     std::fprintf(stderr, "usage: fls-fuzz-seeds CORPUS_DIR (tests/fuzz/corpus)\n");
@@ -355,6 +386,7 @@ int main(int argc, char** argv) {
   fls::CommandSeeds(w);
   fls::ConsoleSeeds(w);
   fls::VehicleSeeds(w);
+  fls::SealSeeds(w);
   fs::remove_all(scratch, ec);
   if (!w.ok()) return 1;
   std::printf("fls-fuzz-seeds: seeds written under %s\n", root.c_str());
