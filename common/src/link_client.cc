@@ -112,8 +112,20 @@ Status LinkClient::Start(Handlers handlers) {
 Status LinkClient::Send(std::vector<uint8_t> envelope) {
   if (!transport_) return Status::Unavailable("link: not started");
   const link::MessageClass c = ClassOfEnvelope(envelope);
+  const uint64_t not_persisted = transport_->stats().messages_not_persisted;
   auto id = transport_->Send(clock_.Now(), c, std::move(envelope));
   if (!id.ok()) return id.status();
+  if (transport_->stats().messages_not_persisted != not_persisted) {
+    // Degraded, and said so: at most a line per 10 s of mission time.
+    const double now_s = clock_.Now().count();
+    if (now_s - last_journal_log_s_ >= 10.0) {
+      last_journal_log_s_ = now_s;
+      spdlog::error(
+          "link: {} message(s) queued in memory only, not on disk ({}): they go, but a restart "
+          "before they are confirmed would lose them",
+          transport_->stats().messages_not_persisted, transport_->last_journal_error());
+    }
+  }
   Pump();
   return Status::Ok();
 }
@@ -370,6 +382,7 @@ nlohmann::json LinkClientJson(const LinkClient& link) {
   j["packets_in"] = s.packets_in;
   j["packets_refused"] = s.packets_refused;
   j["journal_errors"] = s.journal_errors;
+  j["messages_not_persisted"] = s.messages_not_persisted;
   if (const link::Sealer* sealer = t->sealer()) {
     const link::SealStats& ss = sealer->stats();
     j["security"] = {{"sealed", true},

@@ -2,8 +2,10 @@
 // simulated acoustic medium in virtual time, with losses, restarts from the state directory, and
 // the priority rules. Every expectation is checked against what was sent.
 #include <gtest/gtest.h>
+#include <sys/resource.h>
 
 #include <algorithm>
+#include <csignal>
 #include <filesystem>
 #include <fstream>
 #include <functional>
@@ -673,6 +675,58 @@ TEST(SecureTransport, FrameModeSealsWholeMessagesAndRefusesPlainOnes) {
   auto got = vessel->TakeDelivered();
   ASSERT_EQ(got.size(), 1u);
   EXPECT_EQ(got[0].bytes, m);
+}
+
+}  // namespace
+}  // namespace fls::link
+
+namespace fls::link {
+namespace {
+
+// A full disk (issue 8, item 6), made by the file-size limit: writes past it fail as they do
+// on a full file system (EFBIG instead of ENOSPC).
+class FileSizeLimit {
+ public:
+  explicit FileSizeLimit(rlim_t bytes) {
+    ::signal(SIGXFSZ, SIG_IGN);
+    ::getrlimit(RLIMIT_FSIZE, &saved_);
+    rlimit l = saved_;
+    l.rlim_cur = bytes;
+    ::setrlimit(RLIMIT_FSIZE, &l);
+  }
+  ~FileSizeLimit() { ::setrlimit(RLIMIT_FSIZE, &saved_); }
+
+ private:
+  rlimit saved_{};
+};
+
+TEST(Transport, AFullDiskQueuesInMemorySaysSoAndCorruptsNothingStored) {
+  const std::string dir = test::TempDir("transport_full_disk");
+  std::map<uint64_t, std::vector<uint8_t>> sent;
+  size_t stored = 0;
+  {
+    auto t = Transport::Open(Options(dir), Seconds(0)).value();
+    for (uint32_t i = 0; i < 5; ++i) {
+      auto b = Bytes(2000, i);
+      sent[*t->Send(Seconds(i), MessageClass::kPartialMosaic, b)] = b;
+    }
+    stored = t->pending_messages();
+    const auto before = std::filesystem::file_size(dir + "/outgoing.journal");
+    FileSizeLimit full(before + 3000);  // Room for one more record, then the disk is full.
+    for (uint32_t i = 5; i < 10; ++i) {
+      auto b = Bytes(2000, i);
+      auto id = t->Send(Seconds(i), MessageClass::kPartialMosaic, b);
+      ASSERT_TRUE(id.ok()) << id.status().ToString();  // Degraded, not refused.
+      sent[*id] = b;
+    }
+    EXPECT_EQ(t->pending_messages(), 10u);
+    EXPECT_GE(t->stats().messages_not_persisted, 3u);
+    EXPECT_NE(t->last_journal_error().find("outgoing.journal"), std::string::npos);
+  }
+  // What was stored before the disk filled is intact after a restart.
+  auto again = Transport::Open(Options(dir), Seconds(0)).value();
+  EXPECT_GE(again->stats().messages_restored, stored);
+  EXPECT_LE(again->stats().messages_restored, 6u);
 }
 
 }  // namespace

@@ -138,8 +138,11 @@ Result<uint64_t> Transport::Send(Seconds now, MessageClass message_class,
   if (journal_) {
     OutgoingMessage record{.id = id, .message_class = message_class, .bytes = bytes, .ttl_s = ttl};
     if (Status s = journal_->RecordPush(JournalTime(now), record); !s.ok()) {
+      // A full or failing disk: the message still goes, from memory (a restart before it is
+      // confirmed would lose it); the caller is told through the counters and last_error.
       ++stats_.journal_errors;
-      return s;
+      ++stats_.messages_not_persisted;
+      last_journal_error_ = s.message();
     }
   }
   ++next_id_;

@@ -115,6 +115,7 @@ class LinkClient {
   bool warned_ = false;
   uint64_t connection_serial_ = 0;
   double last_refused_log_s_ = -1e300;
+  double last_journal_log_s_ = -1e300;
   uint64_t refused_since_log_ = 0;
 };
 

@@ -93,7 +93,9 @@ struct TransportStats {
   uint64_t packets_out = 0;
   uint64_t packets_in = 0;
   uint64_t packets_refused = 0;  // Incoming packets that were not good (checksum, format, seal).
-  uint64_t journal_errors = 0;   // Failed journal writes (IoError; the message is refused).
+  uint64_t journal_errors = 0;   // Failed journal writes.
+  uint64_t messages_not_persisted = 0;  // Queued in memory only: the journal could not record
+                                        // them (a full disk); a restart would lose them.
 };
 
 class Transport {
@@ -108,7 +110,8 @@ class Transport {
 
   // Queues `bytes` as a message of `message_class` (ttl_s: the class's unless set) and returns
   // its id. InvalidArgument for empty bytes or a bad TTL; Unavailable when max_messages are
-  // pending; IoError if the journal cannot record it (nothing is queued then).
+  // pending. If the journal cannot record it (a full disk), it is queued in memory all the
+  // same (degraded: counted in messages_not_persisted, the reason in last_journal_error()).
   Result<uint64_t> Send(Seconds now, MessageClass message_class, std::vector<uint8_t> bytes,
                         std::optional<double> ttl_s = std::nullopt);
 
@@ -148,6 +151,8 @@ class Transport {
   const Sealer* sealer() const { return sealer_.get(); }  // Null without a key.
   // What Open() found in the journal, for the log ("" when it was clean or absent).
   const std::string& replay_note() const { return replay_note_; }
+  // The last journal write that failed ("" if none).
+  const std::string& last_journal_error() const { return last_journal_error_; }
 
  private:
   struct Pending {
@@ -185,6 +190,7 @@ class Transport {
   std::vector<TransportEvent> events_;
   TransportStats stats_;
   std::string replay_note_;
+  std::string last_journal_error_;
 };
 
 }  // namespace fls::link
