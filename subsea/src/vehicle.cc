@@ -1076,7 +1076,10 @@ wire::CommandAck Vehicle::Decide(const wire::Command& c, double now_s, Outbox* o
         }
         counters_.detections_sent += pm.detections_size();
       }
-      *pm.mutable_vehicle_pose() = CurrentPose(now_s);
+      // The pose is the last ping's, stamped with its time: the detail depends on the ping the
+      // request came after, not on when within that ping it arrived (a resumed mission's output
+      // is the uninterrupted one's).
+      *pm.mutable_vehicle_pose() = CurrentPose(last_frame_s_);
       out->push_back(Envelope(wire::KIND_PARTIAL_MOSAIC, now_s, pm));
       ++counters_.partial_mosaics_sent;
       counters_.partial_bytes_sent += out->back().size();
