@@ -34,7 +34,7 @@ fls_test(append_log_test SOURCES common/append_log_test.cc DEPS fls_common)
 fls_test(subsea_test
   SOURCES subsea/nav_filter_test.cc subsea/projector_test.cc subsea/registration_test.cc
           subsea/partial_policy_test.cc subsea/static_sonar_test.cc subsea/vehicle_test.cc
-          subsea/vehicle_registration_test.cc
+          subsea/vehicle_registration_test.cc subsea/resumable_vehicle_test.cc
   DEPS fls_subsea)
 fls_test(atr_test SOURCES subsea/atr_test.cc DEPS fls_subsea)
 fls_test(mission_executor_test SOURCES subsea/mission_executor_test.cc DEPS fls_subsea)

@@ -1,0 +1,347 @@
+#include "fls/subsea/mission_log.h"
+
+#include <fcntl.h>
+#include <unistd.h>
+
+#include <bit>
+#include <cerrno>
+#include <cmath>
+#include <cstring>
+
+#include "fls/common/files.h"
+#include "fls/common/framing.h"
+
+namespace fls::subsea {
+namespace {
+
+constexpr uint32_t kVersion = 1;
+// A step's message is an Envelope from the link; a header is a config.
+constexpr size_t kMaxRecordBytes = 64u << 20;
+
+std::string Errno() { return std::strerror(errno); }
+
+class Writer {
+ public:
+  void U8(uint8_t v) { out_.push_back(v); }
+  void U32(uint32_t v) {
+    for (int i = 0; i < 4; ++i) out_.push_back(static_cast<uint8_t>(v >> (8 * i)));
+  }
+  void U64(uint64_t v) {
+    for (int i = 0; i < 8; ++i) out_.push_back(static_cast<uint8_t>(v >> (8 * i)));
+  }
+  void F64(double v) { U64(std::bit_cast<uint64_t>(v)); }
+  void Bytes(std::span<const uint8_t> b) {
+    U32(static_cast<uint32_t>(b.size()));
+    out_.insert(out_.end(), b.begin(), b.end());
+  }
+  std::vector<uint8_t> Take() { return std::move(out_); }
+
+ private:
+  std::vector<uint8_t> out_;
+};
+
+// Reads fields in order; the first short read fails every later one and names its offset.
+class Reader {
+ public:
+  explicit Reader(std::span<const uint8_t> in) : in_(in) {}
+  bool U8(uint8_t* v, const char* what) {
+    if (!Need(1, what)) return false;
+    *v = in_[at_++];
+    return true;
+  }
+  bool U32(uint32_t* v, const char* what) {
+    if (!Need(4, what)) return false;
+    *v = 0;
+    for (int i = 0; i < 4; ++i) *v |= static_cast<uint32_t>(in_[at_++]) << (8 * i);
+    return true;
+  }
+  bool U64(uint64_t* v, const char* what) {
+    if (!Need(8, what)) return false;
+    *v = 0;
+    for (int i = 0; i < 8; ++i) *v |= static_cast<uint64_t>(in_[at_++]) << (8 * i);
+    return true;
+  }
+  bool F64(double* v, const char* what) {
+    uint64_t bits = 0;
+    if (!U64(&bits, what)) return false;
+    *v = std::bit_cast<double>(bits);
+    return true;
+  }
+  bool Bytes(std::vector<uint8_t>* v, const char* what) {
+    uint32_t n = 0;
+    if (!U32(&n, what) || !Need(n, what)) return false;
+    v->assign(in_.begin() + static_cast<std::ptrdiff_t>(at_),
+              in_.begin() + static_cast<std::ptrdiff_t>(at_ + n));
+    at_ += n;
+    return true;
+  }
+  bool Fail(std::string why) { return FailAt(at_, std::move(why)); }
+  // `why` about the field at byte `offset` of the body.
+  bool FailAt(size_t offset, std::string why) {
+    if (error_.empty()) error_ = std::move(why) + " at byte " + std::to_string(offset);
+    return false;
+  }
+  size_t offset() const { return at_; }
+  size_t remaining() const { return in_.size() - at_; }
+  const std::string& error() const { return error_; }
+
+ private:
+  bool Need(size_t n, const char* what) {
+    if (!error_.empty()) return false;
+    if (remaining() < n) return Fail(std::string("truncated ") + what);
+    return true;
+  }
+  std::span<const uint8_t> in_;
+  size_t at_ = 0;
+  std::string error_;
+};
+
+}  // namespace
+
+MessageDigest DigestOf(std::span<const uint8_t> message) {
+  uint64_t h = 0xcbf29ce484222325ull;
+  for (const uint8_t b : message) {
+    h ^= b;
+    h *= 0x100000001b3ull;
+  }
+  return {static_cast<uint32_t>(message.size()), h};
+}
+
+std::vector<uint8_t> EncodeMissionRecord(const MissionRecord& r) {
+  Writer w;
+  w.U8(static_cast<uint8_t>(r.type));
+  switch (r.type) {
+    case MissionRecord::Type::kHeader:
+      w.U32(kVersion);
+      w.Bytes(std::span(reinterpret_cast<const uint8_t*>(r.mission.data()), r.mission.size()));
+      break;
+    case MissionRecord::Type::kStep: {
+      const MissionStep& s = r.step;
+      w.U8(static_cast<uint8_t>(s.kind));
+      w.U64(s.pings);
+      w.F64(s.now_s);
+      w.U8(s.set_backlog_bytes.has_value() ? 1 : 0);
+      w.U64(s.set_backlog_bytes.value_or(0));
+      w.U64(s.status_backlog_bytes);
+      w.U32(s.status_backlog_messages);
+      w.Bytes(s.message);
+      w.U32(static_cast<uint32_t>(s.outputs.size()));
+      for (const MessageDigest& d : s.outputs) {
+        w.U32(d.bytes);
+        w.U64(d.fnv1a);
+      }
+      break;
+    }
+    case MissionRecord::Type::kHanded:
+      break;
+  }
+  return w.Take();
+}
+
+Result<MissionRecord> DecodeMissionRecord(std::span<const uint8_t> body) {
+  Reader r(body);
+  MissionRecord rec;
+  uint8_t type = 0;
+  auto bad = [&] { return Status::Corruption("mission record: " + r.error()); };
+  if (!r.U8(&type, "record type")) return bad();
+  switch (type) {
+    case static_cast<uint8_t>(MissionRecord::Type::kHeader): {
+      rec.type = MissionRecord::Type::kHeader;
+      uint32_t version = 0;
+      std::vector<uint8_t> mission;
+      if (!r.U32(&version, "version")) return bad();
+      if (version != kVersion) {
+        r.FailAt(1, "version " + std::to_string(version) + " is not " + std::to_string(kVersion));
+        return bad();
+      }
+      if (!r.Bytes(&mission, "mission config")) return bad();
+      rec.mission.assign(mission.begin(), mission.end());
+      break;
+    }
+    case static_cast<uint8_t>(MissionRecord::Type::kStep): {
+      rec.type = MissionRecord::Type::kStep;
+      MissionStep& s = rec.step;
+      uint8_t kind = 0, has_backlog = 0;
+      uint64_t backlog = 0;
+      uint32_t outputs = 0;
+      if (!r.U8(&kind, "step kind")) return bad();
+      if (kind < 1 || kind > 3) {
+        r.FailAt(1, "step kind " + std::to_string(kind) + " is not ping, message or status");
+        return bad();
+      }
+      s.kind = static_cast<MissionStep::Kind>(kind);
+      if (!r.U64(&s.pings, "pings") || !r.F64(&s.now_s, "now_s")) return bad();
+      if (!std::isfinite(s.now_s) || s.now_s < 0) {
+        r.FailAt(10, "now_s " + std::to_string(s.now_s) + " is not a mission time");
+        return bad();
+      }
+      if (!r.U8(&has_backlog, "backlog flag")) return bad();
+      if (has_backlog > 1) {
+        r.FailAt(18, "backlog flag " + std::to_string(has_backlog) + " is not 0 or 1");
+        return bad();
+      }
+      if (!r.U64(&backlog, "backlog") || !r.U64(&s.status_backlog_bytes, "status backlog") ||
+          !r.U32(&s.status_backlog_messages, "status backlog messages") ||
+          !r.Bytes(&s.message, "message")) {
+        return bad();
+      }
+      if (has_backlog) s.set_backlog_bytes = backlog;
+      if (s.kind != MissionStep::Kind::kMessage && !s.message.empty()) {
+        r.FailAt(39, std::string("a message in a ") +
+                         (s.kind == MissionStep::Kind::kPing ? "ping" : "status") + " step");
+        return bad();
+      }
+      const size_t count_at = r.offset();
+      if (!r.U32(&outputs, "output count")) return bad();
+      if (outputs > r.remaining() / 12) {
+        r.FailAt(count_at, std::to_string(outputs) + " outputs in " +
+                               std::to_string(r.remaining()) + " bytes");
+        return bad();
+      }
+      s.outputs.resize(outputs);
+      for (MessageDigest& d : s.outputs) {
+        if (!r.U32(&d.bytes, "output size") || !r.U64(&d.fnv1a, "output digest")) return bad();
+      }
+      break;
+    }
+    case static_cast<uint8_t>(MissionRecord::Type::kHanded):
+      rec.type = MissionRecord::Type::kHanded;
+      break;
+    default:
+      r.FailAt(0, "record type " + std::to_string(type) + " is not header, step or handed");
+      return bad();
+  }
+  if (r.remaining() != 0) {
+    r.Fail(std::to_string(r.remaining()) + " bytes after the record, which ends");
+    return bad();
+  }
+  return rec;
+}
+
+config::SubseaConfig MissionConfigOf(const config::SubseaConfig& config) {
+  config::SubseaConfig m = config;
+  m.clear_link();
+  m.clear_warp();
+  m.clear_stats_json();
+  m.clear_truth_json();
+  m.clear_state_dir();
+  m.clear_status_interval_s();
+  m.mutable_mosaic()->clear_memory_budget_mb();
+  m.mutable_mosaic()->clear_spill_dir();
+  return m;
+}
+
+Result<std::unique_ptr<MissionLog>> MissionLog::Open(const std::string& path) {
+  const bool existed = ::access(path.c_str(), F_OK) == 0;
+  const int fd = ::open(path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0600);
+  if (fd < 0) return Status::IoError(path + ": cannot open: " + Errno());
+  auto log = std::unique_ptr<MissionLog>(new MissionLog(fd, path));
+  if (!existed) {
+    // The new file's name must survive a power loss too.
+    const std::string dir = path.substr(0, path.find_last_of('/') + 1);
+    const int dfd = ::open(dir.empty() ? "." : dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+    if (dfd >= 0) {
+      (void)::fsync(dfd);
+      ::close(dfd);
+    }
+  }
+  auto bytes = ReadFileBytes(path);
+  if (!bytes.ok()) return bytes.status();
+  const std::span<const uint8_t> all(*bytes);
+  size_t good = 0;
+  auto corrupt = [&](const std::string& what) {
+    return Status::Corruption(path + ": record " + std::to_string(log->records_) + " at byte " +
+                              std::to_string(good) + ": " + what +
+                              "; the mission's progress cannot be trusted: move the state "
+                              "directory away to start the mission afresh");
+  };
+  while (good < all.size()) {
+    const FrameDecode d = DecodeFrame(all.subspan(good), kMaxRecordBytes);
+    if (d.kind == FrameDecode::Kind::kNeedMore) {
+      // A kill in the middle of the last write: that step never reached the link.
+      log->replay_note_ = path + ": a torn last record at byte " + std::to_string(good) + " of " +
+                          std::to_string(all.size()) + " cut off";
+      break;
+    }
+    if (d.kind == FrameDecode::Kind::kBad) return corrupt(d.error);
+    auto rec = DecodeMissionRecord(d.payload);
+    if (!rec.ok()) return corrupt(rec.status().message());
+    switch (rec->type) {
+      case MissionRecord::Type::kHeader:
+        if (log->records_ != 0) return corrupt("a second header");
+        log->mission_ = std::move(rec->mission);
+        break;
+      case MissionRecord::Type::kStep:
+        if (log->records_ == 0) return corrupt("a step before the header");
+        log->steps_.push_back(std::move(rec->step));
+        log->last_step_handed_ = false;
+        break;
+      case MissionRecord::Type::kHanded:
+        if (log->steps_.empty() || log->last_step_handed_) {
+          return corrupt("a handed record that follows no step");
+        }
+        log->last_step_handed_ = true;
+        break;
+    }
+    ++log->records_;
+    good += d.consumed;
+  }
+  if (good < all.size() && ::ftruncate(fd, static_cast<off_t>(good)) != 0) {
+    return Status::IoError(path + ": cannot cut the torn record at byte " + std::to_string(good) +
+                           ": " + Errno());
+  }
+  if (::lseek(fd, static_cast<off_t>(good), SEEK_SET) < 0) {
+    return Status::IoError(path + ": cannot seek: " + Errno());
+  }
+  log->bytes_ = good;
+  return log;
+}
+
+MissionLog::~MissionLog() { ::close(fd_); }
+
+Status MissionLog::AppendHeader(const std::string& mission) {
+  if (records_ != 0) return Status::InvalidArgument(path_ + ": the header goes first, once");
+  MissionRecord r;
+  r.type = MissionRecord::Type::kHeader;
+  r.mission = mission;
+  if (Status s = Append(r); !s.ok()) return s;
+  mission_ = mission;
+  return Status::Ok();
+}
+
+Status MissionLog::AppendStep(const MissionStep& step) {
+  MissionRecord r;
+  r.type = MissionRecord::Type::kStep;
+  r.step = step;
+  return Append(r);
+}
+
+Status MissionLog::AppendHanded() {
+  MissionRecord r;
+  r.type = MissionRecord::Type::kHanded;
+  return Append(r);
+}
+
+Status MissionLog::Append(const MissionRecord& record) {
+  const std::vector<uint8_t> frame = EncodeFrame(EncodeMissionRecord(record));
+  size_t done = 0;
+  while (done < frame.size()) {
+    const ssize_t n = ::write(fd_, frame.data() + done, frame.size() - done);
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) {
+      const std::string why = n < 0 ? Errno() : "nothing written";
+      // Leave the file ending at the last good record.
+      (void)::ftruncate(fd_, static_cast<off_t>(bytes_));
+      (void)::lseek(fd_, static_cast<off_t>(bytes_), SEEK_SET);
+      return Status::IoError(path_ + ": cannot append a record of " + std::to_string(frame.size()) +
+                             " bytes: " + why);
+    }
+    done += static_cast<size_t>(n);
+  }
+  if (::fdatasync(fd_) != 0) return Status::IoError(path_ + ": cannot sync: " + Errno());
+  bytes_ += frame.size();
+  ++records_;
+  return Status::Ok();
+}
+
+}  // namespace fls::subsea

@@ -1,0 +1,298 @@
+#include "fls/subsea/resumable_vehicle.h"
+
+#include <google/protobuf/util/message_differencer.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+
+#include "fls/common/files.h"
+#include "fls/common/link/queue_journal.h"
+#include "fls/common/log.h"
+
+namespace fls::subsea {
+namespace {
+
+// The link transport's journal in its state directory (common/link/transport.cc).
+constexpr const char* kLinkJournal = "/outgoing.journal";
+constexpr const char* kMissionLog = "/mission.log";
+constexpr const char* kDiffers =
+    ": the replay differs from the mission that wrote the log (another build or input file?); "
+    "move the state directory away to start the mission afresh";
+
+std::string Num(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof(buf), "%.10g", v);
+  return buf;
+}
+
+const char* KindName(MissionStep::Kind kind) {
+  switch (kind) {
+    case MissionStep::Kind::kPing:
+      return "ping";
+    case MissionStep::Kind::kMessage:
+      return "message";
+    case MissionStep::Kind::kStatus:
+      return "status";
+  }
+  return "?";
+}
+
+std::string Sizes(const ResumableVehicle::Outbox& made) {
+  std::string s;
+  for (const auto& m : made) s += (s.empty() ? "" : ", ") + std::to_string(m.size());
+  return "[" + s + "]";
+}
+
+std::string Sizes(const std::vector<MessageDigest>& recorded) {
+  std::string s;
+  for (const auto& d : recorded) s += (s.empty() ? "" : ", ") + std::to_string(d.bytes);
+  return "[" + s + "]";
+}
+
+// The messages the vehicle makes while it replays were logged by the run that made them.
+class QuietLogging {
+ public:
+  QuietLogging() : was_(spdlog::default_logger()->level()) {
+    if (was_ < spdlog::level::err) spdlog::default_logger()->set_level(spdlog::level::err);
+  }
+  ~QuietLogging() { spdlog::default_logger()->set_level(was_); }
+  QuietLogging(const QuietLogging&) = delete;
+  QuietLogging& operator=(const QuietLogging&) = delete;
+
+ private:
+  spdlog::level::level_enum was_;
+};
+
+// The fields of `logged` and `now` that differ, for a person ("modified: sim.seed: 1 -> 2").
+std::string ConfigDifferences(const config::SubseaConfig& logged, const config::SubseaConfig& now) {
+  std::string report;
+  google::protobuf::util::MessageDifferencer d;
+  // An unset field is its default: `--seed 1` is the mission without it.
+  d.set_message_field_comparison(google::protobuf::util::MessageDifferencer::EQUIVALENT);
+  d.ReportDifferencesToString(&report);
+  if (d.Compare(logged, now)) return "";
+  std::replace(report.begin(), report.end(), '\n', ';');
+  while (!report.empty() && (report.back() == ';' || report.back() == ' ')) report.pop_back();
+  return report.empty() ? "they differ" : report;
+}
+
+}  // namespace
+
+Result<std::vector<std::vector<uint8_t>>> LinkJournalPending(const std::string& state_dir) {
+  auto replay = link::QueueJournal::Replay(state_dir + kLinkJournal);
+  if (!replay.ok()) return replay.status();
+  std::vector<std::vector<uint8_t>> pending;
+  pending.reserve(replay->pending.size());
+  for (link::JournaledMessage& j : replay->pending) pending.push_back(std::move(j.message.bytes));
+  return pending;
+}
+
+Result<std::unique_ptr<ResumableVehicle>> ResumableVehicle::Open(
+    const config::SubseaConfig& config, std::span<const std::vector<uint8_t>> link_pending) {
+  const std::string& dir = config.state_dir();
+  if (dir.empty()) {
+    auto created = Vehicle::Create(config);
+    if (!created.ok()) return created.status();
+    return std::unique_ptr<ResumableVehicle>(
+        new ResumableVehicle(std::move(created).value(), nullptr));
+  }
+  // The log first: a log of another mission, or a damaged one, is refused before the source
+  // is opened.
+  if (Status s = EnsureDirectory(dir); !s.ok()) return s;
+  auto log = MissionLog::Open(dir + kMissionLog);
+  if (!log.ok()) return log.status();
+  const config::SubseaConfig mission = MissionConfigOf(config);
+  if ((*log)->mission()) {
+    config::SubseaConfig logged;
+    if (!logged.ParseFromString(*(*log)->mission())) {
+      return Status::Corruption((*log)->path() +
+                                ": its header's config does not parse; move the state directory "
+                                "away to start the mission afresh");
+    }
+    if (const std::string diff = ConfigDifferences(logged, mission); !diff.empty()) {
+      return Status::InvalidArgument((*log)->path() +
+                                     ": the mission in it ran with another config (" + diff +
+                                     "): restart with the same config, or give another state "
+                                     "directory to start a new mission");
+    }
+  }
+  auto created = Vehicle::Create(config);
+  if (!created.ok()) return created.status();
+  if (!(*log)->mission()) {
+    if (Status s = (*log)->AppendHeader(mission.SerializeAsString()); !s.ok()) return s;
+  }
+  auto v = std::unique_ptr<ResumableVehicle>(
+      new ResumableVehicle(std::move(created).value(), std::move(log).value()));
+  const auto start = std::chrono::steady_clock::now();
+  const std::vector<MissionStep>& steps = v->log_->steps();
+  Outbox last;
+  {
+    QuietLogging quiet;
+    if (Status s = v->Replay(steps, &last); !s.ok()) return s;
+  }
+  if (!steps.empty() && !v->log_->last_step_handed() &&
+      steps.back().kind != MissionStep::Kind::kStatus && !last.empty()) {
+    // Killed while the step's messages went to the link: those its journal holds were handed.
+    for (auto& m : last) {
+      if (std::find(link_pending.begin(), link_pending.end(), m) == link_pending.end()) {
+        v->unsent_.push_back(std::move(m));
+      }
+    }
+    v->unhanded_ = true;
+  }
+  v->log_->ReleaseSteps();
+  v->report_.unsent = v->unsent_.size();
+  v->report_.held_back -= v->report_.unsent;
+  v->report_.mission_time_s = v->mission_time_s_;
+  v->report_.note = v->log_->replay_note();
+  v->report_.wall_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return v;
+}
+
+double ResumableVehicle::next_ping_s() const {
+  return static_cast<double>(pings_) * vehicle_->ping_interval_s();
+}
+
+bool ResumableVehicle::Make(const MissionStep& step, Outbox* out) {
+  switch (step.kind) {
+    case MissionStep::Kind::kPing: {
+      const double now_s = next_ping_s();
+      if (step.set_backlog_bytes) vehicle_->SetLinkBacklog(now_s, *step.set_backlog_bytes);
+      const bool pinged = vehicle_->Ping(now_s, out);
+      ++pings_;
+      return pinged;
+    }
+    case MissionStep::Kind::kMessage:
+      vehicle_->HandleMessage(step.message, step.now_s, out);
+      return true;
+    case MissionStep::Kind::kStatus:
+      out->push_back(vehicle_->MakeStatus(step.now_s, step.status_backlog_bytes,
+                                          step.status_backlog_messages));
+      return true;
+  }
+  return false;
+}
+
+Status ResumableVehicle::Replay(const std::vector<MissionStep>& steps, Outbox* last) {
+  for (size_t i = 0; i < steps.size(); ++i) {
+    const MissionStep& s = steps[i];
+    const std::string where = log_->path() + ": step " + std::to_string(i) + " (" +
+                              KindName(s.kind) + ", " + std::to_string(s.pings) +
+                              " pings before it, at " + Num(s.now_s) + " s)";
+    if (s.pings < pings_) {
+      return Status::Corruption(where + ": the pings go back from " + std::to_string(pings_) +
+                                "; move the state directory away to start the mission afresh");
+    }
+    // The pings between records made nothing: make them again, checking that they still do not.
+    while (pings_ < s.pings) {
+      if (vehicle_->mission_complete()) {
+        return Status::Corruption(where + ": the mission is complete after " +
+                                  std::to_string(pings_) + " pings" + kDiffers);
+      }
+      MissionStep ping;
+      Outbox made;
+      Make(ping, &made);
+      ++report_.pings;
+      if (!made.empty()) {
+        return Status::Corruption(where + ": ping " + std::to_string(pings_ - 1) + " made " +
+                                  std::to_string(made.size()) +
+                                  " messages that the mission did not record" + kDiffers);
+      }
+    }
+    if (s.kind == MissionStep::Kind::kPing) {
+      if (vehicle_->mission_complete()) {
+        return Status::Corruption(where + ": the mission is complete after " +
+                                  std::to_string(pings_) + " pings" + kDiffers);
+      }
+      if (s.now_s != next_ping_s()) {
+        return Status::Corruption(where + ": its time is not ping " + std::to_string(pings_) +
+                                  "'s on the schedule, " + Num(next_ping_s()) + " s" + kDiffers);
+      }
+      ++report_.pings;
+    }
+    Outbox made;
+    Make(s, &made);
+    bool same = made.size() == s.outputs.size();
+    for (size_t j = 0; same && j < made.size(); ++j) same = DigestOf(made[j]) == s.outputs[j];
+    if (!same) {
+      return Status::Corruption(where + ": the replay made messages of " + Sizes(made) +
+                                " bytes where the mission made " + Sizes(s.outputs) + kDiffers);
+    }
+    mission_time_s_ = std::max(mission_time_s_, s.now_s);
+    ++report_.steps;
+    report_.held_back += made.size();
+    if (i + 1 == steps.size()) *last = std::move(made);
+  }
+  return Status::Ok();
+}
+
+Status ResumableVehicle::Record(MissionStep step, const Outbox& made) {
+  mission_time_s_ = std::max(mission_time_s_, step.now_s);
+  if (!log_) return Status::Ok();
+  // A ping that made nothing is made again the same after a restart: no need to keep it.
+  if (step.kind == MissionStep::Kind::kPing && made.empty() && !step.set_backlog_bytes) {
+    return Status::Ok();
+  }
+  // The owner hands each step's messages to the link before it asks for the next step.
+  if (Status s = Handed(); !s.ok()) return s;
+  for (const auto& m : made) step.outputs.push_back(DigestOf(m));
+  if (Status s = log_->AppendStep(step); !s.ok()) return s;
+  unhanded_ = !made.empty() && step.kind != MissionStep::Kind::kStatus;
+  return Status::Ok();
+}
+
+Status ResumableVehicle::Handed() {
+  if (!log_ || !unhanded_) return Status::Ok();
+  if (Status s = log_->AppendHanded(); !s.ok()) return s;
+  unhanded_ = false;
+  return Status::Ok();
+}
+
+Result<bool> ResumableVehicle::Ping(std::optional<uint64_t> link_backlog_bytes, Outbox* out) {
+  if (vehicle_->mission_complete()) return false;
+  MissionStep step;
+  step.kind = MissionStep::Kind::kPing;
+  step.pings = pings_;
+  step.now_s = next_ping_s();
+  if (link_backlog_bytes &&
+      static_cast<double>(*link_backlog_bytes) > vehicle_->link_backlog_bytes(step.now_s)) {
+    step.set_backlog_bytes = link_backlog_bytes;
+  }
+  Outbox made;
+  const bool pinged = Make(step, &made);
+  if (Status s = Record(std::move(step), made); !s.ok()) return s;
+  for (auto& m : made) out->push_back(std::move(m));
+  return pinged;
+}
+
+Status ResumableVehicle::HandleMessage(std::span<const uint8_t> bytes, double now_s, Outbox* out) {
+  MissionStep step;
+  step.kind = MissionStep::Kind::kMessage;
+  step.pings = pings_;
+  step.now_s = now_s;
+  step.message.assign(bytes.begin(), bytes.end());
+  Outbox made;
+  Make(step, &made);
+  if (Status s = Record(std::move(step), made); !s.ok()) return s;
+  for (auto& m : made) out->push_back(std::move(m));
+  return Status::Ok();
+}
+
+Status ResumableVehicle::MakeStatus(double now_s, uint64_t backlog_bytes, uint32_t backlog_messages,
+                                    Outbox* out) {
+  MissionStep step;
+  step.kind = MissionStep::Kind::kStatus;
+  step.pings = pings_;
+  step.now_s = now_s;
+  step.status_backlog_bytes = backlog_bytes;
+  step.status_backlog_messages = backlog_messages;
+  Outbox made;
+  Make(step, &made);
+  if (Status s = Record(std::move(step), made); !s.ok()) return s;
+  for (auto& m : made) out->push_back(std::move(m));
+  return Status::Ok();
+}
+
+}  // namespace fls::subsea
