@@ -56,6 +56,8 @@ fls_test(link_client_test SOURCES integration/link_client_test.cc DEPS fls_commo
 add_dependencies(link_client_test fls-link-sim)
 fls_test(topside_restart_test SOURCES integration/topside_restart_test.cc DEPS fls_common fls_demo)
 add_dependencies(topside_restart_test fls-link-sim fls-topside fls-subsea)
+fls_test(subsea_restart_test SOURCES integration/subsea_restart_test.cc DEPS fls_common fls_demo)
+add_dependencies(subsea_restart_test fls-link-sim fls-topside fls-subsea)
 
 # The fuzz targets' corpus replays (and, with FLS_FUZZ, the libFuzzer binaries).
 add_subdirectory(fuzz)

@@ -7,6 +7,7 @@
 #include "fls/common/files.h"
 #include "fls/common/link_client.h"
 #include "fls/common/log.h"
+#include "fls/subsea/resumable_vehicle.h"
 #include "fls/subsea/vehicle.h"
 
 namespace fls::subsea {
@@ -14,14 +15,37 @@ namespace fls::subsea {
 namespace asio = boost::asio;
 
 Status SubseaApp::Run() {
-  auto created = Vehicle::Create(config_);
-  if (!created.ok()) return created.status();
-  Vehicle& vehicle = *created.value();
+  // What the link's journal holds, read before the link opens it: a resumed mission does not
+  // send again what is in it (resumable_vehicle.h).
+  std::vector<std::vector<uint8_t>> link_pending;
+  if (!config_.state_dir().empty()) {
+    auto pending = LinkJournalPending(config_.state_dir());
+    if (!pending.ok()) return pending.status();
+    link_pending = std::move(pending).value();
+  }
+  auto opened = ResumableVehicle::Open(config_, link_pending);
+  if (!opened.ok()) return opened.status();
+  ResumableVehicle& resumable = *opened.value();
+  const Vehicle& vehicle = resumable.vehicle();
+  const ResumeReport& resumed = resumable.resume_report();
+  if (!resumed.note.empty()) spdlog::warn("{}", resumed.note);
+  if (resumed.steps > 0) {
+    spdlog::info(
+        "mission resumed from {}/mission.log: {} steps and {} pings replayed in {:.1f} s; "
+        "mission time {:.1f} s, next ping {}; {} message(s) of the last step to send, {} held "
+        "back",
+        config_.state_dir(), resumed.steps, resumed.pings, resumed.wall_s, resumed.mission_time_s,
+        resumable.pings(), resumed.unsent, resumed.held_back);
+  }
 
   asio::io_context io;
   WarpedClock clock(config_.warp());
   LinkClient link(io, clock, LinkClient::FromConfig(config_.link(), config_.state_dir()));
   uint64_t send_errors = 0;
+  // Mission time continues across a restart from where the mission log ended; the process's
+  // clock (the link's) starts at 0.
+  const double resumed_at_s = resumable.mission_time_s();
+  auto mission_now = [&] { return Seconds(resumed_at_s) + clock.Now(); };
   auto send = [&](std::vector<uint8_t> bytes) {
     if (Status s = link.Send(std::move(bytes)); !s.ok()) {
       ++send_errors;
@@ -32,52 +56,71 @@ Status SubseaApp::Run() {
     for (auto& bytes : out) send(std::move(bytes));
     out.clear();
   };
+  // The mission log could not record a step: stop, since a restart could not tell what was sent.
+  Status failed;
+  auto fail = [&](const Status& s) {
+    if (failed.ok()) spdlog::error("{}: stopping", s.message());
+    if (failed.ok()) failed = s;
+    io.stop();
+  };
+  // A step's messages to the link, then the log says they are there.
+  auto hand = [&](Vehicle::Outbox& out) {
+    send_all(out);
+    if (Status s = resumable.Handed(); !s.ok()) fail(s);
+  };
   auto send_status = [&] {
     const Eigen::Vector2d xy = vehicle.position();
     link.ReportPosition(xy.x(), xy.y(), 0.0);
-    send(vehicle.MakeStatus(clock.Now().count(), link.backlog_bytes(),
-                            static_cast<uint32_t>(link.pending_messages())));
+    Vehicle::Outbox out;
+    if (Status s = resumable.MakeStatus(mission_now().count(), link.backlog_bytes(),
+                                        static_cast<uint32_t>(link.pending_messages()), &out);
+        !s.ok()) {
+      return fail(s);
+    }
+    send_all(out);
   };
   if (config_.state_dir().empty()) {
-    spdlog::info("link: no state_dir: the outgoing queue is in memory only (a restart loses it)");
+    spdlog::info(
+        "no state_dir: the link's outgoing queue is in memory only and a restart begins the "
+        "mission again");
   }
   Status started = link.Start(
       {[&](std::vector<uint8_t> payload) {
          Vehicle::Outbox out;
-         vehicle.HandleMessage(payload, clock.Now().count(), &out);
-         send_all(out);
+         if (Status s = resumable.HandleMessage(payload, mission_now().count(), &out); !s.ok()) {
+           return fail(s);
+         }
+         hand(out);
        },
        [](const std::string& what) { spdlog::warn("link: bad frame: {}", what); },
        [&] { send_status(); }, [](const std::string& why) { spdlog::warn("link down: {}", why); }});
   if (!started.ok()) return started;
+  // A restart after the last step was recorded and before all of it was with the link.
+  Vehicle::Outbox unsent = resumable.TakeUnsent();
+  hand(unsent);
 
-  // Pings on a fixed schedule in mission time: ping k at k / rate.
+  // Pings on a fixed schedule in mission time: ping k at k / rate, and stamped so.
   asio::steady_timer ping_timer(io);
-  uint64_t pings_scheduled = 0;
   std::function<void()> schedule_ping = [&] {
-    const Seconds due(static_cast<double>(pings_scheduled) * vehicle.ping_interval_s());
-    ping_timer.expires_after(clock.ToWall(due - clock.Now()));
+    const Seconds due(resumable.next_ping_s());
+    ping_timer.expires_after(clock.ToWall(due - mission_now()));
     ping_timer.async_wait([&](boost::system::error_code ec) {
       if (ec) return;
       Vehicle::Outbox out;
+      const uint64_t partials_before = vehicle.counters().partial_mosaics_sent;
       // The link budget models the acoustic link's queue; a longer queue in the client itself
       // (the link-sim not taking frames) replaces it.
-      const double now_s = clock.Now().count();
-      if (static_cast<double>(link.backlog_bytes()) > vehicle.link_backlog_bytes(now_s)) {
-        vehicle.SetLinkBacklog(now_s, link.backlog_bytes());
-      }
-      const uint64_t partials_before = vehicle.counters().partial_mosaics_sent;
-      const bool pinged = vehicle.Ping(clock.Now().count(), &out);
-      send_all(out);
+      auto pinged = resumable.Ping(link.backlog_bytes(), &out);
+      if (!pinged.ok()) return fail(pinged.status());
+      hand(out);
       if (vehicle.counters().partial_mosaics_sent != partials_before ||
           vehicle.mission_complete()) {
         send_status();
       }
-      ++pings_scheduled;
-      if (pinged && !vehicle.mission_complete()) schedule_ping();
+      if (*pinged && !vehicle.mission_complete()) schedule_ping();
     });
   };
-  schedule_ping();
+  if (!vehicle.mission_complete()) schedule_ping();
 
   asio::steady_timer status_timer(io);
   std::function<void()> schedule_status = [&] {
@@ -100,6 +143,7 @@ Status SubseaApp::Run() {
     io.stop();
   });
   io.run();
+  if (!failed.ok()) return failed;
 
   if (!config_.truth_json().empty() && vehicle.simulator()) {
     if (Status s = WriteJsonFile(config_.truth_json(), vehicle.simulator()->TruthJson()); !s.ok()) {
@@ -129,7 +173,14 @@ Status SubseaApp::Run() {
                                               {"objects_detected", c.objects_detected},
                                               {"detections_sent", c.detections_sent},
                                               {"mission_complete", vehicle.mission_complete()},
-                                              {"mission_time_s", clock.Now().count()},
+                                              {"mission_time_s", mission_now().count()},
+                                              {"resumed",
+                                               {{"steps", resumed.steps},
+                                                {"pings", resumed.pings},
+                                                {"wall_s", resumed.wall_s},
+                                                {"mission_time_s", resumed.mission_time_s},
+                                                {"unsent", resumed.unsent},
+                                                {"held_back", resumed.held_back}}},
                                               {"mosaic_cell_m", vehicle.mosaic().cell_m()}});
 }
 
