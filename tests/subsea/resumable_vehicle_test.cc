@@ -411,6 +411,31 @@ TEST(ResumableVehicle, RefusesToResumeWhenTheReplayDiffersFromTheLog) {
   EXPECT_NE(v.status().message().find("the replay differs"), std::string::npos);
 }
 
+TEST(ResumableVehicle, RefusesALogThatLeftOutTheMessagesOfAPing) {
+  const std::string dir = test::TempDir("resume");
+  const Scenario s = RecordingMission(dir, dir + "/state");
+  {
+    // A log that says pings 0..14 made nothing: ping 9 publishes a partial.
+    std::filesystem::create_directories(dir + "/state");
+    auto log = MissionLog::Open(dir + "/state/mission.log");
+    ASSERT_OK(log);
+    ASSERT_OK((*log)->AppendHeader(MissionConfigOf(s.config).SerializeAsString()));
+    MissionStep status;
+    status.kind = MissionStep::Kind::kStatus;
+    status.pings = 15;
+    status.now_s = 1.45;
+    ASSERT_OK((*log)->AppendStep(status));
+  }
+  auto v = ResumableVehicle::Open(s.config, {});
+  ASSERT_FALSE(v.ok());
+  EXPECT_EQ(v.status().code(), Status::Code::kCorruption);
+  EXPECT_NE(v.status().message().find(dir + "/state/mission.log: step 0 (status, 15 pings before "
+                                            "it, at 1.45 s): ping 9 made 1 messages that the "
+                                            "mission did not record"),
+            std::string::npos)
+      << v.status().message();
+}
+
 TEST(ResumableVehicle, RefusesTheLogOfAnotherMissionNamingTheField) {
   const std::string dir = test::TempDir("resume");
   const Scenario s = RecordingMission(dir, dir + "/state");
