@@ -1,6 +1,7 @@
 #include "fls/subsea/mission_log.h"
 
 #include <fcntl.h>
+#include <sys/file.h>
 #include <unistd.h>
 
 #include <bit>
@@ -236,6 +237,15 @@ Result<std::unique_ptr<MissionLog>> MissionLog::Open(const std::string& path) {
   const int fd = ::open(path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0600);
   if (fd < 0) return Status::IoError(path + ": cannot open: " + Errno());
   auto log = std::unique_ptr<MissionLog>(new MissionLog(fd, path));
+  // One writer: two vehicles on one log would interleave their steps. The kernel drops the
+  // lock with the process, however it ends.
+  if (::flock(fd, LOCK_EX | LOCK_NB) != 0) {
+    return errno == EWOULDBLOCK
+               ? Status::Unavailable(path +
+                                     ": in use by another process (is an fls-subsea "
+                                     "already running on this state directory?)")
+               : Status::IoError(path + ": cannot lock: " + Errno());
+  }
   if (!existed) {
     // The new file's name must survive a power loss too.
     const std::string dir = path.substr(0, path.find_last_of('/') + 1);

@@ -488,6 +488,22 @@ TEST(ResumableVehicle, ADamagedLogIsAnErrorNamingTheFileAndTheRecord) {
   EXPECT_NE(v.status().message().find("move the state directory away"), std::string::npos);
 }
 
+TEST(MissionLog, IsRefusedToASecondVehicleWhileTheFirstHasIt) {
+  const std::string dir = test::TempDir("resume");
+  const Scenario s = RecordingMission(dir, dir + "/state");
+  auto first = Open(s.config, {});
+  ASSERT_NE(first, nullptr);
+  auto second = ResumableVehicle::Open(s.config, {});
+  ASSERT_FALSE(second.ok());
+  EXPECT_EQ(second.status().code(), Status::Code::kUnavailable);
+  EXPECT_EQ(second.status().message(),
+            dir +
+                "/state/mission.log: in use by another process (is an fls-subsea already "
+                "running on this state directory?)");
+  first.reset();  // Killed: the lock goes with it.
+  EXPECT_OK(ResumableVehicle::Open(s.config, {}));
+}
+
 TEST(MissionLog, RecordsDecodeAsEncodedAndEveryTruncationIsRefused) {
   MissionStep message;
   message.kind = MissionStep::Kind::kMessage;

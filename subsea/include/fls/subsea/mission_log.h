@@ -79,10 +79,11 @@ config::SubseaConfig MissionConfigOf(const config::SubseaConfig& config);
 // The log file. Not thread-safe; one owner.
 class MissionLog {
  public:
-  // Opens `path` (creating it if missing) and reads every record. IoError if it cannot be
-  // opened or read; Corruption (naming the file, the record's index and byte offset) for a
-  // damaged record, one that does not decode, no header first, or a second header. A torn last
-  // record is cut off (replay_note() says so).
+  // Opens `path` (creating it if missing), locks it for this process, and reads every record.
+  // Unavailable if another process holds it; IoError if it cannot be opened or read; Corruption
+  // (naming the file, the record's index and byte offset) for a damaged record, one that does not
+  // decode, no header first, or a second header. A torn last record is cut off (replay_note() says
+  // so).
   static Result<std::unique_ptr<MissionLog>> Open(const std::string& path);
   ~MissionLog();
   MissionLog(const MissionLog&) = delete;
