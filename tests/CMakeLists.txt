@@ -35,7 +35,7 @@ fls_test(append_log_test SOURCES common/append_log_test.cc DEPS fls_common)
 fls_test(subsea_test
   SOURCES subsea/nav_filter_test.cc subsea/projector_test.cc subsea/registration_test.cc
           subsea/partial_policy_test.cc subsea/static_sonar_test.cc subsea/vehicle_test.cc
-          subsea/vehicle_registration_test.cc
+          subsea/vehicle_registration_test.cc subsea/resumable_vehicle_test.cc
   DEPS fls_subsea)
 fls_test(atr_test SOURCES subsea/atr_test.cc DEPS fls_subsea)
 fls_test(mission_executor_test SOURCES subsea/mission_executor_test.cc DEPS fls_subsea)
@@ -59,6 +59,8 @@ fls_test(topside_restart_test SOURCES integration/topside_restart_test.cc DEPS f
 add_dependencies(topside_restart_test fls-link-sim fls-topside fls-subsea)
 fls_test(link_security_test SOURCES integration/link_security_test.cc DEPS fls_common fls_demo)
 add_dependencies(link_security_test fls-link-sim fls-topside fls-subsea fls-key)
+fls_test(subsea_restart_test SOURCES integration/subsea_restart_test.cc DEPS fls_common fls_demo)
+add_dependencies(subsea_restart_test fls-link-sim fls-topside fls-subsea)
 
 # The fuzz targets' corpus replays (and, with FLS_FUZZ, the libFuzzer binaries).
 add_subdirectory(fuzz)
