@@ -50,6 +50,7 @@ fls_test(sim_test
 fls_test(integration_test
   SOURCES integration/cli_test.cc integration/demo_test.cc integration/inspect_test.cc
           integration/offline_test.cc integration/sim_cli_test.cc integration/bench_link_test.cc
+          integration/bench_soak_test.cc
   DEPS fls_common)
 add_dependencies(integration_test fls-demo fls-link-sim fls-subsea fls-topside fls-inspect fls-sim
                  fls-bench fls-linkbudget)
