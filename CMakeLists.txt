@@ -48,6 +48,7 @@ if(FLS_FUZZ)
 endif()
 
 list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
+include(Sanitizers)  # FLS_SANITIZE (empty by default): scripts/sanitize, docs/testing.md
 include(FlsHelpers)
 
 add_subdirectory(proto)
