@@ -32,14 +32,25 @@ function(fls_executable name)
   fls_warnings(${name})
 endfunction()
 
-# fls_test(NAME SOURCES... DEPS ...): a GoogleTest binary registered with ctest.
+# fls_test(NAME [THREADED] SOURCES... DEPS ...): a GoogleTest binary registered with ctest.
+# THREADED: its tests run code on more than one thread (in the test or in a process it starts);
+# they get the ctest label "threaded", and the target fls_threaded_tests builds them: what
+# scripts/sanitize runs under ThreadSanitizer (docs/testing.md).
 function(fls_test name)
-  cmake_parse_arguments(ARG "" "" "SOURCES;DEPS" ${ARGN})
+  cmake_parse_arguments(ARG "THREADED" "" "SOURCES;DEPS" ${ARGN})
   add_executable(${name} ${ARG_SOURCES})
   target_link_libraries(${name} PRIVATE ${ARG_DEPS} fls_test_support GTest::gtest GTest::gtest_main)
   set_target_properties(${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/tests)
   fls_test_warnings(${name})
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 30)
+  if(ARG_THREADED)
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 30 PROPERTIES LABELS threaded)
+    if(NOT TARGET fls_threaded_tests)
+      add_custom_target(fls_threaded_tests)
+    endif()
+    add_dependencies(fls_threaded_tests ${name})
+  else()
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 30)
+  endif()
 endfunction()
 
 # The warnings of test code (suites, fuzz targets): ours, but for false ones of GCC's.

@@ -10,7 +10,13 @@ fls_warnings(fls_test_support)
 target_compile_definitions(fls_test_support PRIVATE
   FLS_DEFAULT_BIN_DIR="${CMAKE_BINARY_DIR}/bin" FLS_DEFAULT_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 
-fls_test(common_test
+# THREADED (the "threaded" label, run under ThreadSanitizer by scripts/sanitize): the tests whose
+# code runs on more than one thread: the console server on a thread of its own (topside_test);
+# LinkClient, whose Asio resolver runs getaddrinfo on a thread of Asio's, in the test process
+# (link_client_test) and in the daemons a test starts (topside_restart_test); OpenCV's resize,
+# warpAffine, dft and codecs, which run on its TBB thread pool, over the tile mosaic, its spill
+# to disk and the partial codec (common_test). Nothing else of ours starts a thread.
+fls_test(common_test THREADED
   SOURCES
     common/config_util_test.cc
     common/envelope_test.cc
@@ -38,7 +44,7 @@ fls_test(subsea_test
   DEPS fls_subsea)
 fls_test(atr_test SOURCES subsea/atr_test.cc DEPS fls_subsea)
 fls_test(mission_executor_test SOURCES subsea/mission_executor_test.cc DEPS fls_subsea)
-fls_test(topside_test
+fls_test(topside_test THREADED
   SOURCES topside/command_tracker_test.cc topside/console_test.cc topside/global_mosaic_test.cc
           topside/station_test.cc
   DEPS fls_topside)
@@ -52,9 +58,10 @@ fls_test(integration_test
   DEPS fls_common)
 add_dependencies(integration_test fls-demo fls-link-sim fls-subsea fls-topside fls-inspect fls-sim
                  fls-bench fls-linkbudget)
-fls_test(link_client_test SOURCES integration/link_client_test.cc DEPS fls_common fls_demo)
+fls_test(link_client_test THREADED SOURCES integration/link_client_test.cc DEPS fls_common fls_demo)
 add_dependencies(link_client_test fls-link-sim)
-fls_test(topside_restart_test SOURCES integration/topside_restart_test.cc DEPS fls_common fls_demo)
+fls_test(topside_restart_test THREADED SOURCES integration/topside_restart_test.cc
+         DEPS fls_common fls_demo)
 add_dependencies(topside_restart_test fls-link-sim fls-topside fls-subsea)
 
 # The fuzz targets' corpus replays (and, with FLS_FUZZ, the libFuzzer binaries).
