@@ -53,6 +53,7 @@ endif()
 
 list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
 include(Sanitizers)  # FLS_SANITIZE (empty by default): scripts/sanitize, docs/testing.md
+include(Linker)  # FLS_LINKER (empty by default: the compiler's linker)
 include(FlsHelpers)
 
 add_subdirectory(proto)

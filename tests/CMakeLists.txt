@@ -47,7 +47,7 @@ fls_test(atr_test SOURCES subsea/atr_test.cc DEPS fls_subsea)
 fls_test(mission_executor_test SOURCES subsea/mission_executor_test.cc DEPS fls_subsea)
 fls_test(topside_test THREADED
   SOURCES topside/command_tracker_test.cc topside/console_test.cc topside/global_mosaic_test.cc
-          topside/station_test.cc
+          topside/fleet_test.cc topside/station_test.cc
   DEPS fls_topside)
 fls_test(frame_source_test SOURCES common/frame_source_test.cc DEPS fls_common)
 fls_test(sim_test
@@ -56,7 +56,7 @@ fls_test(sim_test
 fls_test(integration_test
   SOURCES integration/cli_test.cc integration/demo_test.cc integration/inspect_test.cc
           integration/offline_test.cc integration/sim_cli_test.cc integration/bench_link_test.cc
-          integration/bench_soak_test.cc
+          integration/bench_soak_test.cc integration/bench_load_test.cc
   DEPS fls_common)
 add_dependencies(integration_test fls-demo fls-link-sim fls-subsea fls-topside fls-inspect fls-sim
                  fls-bench fls-linkbudget)
@@ -69,6 +69,11 @@ fls_test(link_security_test SOURCES integration/link_security_test.cc DEPS fls_c
 add_dependencies(link_security_test fls-link-sim fls-topside fls-subsea fls-key)
 fls_test(subsea_restart_test SOURCES integration/subsea_restart_test.cc DEPS fls_common fls_demo)
 add_dependencies(subsea_restart_test fls-link-sim fls-topside fls-subsea)
+fls_test(bad_conditions_test SOURCES integration/bad_conditions_test.cc DEPS fls_common fls_demo)
+add_dependencies(bad_conditions_test fls-link-sim fls-topside fls-subsea)
+# The longest tests first under ctest -j (cmake/TestCosts.cmake says why).
+set_property(DIRECTORY APPEND PROPERTY TEST_INCLUDE_FILES
+             ${PROJECT_SOURCE_DIR}/cmake/TestCosts.cmake)
 
 # The fuzz targets' corpus replays (and, with FLS_FUZZ, the libFuzzer binaries).
 add_subdirectory(fuzz)
@@ -85,7 +90,17 @@ if(FLS_NODE)
                    --chromium ${FLS_CHROMIUM}
                    --out ${CMAKE_BINARY_DIR}/browser)
   set_tests_properties(Browser.ConsoleShowsTheMosaicAndAClickedGoBackIsAckedAndExecuted
-                       PROPERTIES TIMEOUT 600 PROCESSORS 2)
+                       PROPERTIES TIMEOUT 600 PROCESSORS 2 COST 1000)
+  # A fleet station (two vehicles, each its own fls-subsea, fls-link-sim and key): the
+  # selector, each vehicle's own mosaic and commands, then 20 pages at once.
+  add_test(NAME Browser.AFleetConsoleShowsEachVehicleApartAndServesTwentyPages
+           COMMAND ${FLS_NODE} ${CMAKE_CURRENT_SOURCE_DIR}/browser/fleet_test.cjs
+                   --bin ${CMAKE_BINARY_DIR}/bin
+                   --modules ${PROJECT_SOURCE_DIR}/topside/console/node_modules
+                   --chromium ${FLS_CHROMIUM}
+                   --out ${CMAKE_BINARY_DIR}/browser-fleet)
+  set_tests_properties(Browser.AFleetConsoleShowsEachVehicleApartAndServesTwentyPages
+                       PROPERTIES TIMEOUT 600 PROCESSORS 2 COST 900)
 else()
   message(WARNING "node not found: the browser tests are not registered (run scripts/install-deps)")
 endif()

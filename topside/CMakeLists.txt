@@ -36,7 +36,7 @@ add_custom_command(
 
 fls_library(fls_topside
   SOURCES src/command_tracker.cc src/console.cc src/console_server.cc src/global_mosaic.cc
-          src/station.cc src/topside_app.cc ${console_assets_cc}
+          src/fleet.cc src/station.cc src/topside_app.cc ${console_assets_cc}
   PUBLIC_DEPS fls_common fls_proto
   PRIVATE_DEPS opencv_imgproc opencv_imgcodecs)
 fls_executable(fls-topside SOURCES app/main.cc DEPS fls_topside)

@@ -1,6 +1,7 @@
 #include "fls/common/append_log.h"
 
 #include <fcntl.h>
+#include <sys/file.h>
 #include <unistd.h>
 
 #include <cerrno>
@@ -18,25 +19,63 @@ std::string Errno() { return std::strerror(errno); }
 Result<std::unique_ptr<AppendLog>> AppendLog::Open(
     const std::string& path, const std::function<void(std::span<const uint8_t>)>& on_record,
     size_t max_record_bytes) {
+  AppendLogOptions options;
+  options.max_record_bytes = max_record_bytes;
+  return Open(
+      path,
+      [&](std::span<const uint8_t> record) {
+        on_record(record);
+        return Status::Ok();
+      },
+      options);
+}
+
+Result<std::unique_ptr<AppendLog>> AppendLog::Open(
+    const std::string& path, const std::function<Status(std::span<const uint8_t>)>& on_record,
+    const AppendLogOptions& options) {
+  const bool existed = ::access(path.c_str(), F_OK) == 0;
   const int fd = ::open(path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0600);
   if (fd < 0) return Status::IoError(path + ": cannot open: " + Errno());
   auto log = std::unique_ptr<AppendLog>(new AppendLog(fd, path));
+  if (options.lock && ::flock(fd, LOCK_EX | LOCK_NB) != 0) {
+    return errno == EWOULDBLOCK ? Status::Unavailable(path + ": in use by another process")
+                                : Status::IoError(path + ": cannot lock: " + Errno());
+  }
+  if (!existed) {
+    // The new file's name must survive a power loss too.
+    const std::string dir = path.substr(0, path.find_last_of('/') + 1);
+    const int dfd = ::open(dir.empty() ? "." : dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+    if (dfd >= 0) {
+      (void)::fsync(dfd);
+      ::close(dfd);
+    }
+  }
   auto bytes = ReadFileBytes(path);
   if (!bytes.ok()) return bytes.status();
   const std::span<const uint8_t> all(*bytes);
   size_t good = 0;
+  auto corrupt = [&](const std::string& what) {
+    return Status::Corruption(path + ": record " + std::to_string(log->records_) + " at byte " +
+                              std::to_string(good) + ": " + what);
+  };
   while (good < all.size()) {
-    const FrameDecode d = DecodeFrame(all.subspan(good), max_record_bytes);
-    if (d.kind != FrameDecode::Kind::kFrame) {
-      log->replay_note_ =
-          path + ": " +
-          (d.kind == FrameDecode::Kind::kNeedMore ? std::string("a torn record")
-                                                  : "a bad record (" + d.error + ")") +
-          " at byte " + std::to_string(good) + " of " + std::to_string(all.size()) + "; the " +
-          std::to_string(log->records_) + " records before it are kept, the rest cut";
+    const FrameDecode d = DecodeFrame(all.subspan(good), options.max_record_bytes);
+    if (d.kind == FrameDecode::Kind::kNeedMore) {
+      // A kill in the middle of the last write: that record was never reported written.
+      log->replay_note_ = path + ": a torn last record at byte " + std::to_string(good) + " of " +
+                          std::to_string(all.size()) + "; the " + std::to_string(log->records_) +
+                          " records before it are kept, the rest cut";
       break;
     }
-    on_record(d.payload);
+    if (d.kind == FrameDecode::Kind::kBad) {
+      if (options.strict) return corrupt(d.error);
+      log->replay_note_ = path + ": a bad record (" + d.error + ") at byte " +
+                          std::to_string(good) + " of " + std::to_string(all.size()) + "; the " +
+                          std::to_string(log->records_) +
+                          " records before it are kept, the rest cut";
+      break;
+    }
+    if (Status s = on_record(d.payload); !s.ok()) return corrupt(s.message());
     ++log->records_;
     good += d.consumed;
   }

@@ -4,6 +4,9 @@
 #include <google/protobuf/io/tokenizer.h>
 #include <google/protobuf/text_format.h>
 
+#include <cerrno>
+#include <cstring>
+#include <filesystem>
 #include <fstream>
 #include <memory>
 #include <sstream>
@@ -13,17 +16,37 @@ namespace {
 
 namespace pb = google::protobuf;
 
+// Line `line` (0-based) of `text`, trimmed, at most 80 characters; "" if there is none.
+std::string LineOf(const std::string& text, int line) {
+  size_t at = 0;
+  for (int i = 0; i < line && at != std::string::npos; ++i) {
+    at = text.find('\n', at);
+    if (at != std::string::npos) ++at;
+  }
+  if (at == std::string::npos || at >= text.size()) return "";
+  std::string l = text.substr(at, text.find('\n', at) - at);
+  const size_t first = l.find_first_not_of(" \t\r");
+  if (first == std::string::npos) return "";
+  l = l.substr(first, l.find_last_not_of(" \t\r") + 1 - first);
+  return l.size() > 80 ? l.substr(0, 77) + "..." : l;
+}
+
 class FirstErrorCollector : public pb::io::ErrorCollector {
  public:
+  explicit FirstErrorCollector(const std::string& text) : text_(text) {}
+  // The first error, with the line it is on, so a bad value names its field too ("Expected
+  // integer, got: many" alone does not).
   void AddError(int line, pb::io::ColumnNumber column, const std::string& message) override {
     if (!error_.empty()) return;
     error_ = "line " + std::to_string(line + 1) + ", column " + std::to_string(column + 1) + ": " +
              message;
+    if (const std::string l = LineOf(text_, line); !l.empty()) error_ += " (in '" + l + "')";
   }
   void AddWarning(int, pb::io::ColumnNumber, const std::string&) override {}
   const std::string& error() const { return error_; }
 
  private:
+  const std::string& text_;
   std::string error_;
 };
 
@@ -31,7 +54,7 @@ class FirstErrorCollector : public pb::io::ErrorCollector {
 
 Status ParseTextConfig(const std::string& text, const std::string& source, pb::Message* message) {
   message->Clear();
-  FirstErrorCollector errors;
+  FirstErrorCollector errors(text);
   pb::TextFormat::Parser parser;
   parser.RecordErrorsTo(&errors);
   if (!parser.ParseFromString(text, message)) {
@@ -43,12 +66,56 @@ Status ParseTextConfig(const std::string& text, const std::string& source, pb::M
 }
 
 Status LoadTextConfig(const std::string& path, pb::Message* message) {
+  // An ifstream opens a directory and reads it as empty: the defaults would run unsaid.
+  std::error_code ec;
+  if (std::filesystem::is_directory(path, ec)) {
+    return Status::InvalidArgument(path + ": cannot open config file: it is a directory");
+  }
   std::ifstream in(path, std::ios::binary);
-  if (!in) return Status::NotFound(path + ": cannot open config file");
+  if (!in) return Status::NotFound(path + ": cannot open config file: " + std::strerror(errno));
   std::ostringstream text;
   text << in.rdbuf();
   if (in.bad()) return Status::IoError(path + ": read failed");
   return ParseTextConfig(text.str(), path, message);
+}
+
+std::string WhereConfigSets(const std::string& path, const pb::Message& prototype,
+                            const std::string& message) {
+  const size_t name_end = message.find_first_not_of("abcdefghijklmnopqrstuvwxyz0123456789_.");
+  const std::string name = message.substr(0, name_end);
+  std::ifstream in(path, std::ios::binary);
+  if (name.empty() || !in) return "";
+  std::ostringstream text;
+  text << in.rdbuf();
+  std::unique_ptr<pb::Message> parsed(prototype.New());
+  pb::TextFormat::ParseInfoTree tree;
+  pb::TextFormat::Parser parser;
+  parser.WriteLocationsTo(&tree);
+  FirstErrorCollector quiet(text.str());
+  parser.RecordErrorsTo(&quiet);
+  if (!parser.ParseFromString(text.str(), parsed.get())) return "";
+  // Down the dotted name as far as the file goes; the deepest field it sets is the answer.
+  const pb::Descriptor* d = parsed->GetDescriptor();
+  const pb::TextFormat::ParseInfoTree* at = &tree;
+  std::string found;
+  int line = -1;
+  size_t begin = 0;
+  while (d && at && begin < name.size()) {
+    const size_t dot = name.find('.', begin);
+    const std::string part = name.substr(begin, dot == std::string::npos ? dot : dot - begin);
+    const pb::FieldDescriptor* f = d->FindFieldByName(part);
+    if (!f) break;
+    const pb::TextFormat::ParseLocation loc = at->GetLocation(f, f->is_repeated() ? 0 : -1);
+    if (loc.line < 0) break;
+    line = loc.line;
+    found = name.substr(0, dot);
+    if (dot == std::string::npos || f->cpp_type() != pb::FieldDescriptor::CPPTYPE_MESSAGE) break;
+    at = at->GetTreeForNested(f, f->is_repeated() ? 0 : -1);
+    d = f->message_type();
+    begin = dot + 1;
+  }
+  if (line < 0) return "";
+  return " (" + path + " line " + std::to_string(line + 1) + " sets " + found + ")";
 }
 
 void FillDefaults(pb::Message* message) {

@@ -73,7 +73,9 @@ struct TileMosaic::Spill {
   // Keys of the tiles with a file under `dir` written by this mosaic.
   std::unordered_set<uint64_t> files;
   Status status;
-  bool writes_failed = false;
+  // After a failed write, spilling waits until this many tiles are in memory (see EnforceBudget).
+  size_t retry_at_tiles = 0;
+  uint64_t failures_in_a_row = 0;
   SpillStats stats;
 
   Spill() = default;
@@ -205,7 +207,11 @@ bool TileMosaic::Touch(uint64_t key, Tile* tile, Status* status) const {
 }
 
 void TileMosaic::EnforceBudget() const {
-  if (!spill_ || spill_->writes_failed) return;
+  if (!spill_) return;
+  // Paused by a failed write (a full disk): try again only once the mosaic has grown by
+  // kSpillRetryTiles tiles, so a disk that stays full costs one failed write per that many new
+  // tiles, not one per tile touched.
+  if (spill_->stats.writes_paused && spill_->lru.size() < spill_->retry_at_tiles) return;
   const size_t tile_bytes = TileBytes();
   while (!spill_->lru.empty() && spill_->lru.size() * tile_bytes > spill_->budget_bytes) {
     const uint64_t key = spill_->lru.back();
@@ -214,13 +220,27 @@ void TileMosaic::EnforceBudget() const {
     if (tile->dirty) {
       const Status st = WriteTile(key, *tile);
       if (!st.ok()) {
-        spill_->writes_failed = true;
-        NoteFailure(st.WithContext(
-            "tile mosaic: spilling stopped, tiles stay in memory beyond the budget; free space "
-            "under " +
-            spill_->parent + " and Clear the mosaic"));
+        // The tile stays in memory, whole; its older file, if any, is untouched (WriteTile
+        // writes through a temporary file), and it is not read while the tile is in memory.
+        ++spill_->stats.write_failures;
+        ++spill_->failures_in_a_row;
+        spill_->retry_at_tiles = spill_->lru.size() + kSpillRetryTiles;
+        if (!spill_->stats.writes_paused) {
+          spill_->stats.writes_paused = true;
+          NoteFailure(st.WithContext(
+              "tile mosaic: spilling paused, tiles stay in memory beyond the budget (retried "
+              "every " +
+              std::to_string(kSpillRetryTiles) + " new tiles); free space under " +
+              spill_->parent));
+        }
         return;
       }
+      if (spill_->stats.writes_paused) {
+        spdlog::info("tile mosaic: spilling resumed under {} after {} failed tile writes",
+                     spill_->parent, spill_->failures_in_a_row);
+        spill_->stats.writes_paused = false;
+      }
+      spill_->failures_in_a_row = 0;
       ++spill_->stats.tile_writes;
     }
     tile->sum.release();
@@ -517,7 +537,9 @@ void TileMosaic::Clear() {
     spill_->RemoveFiles();
     spill_->lru.clear();
     spill_->status = Status::Ok();
-    spill_->writes_failed = false;
+    spill_->stats.writes_paused = false;
+    spill_->retry_at_tiles = 0;
+    spill_->failures_in_a_row = 0;
     spill_->stats.spilled_tiles = 0;
     spill_->stats.lost_tiles = 0;
   }

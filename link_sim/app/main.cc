@@ -143,7 +143,11 @@ int main(int argc, char** argv) {
   if (vm.count("live-stats")) config.set_live_stats_interval_s(vm["live-stats"].as<double>());
   if (vm.count("live-stats-lines")) config.set_live_stats_lines(true);
   if (auto s = fls::link_sim::ValidateConfig(config); !s.ok()) {
-    return fls::Fail(spec.program, "config: " + s.message(), fls::kExitUsage);
+    const std::string where =
+        vm.count("config")
+            ? fls::WhereConfigSets(vm["config"].as<std::string>(), config, s.message())
+            : "";
+    return fls::Fail(spec.program, "config: " + s.message() + where, fls::kExitUsage);
   }
   if (vm.count("print-config")) {
     std::cout << fls::ConfigToText(config);

@@ -136,7 +136,11 @@ int main(int argc, char** argv) {
   if (vm.count("stats-every")) config.set_stats_every_s(vm["stats-every"].as<double>());
   if (vm.count("truth-json")) config.set_truth_json(vm["truth-json"].as<std::string>());
   if (auto s = fls::subsea::ValidateConfig(config); !s.ok()) {
-    return fls::Fail(spec.program, "config: " + s.message(), fls::kExitUsage);
+    const std::string where =
+        vm.count("config")
+            ? fls::WhereConfigSets(vm["config"].as<std::string>(), config, s.message())
+            : "";
+    return fls::Fail(spec.program, "config: " + s.message() + where, fls::kExitUsage);
   }
   if (vm.count("print-config")) {
     std::cout << fls::ConfigToText(config);

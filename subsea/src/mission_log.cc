@@ -1,16 +1,11 @@
 #include "fls/subsea/mission_log.h"
 
-#include <fcntl.h>
-#include <sys/file.h>
-#include <unistd.h>
-
 #include <bit>
 #include <cerrno>
 #include <cmath>
 #include <cstring>
 
-#include "fls/common/files.h"
-#include "fls/common/framing.h"
+#include "fls/common/append_log.h"
 
 namespace fls::subsea {
 namespace {
@@ -18,8 +13,6 @@ namespace {
 constexpr uint32_t kVersion = 1;
 // A step's message is an Envelope from the link; a header is a config.
 constexpr size_t kMaxRecordBytes = 64u << 20;
-
-std::string Errno() { return std::strerror(errno); }
 
 class Writer {
  public:
@@ -233,84 +226,60 @@ config::SubseaConfig MissionConfigOf(const config::SubseaConfig& config) {
 }
 
 Result<std::unique_ptr<MissionLog>> MissionLog::Open(const std::string& path) {
-  const bool existed = ::access(path.c_str(), F_OK) == 0;
-  const int fd = ::open(path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0600);
-  if (fd < 0) return Status::IoError(path + ": cannot open: " + Errno());
-  auto log = std::unique_ptr<MissionLog>(new MissionLog(fd, path));
-  // One writer: two vehicles on one log would interleave their steps. The kernel drops the
-  // lock with the process, however it ends.
-  if (::flock(fd, LOCK_EX | LOCK_NB) != 0) {
-    return errno == EWOULDBLOCK
-               ? Status::Unavailable(path +
-                                     ": in use by another process (is an fls-subsea "
-                                     "already running on this state directory?)")
-               : Status::IoError(path + ": cannot lock: " + Errno());
-  }
-  if (!existed) {
-    // The new file's name must survive a power loss too.
-    const std::string dir = path.substr(0, path.find_last_of('/') + 1);
-    const int dfd = ::open(dir.empty() ? "." : dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
-    if (dfd >= 0) {
-      (void)::fsync(dfd);
-      ::close(dfd);
+  auto log = std::unique_ptr<MissionLog>(new MissionLog(path));
+  // Every record matters here (strict): a damaged one is not a kill's doing, and guessing past it
+  // would send messages twice or never. One writer (lock): two vehicles on one log would
+  // interleave their steps.
+  AppendLogOptions options;
+  options.max_record_bytes = kMaxRecordBytes;
+  options.strict = true;
+  options.lock = true;
+  MissionLog& m = *log;
+  auto file = AppendLog::Open(
+      path,
+      [&m](std::span<const uint8_t> body) -> Status {
+        auto rec = DecodeMissionRecord(body);
+        if (!rec.ok()) return rec.status();
+        const bool first = !m.mission_ && m.steps_.empty();
+        switch (rec->type) {
+          case MissionRecord::Type::kHeader:
+            if (!first) return Status::Corruption("a second header");
+            m.mission_ = std::move(rec->mission);
+            break;
+          case MissionRecord::Type::kStep:
+            if (first) return Status::Corruption("a step before the header");
+            m.steps_.push_back(std::move(rec->step));
+            m.last_step_handed_ = false;
+            break;
+          case MissionRecord::Type::kHanded:
+            if (m.steps_.empty() || m.last_step_handed_) {
+              return Status::Corruption("a handed record that follows no step");
+            }
+            m.last_step_handed_ = true;
+            break;
+        }
+        return Status::Ok();
+      },
+      options);
+  if (!file.ok()) {
+    const Status& s = file.status();
+    if (s.code() == Status::Code::kUnavailable) {
+      return Status::Unavailable(s.message() +
+                                 " (is an fls-subsea already running on this state directory?)");
     }
-  }
-  auto bytes = ReadFileBytes(path);
-  if (!bytes.ok()) return bytes.status();
-  const std::span<const uint8_t> all(*bytes);
-  size_t good = 0;
-  auto corrupt = [&](const std::string& what) {
-    return Status::Corruption(path + ": record " + std::to_string(log->records_) + " at byte " +
-                              std::to_string(good) + ": " + what +
+    if (s.code() != Status::Code::kCorruption) return s;
+    return Status::Corruption(s.message() +
                               "; the mission's progress cannot be trusted: move the state "
                               "directory away to start the mission afresh");
-  };
-  while (good < all.size()) {
-    const FrameDecode d = DecodeFrame(all.subspan(good), kMaxRecordBytes);
-    if (d.kind == FrameDecode::Kind::kNeedMore) {
-      // A kill in the middle of the last write: that step never reached the link.
-      log->replay_note_ = path + ": a torn last record at byte " + std::to_string(good) + " of " +
-                          std::to_string(all.size()) + " cut off";
-      break;
-    }
-    if (d.kind == FrameDecode::Kind::kBad) return corrupt(d.error);
-    auto rec = DecodeMissionRecord(d.payload);
-    if (!rec.ok()) return corrupt(rec.status().message());
-    switch (rec->type) {
-      case MissionRecord::Type::kHeader:
-        if (log->records_ != 0) return corrupt("a second header");
-        log->mission_ = std::move(rec->mission);
-        break;
-      case MissionRecord::Type::kStep:
-        if (log->records_ == 0) return corrupt("a step before the header");
-        log->steps_.push_back(std::move(rec->step));
-        log->last_step_handed_ = false;
-        break;
-      case MissionRecord::Type::kHanded:
-        if (log->steps_.empty() || log->last_step_handed_) {
-          return corrupt("a handed record that follows no step");
-        }
-        log->last_step_handed_ = true;
-        break;
-    }
-    ++log->records_;
-    good += d.consumed;
   }
-  if (good < all.size() && ::ftruncate(fd, static_cast<off_t>(good)) != 0) {
-    return Status::IoError(path + ": cannot cut the torn record at byte " + std::to_string(good) +
-                           ": " + Errno());
-  }
-  if (::lseek(fd, static_cast<off_t>(good), SEEK_SET) < 0) {
-    return Status::IoError(path + ": cannot seek: " + Errno());
-  }
-  log->bytes_ = good;
+  log->file_ = std::move(*file);
   return log;
 }
 
-MissionLog::~MissionLog() { ::close(fd_); }
+MissionLog::~MissionLog() = default;
 
 Status MissionLog::AppendHeader(const std::string& mission) {
-  if (records_ != 0) return Status::InvalidArgument(path_ + ": the header goes first, once");
+  if (records() != 0) return Status::InvalidArgument(path_ + ": the header goes first, once");
   MissionRecord r;
   r.type = MissionRecord::Type::kHeader;
   r.mission = mission;
@@ -333,25 +302,7 @@ Status MissionLog::AppendHanded() {
 }
 
 Status MissionLog::Append(const MissionRecord& record) {
-  const std::vector<uint8_t> frame = EncodeFrame(EncodeMissionRecord(record));
-  size_t done = 0;
-  while (done < frame.size()) {
-    const ssize_t n = ::write(fd_, frame.data() + done, frame.size() - done);
-    if (n < 0 && errno == EINTR) continue;
-    if (n <= 0) {
-      const std::string why = n < 0 ? Errno() : "nothing written";
-      // Leave the file ending at the last good record.
-      (void)::ftruncate(fd_, static_cast<off_t>(bytes_));
-      (void)::lseek(fd_, static_cast<off_t>(bytes_), SEEK_SET);
-      return Status::IoError(path_ + ": cannot append a record of " + std::to_string(frame.size()) +
-                             " bytes: " + why);
-    }
-    done += static_cast<size_t>(n);
-  }
-  if (::fdatasync(fd_) != 0) return Status::IoError(path_ + ": cannot sync: " + Errno());
-  bytes_ += frame.size();
-  ++records_;
-  return Status::Ok();
+  return file_->Append(EncodeMissionRecord(record));
 }
 
 }  // namespace fls::subsea

@@ -14,6 +14,21 @@ namespace fls::subsea {
 
 namespace asio = boost::asio;
 
+namespace {
+
+// The mosaic's memory budget at work (tile_mosaic.h): writes_paused says a full disk (or a file
+// size limit) keeps tiles in memory beyond the budget.
+nlohmann::json SpillJson(const TileMosaic& m) {
+  const TileMosaic::SpillStats s = m.spill_stats();
+  return {{"enabled", m.spill_enabled()},    {"memory_bytes", m.memory_bytes()},
+          {"tiles", m.tile_count()},         {"spilled_tiles", s.spilled_tiles},
+          {"lost_tiles", s.lost_tiles},      {"tile_writes", s.tile_writes},
+          {"tile_reloads", s.tile_reloads},  {"write_failures", s.write_failures},
+          {"writes_paused", s.writes_paused}};
+}
+
+}  // namespace
+
 Status SubseaApp::Run() {
   // What the link's journal holds, read before the link opens it: a resumed mission does not
   // send again what is in it (resumable_vehicle.h).
@@ -167,7 +182,8 @@ Status SubseaApp::Run() {
                              {"mission_time_s", resumed.mission_time_s},
                              {"unsent", resumed.unsent},
                              {"held_back", resumed.held_back}}},
-                           {"mosaic_cell_m", vehicle.mosaic().cell_m()}});
+                           {"mosaic_cell_m", vehicle.mosaic().cell_m()},
+                           {"mosaic_spill", SpillJson(vehicle.mosaic())}});
   };
   // With stats_every_s, --stats-json is also written as the mission goes, so a vehicle killed
   // with SIGKILL leaves figures behind.

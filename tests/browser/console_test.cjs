@@ -11,22 +11,8 @@
 const { spawn } = require('child_process');
 const fs = require('fs');
 const path = require('path');
-
-function arg(name, fallback) {
-  const i = process.argv.indexOf('--' + name);
-  return i > 0 ? process.argv[i + 1] : fallback;
-}
-const bin = arg('bin');
-const modules = arg('modules');
-const out = arg('out', fs.mkdtempSync('/tmp/fls-browser-'));
-const chromiumPath = arg('chromium', '/usr/bin/chromium');
-const { chromium } = require(path.join(modules, 'playwright-core'));
-
-let failures = 0;
-function check(ok, what) {
-  console.log((ok ? 'ok   ' : 'FAIL ') + what);
-  if (!ok) failures++;
-}
+const { options, check, waitFor, paintedPixels, failures } = require('./support.cjs');
+const { bin, out, chromiumPath, chromium } = options('/tmp/fls-browser-');
 
 function startDemo(dir) {
   fs.rmSync(dir, { recursive: true, force: true });
@@ -50,16 +36,6 @@ function startDemo(dir) {
   });
   demo.stderr.on('data', (d) => process.stderr.write(d));
   return { demo, url, output: () => text };
-}
-
-async function waitFor(fn, what, timeoutMs) {
-  const end = Date.now() + timeoutMs;
-  for (;;) {
-    const v = await fn();
-    if (v) return v;
-    if (Date.now() > end) throw new Error('timed out waiting for ' + what);
-    await new Promise((r) => setTimeout(r, 250));
-  }
 }
 
 async function main() {
@@ -86,19 +62,7 @@ async function main() {
       const s = window.flsConsole.state();
       return s && s.mosaic && s.mosaic.partials >= 2;
     }, null, { timeout: 60000 });
-    const painted = await waitFor(() => page.evaluate(async () => {
-      let count = 0;
-      for (const img of document.querySelectorAll('img.leaflet-tile-loaded')) {
-        const c = document.createElement('canvas');
-        c.width = img.naturalWidth;
-        c.height = img.naturalHeight;
-        const g = c.getContext('2d');
-        g.drawImage(img, 0, 0);
-        const px = g.getImageData(0, 0, c.width, c.height).data;
-        for (let i = 3; i < px.length; i += 4) if (px[i] > 0) { count++; }
-      }
-      return count;
-    }), 'tiles with sonar data', 30000);
+    const painted = await waitFor(() => paintedPixels(page), 'tiles with sonar data', 30000);
     check(painted > 1000, 'mosaic tiles appear with sonar data (' + painted + ' pixels)');
     const det = await page.textContent('#detection-count');
     check(Number(det) >= 0, 'the detection count shows (' + det + ')');
@@ -160,8 +124,8 @@ async function main() {
   const report = JSON.parse(fs.readFileSync(path.join(dir, 'report.json'), 'utf8'));
   check(code === 0, 'fls-demo exits 0 after SIGINT (' + code + ')');
   check(report.go_back_executed === true, 'report.json: go_back_executed (the page\'s GO BACK)');
-  if (failures) {
-    console.log(failures + ' check(s) failed');
+  if (failures()) {
+    console.log(failures() + ' check(s) failed');
     process.exit(1);
   }
   console.log('all checks passed; screenshots in ' + out);

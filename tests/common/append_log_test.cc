@@ -96,5 +96,90 @@ TEST(AppendLog, AFileItCannotCreateIsAnErrorNamingIt) {
   EXPECT_NE(log.status().message().find("/nonexistent/dir/log"), std::string::npos);
 }
 
+AppendLogOptions Strict() {
+  AppendLogOptions o;
+  o.strict = true;
+  return o;
+}
+
+TEST(AppendLog, StrictADamagedRecordIsCorruptionNamingItsIndexAndOffsetAndCutsNothing) {
+  const std::string path = test::TempDir("append_log_strict") + "/log";
+  {
+    auto log = AppendLog::Open(path, [](std::span<const uint8_t>) {});
+    ASSERT_TRUE(log.ok());
+    for (const char* r : {"a", "bbbbbbbb", "c"}) ASSERT_TRUE((*log)->Append(Rec(r)).ok());
+  }
+  {  // Flip a byte of the second record's payload.
+    std::fstream f(path, std::ios::in | std::ios::out | std::ios::binary);
+    f.seekp(static_cast<std::streamoff>(kFrameHeaderBytes + 1 + kFrameHeaderBytes + 3));
+    f.put('X');
+  }
+  const auto size = std::filesystem::file_size(path);
+  auto log = AppendLog::Open(
+      path, [](std::span<const uint8_t>) { return Status::Ok(); }, Strict());
+  ASSERT_FALSE(log.ok());
+  EXPECT_EQ(log.status().code(), Status::Code::kCorruption);
+  EXPECT_NE(log.status().message().find(path + ": record 1 at byte " +
+                                        std::to_string(kFrameHeaderBytes + 1) + ": "),
+            std::string::npos)
+      << log.status().message();
+  EXPECT_EQ(std::filesystem::file_size(path), size);  // Left for a person to look at.
+}
+
+TEST(AppendLog, StrictStillCutsATornLastRecord) {
+  const std::string path = test::TempDir("append_log_strict_torn") + "/log";
+  {
+    auto log = AppendLog::Open(path, [](std::span<const uint8_t>) {});
+    ASSERT_TRUE(log.ok());
+    ASSERT_TRUE((*log)->Append(Rec("kept")).ok());
+  }
+  const auto good_size = std::filesystem::file_size(path);
+  {
+    const auto frame = EncodeFrame(Rec("lost in the crash"));
+    std::ofstream out(path, std::ios::app | std::ios::binary);
+    out.write(reinterpret_cast<const char*>(frame.data()), 20);
+  }
+  auto log = AppendLog::Open(
+      path, [](std::span<const uint8_t>) { return Status::Ok(); }, Strict());
+  ASSERT_TRUE(log.ok()) << log.status().ToString();
+  EXPECT_NE((*log)->replay_note().find("torn last record"), std::string::npos);
+  EXPECT_EQ(std::filesystem::file_size(path), good_size);
+}
+
+TEST(AppendLog, ARecordTheReaderRefusesEndsOpenNamingIt) {
+  const std::string path = test::TempDir("append_log_refused") + "/log";
+  {
+    auto log = AppendLog::Open(path, [](std::span<const uint8_t>) {});
+    ASSERT_TRUE(log.ok());
+    for (const char* r : {"a", "b"}) ASSERT_TRUE((*log)->Append(Rec(r)).ok());
+  }
+  auto log = AppendLog::Open(
+      path,
+      [](std::span<const uint8_t> r) {
+        return r[0] == 'b' ? Status::Corruption("no b here") : Status::Ok();
+      },
+      AppendLogOptions{});
+  ASSERT_FALSE(log.ok());
+  EXPECT_NE(log.status().message().find(path + ": record 1 at byte " +
+                                        std::to_string(kFrameHeaderBytes + 1) + ": no b here"),
+            std::string::npos)
+      << log.status().message();
+}
+
+TEST(AppendLog, ALockedLogRefusesASecondOpenerUntilTheFirstCloses) {
+  const std::string path = test::TempDir("append_log_lock") + "/log";
+  AppendLogOptions locked;
+  locked.lock = true;
+  auto none = [](std::span<const uint8_t>) { return Status::Ok(); };
+  auto first = AppendLog::Open(path, none, locked);
+  ASSERT_TRUE(first.ok());
+  auto second = AppendLog::Open(path, none, locked);
+  ASSERT_FALSE(second.ok());
+  EXPECT_EQ(second.status().code(), Status::Code::kUnavailable);
+  EXPECT_NE(second.status().message().find(path + ": in use"), std::string::npos);
+  first = Status::IoError("closed");  // Drops the first log, and its lock.
+  EXPECT_TRUE(AppendLog::Open(path, none, locked).ok());
+}
+
 }  // namespace
 }  // namespace fls

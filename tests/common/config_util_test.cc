@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include <fstream>
+
 #include "fls/proto/config.pb.h"
 #include "fls/testing/test_support.h"
 
@@ -30,6 +32,38 @@ TEST(ConfigUtil, RefusesAValueOfTheWrongType) {
   const Status s = ParseTextConfig("bitrate_bps: \"fast\"", "x", &c);
   ASSERT_FALSE(s.ok());
   EXPECT_NE(s.message().find("line 1"), std::string::npos) << s.message();
+}
+
+TEST(ConfigUtil, AValueOfTheWrongTypeIsShownWithItsLineSoTheFieldIsNamed) {
+  config::SubseaConfig c;
+  const Status s = ParseTextConfig("vehicle_id: 7\nsim {\n  frames: many\n}\n", "s.pb.txt", &c);
+  ASSERT_FALSE(s.ok());
+  EXPECT_NE(s.message().find("s.pb.txt: line 3, column "), std::string::npos) << s.message();
+  EXPECT_NE(s.message().find("(in 'frames: many')"), std::string::npos) << s.message();
+}
+
+TEST(ConfigUtil, WhereConfigSetsNamesTheLineOfTheFieldAValidationErrorIsAbout) {
+  const std::string path = test::TempDir("config_where") + "/s.pb.txt";
+  std::ofstream(path) << "vehicle_id: 7\n\npartials {\n  every_frames: 4\n  jpeg_quality: 0\n}\n";
+  const config::SubseaConfig prototype;
+  EXPECT_EQ(WhereConfigSets(path, prototype, "partials.jpeg_quality must be 1..100"),
+            " (" + path + " line 5 sets partials.jpeg_quality)");
+  EXPECT_EQ(WhereConfigSets(path, prototype, "vehicle_id must be 1..65535"),
+            " (" + path + " line 1 sets vehicle_id)");
+  // Not in the file (a default or a flag's value): nothing to point at but the message's own
+  // enclosing field, if the file sets that.
+  EXPECT_EQ(WhereConfigSets(path, prototype, "partials.codec 'x' is not known"),
+            " (" + path + " line 3 sets partials)");
+  EXPECT_EQ(WhereConfigSets(path, prototype, "mosaic.cell_m must be in [0, 100)"), "");
+  EXPECT_EQ(WhereConfigSets(path + ".none", prototype, "vehicle_id must be 1..65535"), "");
+}
+
+TEST(ConfigUtil, ADirectoryIsRefusedNotReadAsAnEmptyConfig) {
+  const std::string dir = test::TempDir("config_dir");
+  config::LinkSimConfig c;
+  const Status s = LoadTextConfig(dir, &c);
+  ASSERT_FALSE(s.ok());
+  EXPECT_EQ(s.message(), dir + ": cannot open config file: it is a directory");
 }
 
 TEST(ConfigUtil, MissingFileIsNamed) {

@@ -1,10 +1,13 @@
 // Spilling tiles to disk under a memory budget: the mosaic must come back bit-exact, stay within
 // its budget, report damaged files instead of using them, and clean up after itself.
 #include <gtest/gtest.h>
+#include <sys/resource.h>
 
+#include <csignal>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <random>
 #include <span>
 #include <vector>
@@ -371,6 +374,92 @@ TEST(TileSpill, MovedMosaicKeepsItsSpilledTiles) {
   EXPECT_FALSE(fs::exists(other_dir));
   EXPECT_EQ(other.spill_dir(), own);
   ExpectSameContent(ref, other, ref.Bounds());
+}
+
+// A full disk, as a file size limit for this process (writes past it fail with EFBIG, as they
+// fail with ENOSPC on a full file system); lifted at the end of the scope.
+class FileSizeLimit {
+ public:
+  explicit FileSizeLimit(rlim_t bytes) {
+    ::signal(SIGXFSZ, SIG_IGN);
+    ::getrlimit(RLIMIT_FSIZE, &saved_);
+    rlimit l = saved_;
+    l.rlim_cur = bytes;
+    ::setrlimit(RLIMIT_FSIZE, &l);
+  }
+  ~FileSizeLimit() { ::setrlimit(RLIMIT_FSIZE, &saved_); }
+  FileSizeLimit(const FileSizeLimit&) = delete;
+  FileSizeLimit& operator=(const FileSizeLimit&) = delete;
+
+ private:
+  rlimit saved_{};
+};
+
+// Each file in `dir` by name: its size and CRC-32C, short enough to print when they differ.
+std::map<std::string, std::pair<size_t, uint32_t>> Contents(const std::string& dir) {
+  std::map<std::string, std::pair<size_t, uint32_t>> out;
+  for (const fs::path& p : FilesIn(dir)) {
+    std::ifstream in(p, std::ios::binary);
+    const std::string bytes(std::istreambuf_iterator<char>(in), {});
+    out[p.filename().string()] = {
+        bytes.size(), Crc32c({reinterpret_cast<const uint8_t*>(bytes.data()), bytes.size()})};
+  }
+  return out;
+}
+
+TEST(TileSpill, AFullDiskKeepsTilesInMemoryCorruptsNoFileAndResumesWhenThereIsRoom) {
+  const std::string dir = test::TempDir("spill_full_disk");
+  TileMosaic ref(1.0, kTileCells);
+  TileMosaic m(1.0, kTileCells);
+  ASSERT_OK(m.EnableSpill(dir, kTileBytes));
+  int next = 0;
+  auto add_tile = [&] {
+    const cv::Mat v(kTileCells, kTileCells, CV_8UC1, cv::Scalar(10 + next % 200));
+    for (TileMosaic* t : {&ref, &m}) t->AddRaster(int64_t{next} * kTileCells, 0, v, cv::Mat());
+    ++next;
+  };
+  for (int i = 0; i < 4; ++i) add_tile();
+  ASSERT_EQ(m.spilled_tile_count(), 3u);
+  const auto spilled_before = Contents(m.spill_dir());
+  ASSERT_EQ(spilled_before.size(), 3u);
+
+  {
+    FileSizeLimit full(kFileBytes / 2);  // Every tile file would be cut short.
+    add_tile();
+    EXPECT_TRUE(m.spill_stats().writes_paused);
+    EXPECT_EQ(m.spill_stats().write_failures, 1u);
+    const Status st = m.spill_status();
+    EXPECT_EQ(st.code(), Status::Code::kIoError);
+    EXPECT_NE(st.message().find("spilling paused"), std::string::npos) << st.message();
+    EXPECT_NE(st.message().find(std::strerror(EFBIG)), std::string::npos) << st.message();
+    EXPECT_NE(st.message().find(dir), std::string::npos) << st.message();
+    EXPECT_EQ(st.message().find('\n'), std::string::npos) << "one line";
+    // While paused, a write is tried again only after kSpillRetryTiles more tiles.
+    while (m.memory_bytes() < (1 + TileMosaic::kSpillRetryTiles) * kTileBytes) add_tile();
+    EXPECT_EQ(m.spill_stats().write_failures, 1u);
+    add_tile();
+    EXPECT_EQ(m.spill_stats().write_failures, 2u);
+    // The tiles that did not fit stay in memory, whole; what was on disk is untouched and no
+    // partial file is left behind.
+    EXPECT_EQ(m.memory_bytes(), static_cast<size_t>(next - 3) * kTileBytes);
+    EXPECT_EQ(Contents(m.spill_dir()), spilled_before);
+    ExpectSameContent(ref, m, ref.Bounds());
+  }
+
+  // Room again: the next retry spills and the budget holds again.
+  for (int i = 0;
+       i <= static_cast<int>(TileMosaic::kSpillRetryTiles) && m.spill_stats().writes_paused; ++i) {
+    add_tile();
+  }
+  EXPECT_FALSE(m.spill_stats().writes_paused);
+  EXPECT_EQ(m.spill_stats().write_failures, 2u);
+  EXPECT_LE(m.memory_bytes(), kTileBytes);
+  EXPECT_EQ(m.spill_stats().lost_tiles, 0u);
+  EXPECT_EQ(m.spill_status().code(), Status::Code::kIoError);  // The first failure, kept.
+  ExpectSameContent(ref, m, ref.Bounds());
+  for (const auto& [name, size_crc] : Contents(m.spill_dir())) {
+    EXPECT_EQ(size_crc.first, kFileBytes) << name;
+  }
 }
 
 }  // namespace

@@ -22,19 +22,6 @@ namespace {
 
 using std::chrono::milliseconds;
 
-nlohmann::json ReadJson(const std::string& path) {
-  std::ifstream in(path);
-  EXPECT_TRUE(in) << path;
-  return in ? nlohmann::json::parse(in) : nlohmann::json::object();
-}
-
-std::string ReadText(const std::string& path) {
-  std::ifstream in(path);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
-
 TEST(LinkSecurity, AnAttackerOnTheChannelHasNothingActedUponAndTheMissionCompletes) {
   const std::string dir = test::TempDir("link_security_attack");
   const std::string bin = test::BinDir();
@@ -88,9 +75,9 @@ TEST(LinkSecurity, AnAttackerOnTheChannelHasNothingActedUponAndTheMissionComplet
   EXPECT_EQ(subsea->Stop(milliseconds(5000)), 0);
   link->Stop(milliseconds(3000));
 
-  const auto l = ReadJson(dir + "/link.json");
-  const auto t = ReadJson(dir + "/topside.json");
-  const auto s = ReadJson(dir + "/subsea.json");
+  const auto l = test::ReadJson(dir + "/link.json");
+  const auto t = test::ReadJson(dir + "/topside.json");
+  const auto s = test::ReadJson(dir + "/subsea.json");
   ASSERT_TRUE(l.contains("inject")) << l.dump();
   EXPECT_EQ(l["inject"]["forged_sent"], 20);
   EXPECT_EQ(l["inject"]["replayed_sent"], 20);
@@ -108,7 +95,7 @@ TEST(LinkSecurity, AnAttackerOnTheChannelHasNothingActedUponAndTheMissionComplet
   // No forged command reached the vehicle's command handling: only the vessel's two were seen.
   EXPECT_EQ(s["commands_received"], 2);
   EXPECT_EQ(s["commands_executed"], 2);
-  const std::string subsea_log = ReadText(dir + "/subsea.log");
+  const std::string subsea_log = test::ReadText(dir + "/subsea.log");
   EXPECT_FALSE(std::regex_search(subsea_log, std::regex("command 1729382256910270")))
       << "a forged command id (0xF0 << 56 up) appears in the vehicle's log";
   EXPECT_NE(subsea_log.find("refused"), std::string::npos);  // Logged, not silent.
@@ -128,9 +115,9 @@ TEST(LinkSecurity, ADaemonRefusesAKeyFileOthersCanReadAndAKeyWithoutAStateDirect
                                        dir + "/gen.err");
   ASSERT_TRUE(gen.ok());
   ASSERT_EQ(gen->WaitFor(milliseconds(10000)), 0);
-  const std::string printed = ReadText(dir + "/gen.out");
+  const std::string printed = test::ReadText(dir + "/gen.out");
   EXPECT_TRUE(std::regex_search(printed, std::regex("^fingerprint [0-9a-f]{16}\n$"))) << printed;
-  EXPECT_EQ(printed.find(ReadText(key).substr(0, 16)), std::string::npos);
+  EXPECT_EQ(printed.find(test::ReadText(key).substr(0, 16)), std::string::npos);
   auto again = demo::ChildProcess::Start(bin + "/fls-key", {"generate", key}, dir + "/gen2.out",
                                          dir + "/gen2.err");
   ASSERT_TRUE(again.ok());
@@ -147,7 +134,7 @@ TEST(LinkSecurity, ADaemonRefusesAKeyFileOthersCanReadAndAKeyWithoutAStateDirect
     const auto code = p->WaitFor(milliseconds(10000));
     ASSERT_TRUE(code.has_value()) << daemon << " started with a key others can read";
     EXPECT_EQ(*code, 1) << daemon;
-    const std::string err = ReadText(dir + "/" + daemon + ".err");
+    const std::string err = test::ReadText(dir + "/" + daemon + ".err");
     EXPECT_NE(err.find(key), std::string::npos) << err;
     EXPECT_NE(err.find("chmod 600"), std::string::npos) << err;
   }
@@ -157,7 +144,7 @@ TEST(LinkSecurity, ADaemonRefusesAKeyFileOthersCanReadAndAKeyWithoutAStateDirect
                                 dir + "/nostate.out", dir + "/nostate.err");
   ASSERT_TRUE(no_state.ok());
   EXPECT_EQ(no_state->WaitFor(milliseconds(10000)), 1);
-  EXPECT_NE(ReadText(dir + "/nostate.err").find("--state-dir"), std::string::npos);
+  EXPECT_NE(test::ReadText(dir + "/nostate.err").find("--state-dir"), std::string::npos);
 }
 
 }  // namespace

@@ -23,16 +23,8 @@ namespace {
 
 using std::chrono::milliseconds;
 
-nlohmann::json ReadJson(const std::string& path) {
-  std::ifstream in(path);
-  EXPECT_TRUE(in) << path;
-  return in ? nlohmann::json::parse(in, nullptr, false) : nlohmann::json::object();
-}
-
 bool FileHas(const std::string& path, const std::string& text) {
-  std::ifstream in(path);
-  const std::string all((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  return all.find(text) != std::string::npos;
+  return test::ReadText(path).find(text) != std::string::npos;
 }
 
 // The three daemons of one mission in `dir`: the modem at 5,400 bps, 50 times faster than the
@@ -101,23 +93,25 @@ TEST(SubseaRestart, AVehicleKilledMidTransferResumesAndTheVesselsMosaicIsTheUnin
     std::filesystem::create_directories(m->dir);
     m->Start();
   }
-  // Kill the vehicle once it has published its tenth partial mosaic (ping 99): the link is
-  // then sending the earlier ones.
+  // Kill the vehicle once it has published its eleventh partial mosaic (ping 109): the link
+  // is then sending the earlier ones. The line is logged before its ping's step reaches
+  // mission.log, so the kill may take that step with it; the steps through ping 100 are
+  // on disk by then (a slow machine, ASan, once caught the tenth partial's line with only 97).
   const std::string log1 = killed.dir + "/subsea1.log";
   const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(60);
-  while (!FileHas(log1, "partial mosaic 10:") && std::chrono::steady_clock::now() < until) {
+  while (!FileHas(log1, "partial mosaic 11:") && std::chrono::steady_clock::now() < until) {
     std::this_thread::sleep_for(milliseconds(10));
   }
-  ASSERT_TRUE(FileHas(log1, "partial mosaic 10:")) << "see " << log1;
+  ASSERT_TRUE(FileHas(log1, "partial mosaic 11:")) << "see " << log1;
   killed.subsea->Signal(SIGKILL);
   ASSERT_TRUE(killed.subsea->WaitFor(milliseconds(5000)).has_value());
   killed.StartSubsea("subsea2");
   for (Mission* m : {&alone, &killed}) m->Finish();
 
-  const auto ta = ReadJson(alone.dir + "/topside.json");
-  const auto sa = ReadJson(alone.dir + "/subsea.json");
-  const auto tk = ReadJson(killed.dir + "/topside.json");
-  const auto sk = ReadJson(killed.dir + "/subsea.json");
+  const auto ta = test::ReadJson(alone.dir + "/topside.json");
+  const auto sa = test::ReadJson(alone.dir + "/subsea.json");
+  const auto tk = test::ReadJson(killed.dir + "/topside.json");
+  const auto sk = test::ReadJson(killed.dir + "/subsea.json");
   // The restarted vehicle replayed the pings the killed one had made, and the link's journal
   // gave back what was still in transfer.
   EXPECT_GE(sk["resumed"]["pings"].get<int>(), 100) << sk.dump();

@@ -19,12 +19,6 @@ namespace {
 
 using std::chrono::milliseconds;
 
-nlohmann::json ReadJson(const std::string& path) {
-  std::ifstream in(path);
-  EXPECT_TRUE(in) << path;
-  return in ? nlohmann::json::parse(in) : nlohmann::json::object();
-}
-
 TEST(TopsideRestart, AKilledStationComesBackWithEverythingAndTheMissionCompletes) {
   const std::string dir = test::TempDir("topside_restart");
   const std::string out = dir + "/out";
@@ -77,8 +71,8 @@ TEST(TopsideRestart, AKilledStationComesBackWithEverythingAndTheMissionCompletes
   EXPECT_EQ(subsea->Stop(milliseconds(5000)), 0);
   link->Stop(milliseconds(3000));
 
-  const auto t = ReadJson(dir + "/topside.json");
-  const auto s = ReadJson(dir + "/subsea.json");
+  const auto t = test::ReadJson(dir + "/topside.json");
+  const auto s = test::ReadJson(dir + "/subsea.json");
   EXPECT_GT(t["messages_restored"].get<int>(), 0);  // What the first station had received.
   EXPECT_GE(s["partial_mosaics_sent"].get<int>(), 10);
   EXPECT_EQ(t["partial_mosaics_received"], s["partial_mosaics_sent"]);

@@ -2,10 +2,14 @@
 
 #include <gtest/gtest.h>
 
+#include <atomic>
 #include <boost/beast/core.hpp>
 #include <boost/beast/http.hpp>
 #include <boost/beast/websocket.hpp>
+#include <functional>
 #include <future>
+#include <map>
+#include <memory>
 #include <thread>
 
 #include "fls/common/envelope.h"
@@ -265,20 +269,26 @@ TEST(ConsoleCommands, AStationKeepsConsoleCommandsAcrossARestart) {
 class ConsoleServerTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    server_.emplace(io_, ConsoleServer::Handlers{
-                             [this] {
-                               return json{{"type", "state"}, {"n", ++states_}, {"pad", pad_}};
-                             },
-                             [this](const json& c) -> Result<uint64_t> {
-                               if (c.value("kind", "") != "set_range") {
-                                 return Status::InvalidArgument("not a set_range");
-                               }
-                               return ++commands_;
-                             },
-                             [](TileKey k) {
-                               return std::vector<unsigned char>(3,
-                                                                 static_cast<unsigned char>(k.z));
-                             }});
+    server_.emplace(
+        io_,
+        ConsoleServer::Handlers{
+            [this](const std::string& vehicle) {
+              return json{{"type", "state"}, {"n", ++states_}, {"vehicle", vehicle}, {"pad", pad_}};
+            },
+            [this](const std::string& vehicle, const json& c) -> Result<uint64_t> {
+              if (c.value("kind", "") != "set_range") {
+                return Status::InvalidArgument("not a set_range");
+              }
+              commands_by_vehicle_[vehicle].push_back(c.value("range_m", 0.0));
+              return ++commands_;
+            },
+            [](const std::string& vehicle, TileKey k) {
+              // A tile that says whose it is: its first byte the vehicle's name's.
+              std::vector<unsigned char> t(3, static_cast<unsigned char>(k.z));
+              if (!vehicle.empty()) t[0] = static_cast<unsigned char>(vehicle[0]);
+              return t;
+            },
+            vehicles_});
     ASSERT_OK(server_->Listen("127.0.0.1", 0));
     port_ = server_->port();
     thread_ = std::thread([this] {
@@ -323,7 +333,9 @@ class ConsoleServerTest : public ::testing::Test {
   uint16_t port_ = 0;
   int states_ = 0;
   uint64_t commands_ = 0;
+  std::map<std::string, std::vector<double>> commands_by_vehicle_;  // range_m sent, by vehicle.
   std::string pad_;
+  std::vector<std::string> vehicles_;  // Empty: one vehicle.
 };
 
 TEST_F(ConsoleServerTest, ServesThePageLeafletTilesStateAndCommandsOverHttp) {
@@ -388,6 +400,38 @@ TEST_F(ConsoleServerTest, AWebSocketGetsTheStateAnswersItsCommandsAndHearsBroadc
   ws.close(websocket::close_code::normal);
 }
 
+// Broadcasts keep coming while pages open: none may reach a page before its handshake is done
+// (a frame written then goes out masked, as a client's, and a browser drops the connection).
+TEST_F(ConsoleServerTest, PagesOpeningDuringBroadcastsGetOnlyWellFormedFrames) {
+  std::atomic<bool> done{false};
+  std::function<void()> storm = [&] {
+    if (done) return;
+    server_->Broadcast();
+    asio::post(io_, storm);
+  };
+  asio::post(io_, storm);
+  for (int i = 0; i < 30; ++i) {
+    asio::io_context io;
+    websocket::stream<tcp::socket> ws(io);
+    ws.next_layer().connect(tcp::endpoint(asio::ip::make_address("127.0.0.1"), port_));
+    ws.handshake("localhost", "/ws");
+    beast::flat_buffer buffer;
+    for (int n = 0; n < 3; ++n) {
+      beast::error_code ec;
+      buffer.consume(buffer.size());
+      ws.read(buffer, ec);  // Beast refuses a masked frame from a server.
+      ASSERT_FALSE(ec) << "page " << i << ", message " << n << ": " << ec.message();
+      EXPECT_EQ(json::parse(beast::buffers_to_string(buffer.data()))["type"], "state");
+    }
+    ws.close(websocket::close_code::normal);
+  }
+  // At most one storm task is queued at a time: once two tasks posted after `done` have run,
+  // it has seen `done` and stopped, and nothing refers to this scope any more.
+  done = true;
+  OnServer([] {});
+  OnServer([] {});
+}
+
 TEST_F(ConsoleServerTest, APageThatDoesNotReadGetsOnlyTheNewestStateAndMemoryStaysBounded) {
   asio::io_context io;
   websocket::stream<tcp::socket> ws(io);
@@ -416,6 +460,102 @@ TEST_F(ConsoleServerTest, APageThatDoesNotReadGetsOnlyTheNewestStateAndMemorySta
     if (last == total) break;
   }
   EXPECT_EQ(last, 301);  // The first on connecting, then 300 broadcasts.
+}
+
+TEST(ConsoleQuery, FindsAParameterAnywhereInTheQueryAndNothingInThePath) {
+  EXPECT_EQ(QueryParam("/tiles/1/2/3.png?vehicle=auv-2&v=7", "vehicle"), "auv-2");
+  EXPECT_EQ(QueryParam("/tiles/1/2/3.png?v=7&vehicle=b", "vehicle"), "b");
+  EXPECT_EQ(QueryParam("/ws?vehicle=", "vehicle"), "");
+  EXPECT_EQ(QueryParam("/ws?vehicle", "vehicle"), "");
+  EXPECT_EQ(QueryParam("/ws?vehicles=a", "vehicle"), std::nullopt);
+  EXPECT_EQ(QueryParam("/vehicle=a", "vehicle"), std::nullopt);
+  EXPECT_EQ(QueryParam("/ws", "vehicle"), std::nullopt);
+}
+
+// A station of two vehicles: each page and request gets the vehicle it names, the first when
+// it names none, and a command can only reach the vehicle it was meant for.
+class FleetConsoleServerTest : public ConsoleServerTest {
+ protected:
+  FleetConsoleServerTest() { vehicles_ = {"alpha", "bravo"}; }
+};
+
+TEST_F(FleetConsoleServerTest, EachRequestGetsTheVehicleItNamesAndAnUnknownOneIs404) {
+  EXPECT_EQ(json::parse(Request(http::verb::get, "/api/state").body())["vehicle"], "alpha");
+  EXPECT_EQ(json::parse(Request(http::verb::get, "/api/state?vehicle=bravo").body())["vehicle"],
+            "bravo");
+  EXPECT_EQ(Request(http::verb::get, "/tiles/3/1/2.png?vehicle=bravo&v=1").body()[0], 'b');
+  EXPECT_EQ(Request(http::verb::get, "/tiles/3/1/2.png?v=1").body()[0], 'a');
+  auto unknown = Request(http::verb::get, "/tiles/3/1/2.png?vehicle=charlie");
+  EXPECT_EQ(unknown.result(), http::status::not_found);
+  EXPECT_NE(unknown.body().find("no vehicle 'charlie'"), std::string::npos) << unknown.body();
+  EXPECT_EQ(Request(http::verb::post, "/api/commands?vehicle=bravo",
+                    R"({"kind": "set_range", "range_m": 30})")
+                .result(),
+            http::status::ok);
+  EXPECT_EQ(Request(http::verb::post, "/api/commands?vehicle=charlie",
+                    R"({"kind": "set_range", "range_m": 31})")
+                .result(),
+            http::status::not_found);
+  OnServer([&] {
+    EXPECT_EQ(commands_by_vehicle_["bravo"], std::vector<double>{30});
+    EXPECT_TRUE(commands_by_vehicle_["alpha"].empty());
+    EXPECT_EQ(commands_by_vehicle_.count("charlie"), 0u);
+  });
+}
+
+TEST_F(FleetConsoleServerTest, APageFollowsOneVehicleAndItsCommandsGoToTheOneTheyName) {
+  asio::io_context io;
+  auto open = [&](const std::string& target) {
+    auto ws = std::make_unique<websocket::stream<tcp::socket>>(io);
+    ws->next_layer().connect(tcp::endpoint(asio::ip::make_address("127.0.0.1"), port_));
+    ws->handshake("localhost", target);
+    ws->text(true);
+    return ws;
+  };
+  beast::flat_buffer buffer;
+  auto next = [&](websocket::stream<tcp::socket>& ws) {
+    buffer.consume(buffer.size());
+    ws.read(buffer);
+    return json::parse(beast::buffers_to_string(buffer.data()));
+  };
+  auto a = open("/ws");
+  auto b = open("/ws?vehicle=bravo");
+  EXPECT_EQ(next(*a)["vehicle"], "alpha");
+  EXPECT_EQ(next(*b)["vehicle"], "bravo");
+  OnServer([&] { server_->Broadcast(); });
+  EXPECT_EQ(next(*a)["vehicle"], "alpha");
+  EXPECT_EQ(next(*b)["vehicle"], "bravo");
+
+  // Page a switches to bravo; an unknown vehicle is an error and changes nothing.
+  a->write(asio::buffer(std::string(R"({"op": "select", "vehicle": "charlie"})")));
+  json error = next(*a);
+  EXPECT_EQ(error["type"], "error");
+  EXPECT_EQ(error["error"], "no vehicle 'charlie' at this station");
+  a->write(asio::buffer(std::string(R"({"op": "select", "vehicle": "bravo"})")));
+  EXPECT_EQ(next(*a)["vehicle"], "bravo");
+  OnServer([&] { server_->Broadcast(); });
+  EXPECT_EQ(next(*a)["vehicle"], "bravo");
+  EXPECT_EQ(next(*b)["vehicle"], "bravo");
+
+  // A command without a vehicle goes to the one the page follows; with one, to that one.
+  a->write(asio::buffer(std::string(
+      R"({"op": "command", "request_id": 1, "command": {"kind": "set_range", "range_m": 11}})")));
+  EXPECT_EQ(next(*a)["ok"], true);
+  a->write(asio::buffer(std::string(R"({"op": "command", "request_id": 2, "vehicle": "alpha",)"
+                                    R"( "command": {"kind": "set_range", "range_m": 12}})")));
+  EXPECT_EQ(next(*a)["ok"], true);
+  a->write(asio::buffer(std::string(R"({"op": "command", "request_id": 3, "vehicle": "charlie",)"
+                                    R"( "command": {"kind": "set_range", "range_m": 13}})")));
+  json refused = next(*a);
+  EXPECT_EQ(refused["ok"], false);
+  EXPECT_EQ(refused["request_id"], 3);
+  OnServer([&] {
+    EXPECT_EQ(commands_by_vehicle_["bravo"], std::vector<double>{11});
+    EXPECT_EQ(commands_by_vehicle_["alpha"], std::vector<double>{12});
+    EXPECT_EQ(server_->stats().commands_refused, 1u);
+  });
+  a->close(websocket::close_code::normal);
+  b->close(websocket::close_code::normal);
 }
 
 TEST(ConsoleServer, APortInUseIsAnErrorNamingIt) {

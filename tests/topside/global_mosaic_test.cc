@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <fstream>
 #include <random>
 
 #include "fls/common/image_codec.h"
@@ -110,6 +111,39 @@ TEST(GlobalMosaic, RefusesABrokenPartialAndKeepsWhatItHas) {
   auto r = g.Add(other_zone);
   ASSERT_FALSE(r.ok());
   EXPECT_NE(r.status().message().find("zone"), std::string::npos);
+}
+
+// A station with a memory budget: the tiles beyond it wait on disk, and what is drawn is what a
+// mosaic without a budget draws, cell for cell.
+TEST(GlobalMosaic, OverItsMemoryBudgetSpillsTilesAndDrawsTheSame) {
+  GlobalMosaic kept(0.0, 64), spilling(0.0, 64);
+  ASSERT_OK(spilling.EnableSpill(test::TempDir("global_spill"), 64 * 64 * 8 * 2));  // 2 tiles.
+  for (uint64_t i = 0; i < 12; ++i) {
+    const auto p = Partial(i + 1, 3700000 + 40 * static_cast<int64_t>(i % 4),
+                           -23800000 + 50 * static_cast<int64_t>(i / 4), 90, 70,
+                           static_cast<uint8_t>(20 * i + 10));
+    ASSERT_OK(kept.Add(p));
+    ASSERT_OK(spilling.Add(p));
+  }
+  ASSERT_GE(kept.mosaic()->tile_count(), 9u);
+  EXPECT_EQ(spilling.spilled_tiles(), kept.mosaic()->tile_count() - 2);  // All but the budget's.
+  EXPECT_EQ(kept.spilled_tiles(), 0u);
+  EXPECT_LE(spilling.memory_bytes(), 3u * 64 * 64 * 8);  // The budget and a tile being used.
+  EXPECT_GT(kept.memory_bytes(), 10u * 64 * 64 * 8);
+  cv::Mat v1, a1, v2, a2;
+  kept.Render(kept.Bounds(), &v1, &a1);
+  spilling.Render(spilling.Bounds(), &v2, &a2);
+  ASSERT_EQ(v1.size(), v2.size());
+  EXPECT_EQ(cv::countNonZero(v1 != v2), 0);
+  EXPECT_EQ(cv::countNonZero(a1 != a2), 0);
+  EXPECT_GT(cv::countNonZero(a1), 90 * 70);
+}
+
+TEST(GlobalMosaic, ASpillDirectoryThatCannotBeMadeIsAnError) {
+  GlobalMosaic g(0.0, 64);
+  const std::string file = test::TempDir("global_spill_file") + "/file";
+  std::ofstream(file) << "x";
+  EXPECT_FALSE(g.EnableSpill(file + "/spill", 1024).ok());
 }
 
 }  // namespace

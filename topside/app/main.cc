@@ -4,6 +4,7 @@
 #include "fls/common/cli.h"
 #include "fls/common/config_util.h"
 #include "fls/common/log.h"
+#include "fls/topside/fleet.h"
 #include "fls/topside/station.h"
 #include "fls/topside/topside_app.h"
 
@@ -14,7 +15,9 @@ int main(int argc, char** argv) {
       "fls-topside", "[--config FILE.pb.txt] [--link HOST:PORT] [--serve PORT] --out DIR [options]",
       "Runs on the surface vessel: takes partial mosaics from the link, pastes them into the\n"
       "global georeferenced mosaic (DIR/global_mosaic.png + .pgw, rewritten as it grows), and\n"
-      "sends commands to the vehicle once it is heard, resending until acknowledged. Commands\n"
+      "sends commands to the vehicle once it is heard, resending until acknowledged. With\n"
+      "--vehicle NAME=HOST:PORT (repeated) one station serves a fleet, each vehicle through its\n"
+      "own link, with its own key, mosaic and exports (OUT/NAME). Commands\n"
       "are protobuf text format (fls.wire.Command), e.g.\n"
       "  --command 'set_range { range_m: 40 }'\n"
       "  --command 'go_back { lat_deg: 43.095 lon_deg: 5.9302 radius_m: 15 pattern: CIRCLE }'\n"
@@ -44,7 +47,9 @@ int main(int argc, char** argv) {
       ("serve-address", po::value<std::string>(), "address the console listens on (default 127.0.0.1; 0.0.0.0 for the vessel's network)")
       ("serve-after-complete", "with --exit-when-complete: keep the console up after the mission, until SIGINT or SIGTERM")
       ("go-back-first-detection", po::value<double>(), "scripted operator: GO BACK to the first detection that arrives, with this second-look radius in metres")
+      ("memory-budget-mb", po::value<double>(), "global mosaic tiles kept in memory, MB, all vehicles together; the rest wait on disk in STATE/spill (default 0: no limit)")
       ("stats-every", po::value<double>(), "also write --stats-json every this many seconds of mission time (default: only at exit)")
+      ("vehicle", po::value<std::vector<std::string>>(), "NAME=HOST:PORT[,key=FILE]: one vehicle of a fleet, each through its own link (its fls-link-sim's topside port) and key; repeatable. Each keeps its mosaic and exports in OUT/NAME and its state in STATE/NAME; the console shows one at a time (docs/console.md \"Several vehicles\"). Without it: the one vehicle on --link")
       ("key-file", po::value<std::string>(), "the vehicle's pre-shared link key (64 hex digits, mode 0600; fls-key generate FILE): every packet authenticated and encrypted, forged and replayed ones dropped; its counters and replay window live in the state directory (docs/security.md)")
       ("tag-bytes", po::value<unsigned>(), "bytes of the authentication tag per packet, 8..16 (default 16; both ends the same; docs/security.md)")
       ("state-dir", po::value<std::string>(), "keep the station's state here: the messages received (a restart keeps the global mosaic), the link's outgoing queue and received ids (default OUT/state)")
@@ -93,14 +98,36 @@ int main(int argc, char** argv) {
   if (vm.count("serve-after-complete")) config.set_serve_after_complete(true);
   if (vm.count("state-dir")) config.set_state_dir(vm["state-dir"].as<std::string>());
   if (vm.count("stats-every")) config.set_stats_every_s(vm["stats-every"].as<double>());
+  if (vm.count("memory-budget-mb")) {
+    config.set_memory_budget_mb(vm["memory-budget-mb"].as<double>());
+  }
   if (vm.count("key-file")) config.mutable_link()->set_key_file(vm["key-file"].as<std::string>());
   if (vm.count("tag-bytes")) config.mutable_link()->set_tag_bytes(vm["tag-bytes"].as<unsigned>());
+  if (vm.count("vehicle")) {
+    for (const auto& v : vm["vehicle"].as<std::vector<std::string>>()) {
+      auto vehicle = fls::topside::ParseVehicleFlag(v);
+      if (!vehicle.ok()) {
+        return fls::Fail(spec.program, "--vehicle: " + vehicle.status().message(), fls::kExitUsage);
+      }
+      *config.add_vehicle() = std::move(vehicle).value();
+    }
+  }
   if (auto s = fls::topside::ValidateConfig(config); !s.ok()) {
     return fls::Fail(spec.program, "config: " + s.message(), fls::kExitUsage);
   }
-  // Commands are checked before start too: a typo is bad usage, not a failure at sea.
-  if (auto c = fls::topside::LoadCommands(config); !c.ok()) {
-    return fls::Fail(spec.program, c.status().message(), fls::kExitUsage);
+  // Commands and the fleet are checked before start too: a typo is bad usage, not a failure
+  // at sea.
+  if (auto fleet = fls::topside::FleetFromConfig(config); !fleet.ok()) {
+    return fls::Fail(spec.program, "config: " + fleet.status().message(), fls::kExitUsage);
+  } else {
+    for (const auto& v : fleet.value()) {
+      if (auto c = fls::topside::LoadCommands(v.config); !c.ok()) {
+        return fls::Fail(
+            spec.program,
+            (v.name.empty() ? "" : "vehicle '" + v.name + "': ") + c.status().message(),
+            fls::kExitUsage);
+      }
+    }
   }
   if (vm.count("print-config")) {
     std::cout << fls::ConfigToText(config);

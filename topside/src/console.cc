@@ -350,6 +350,23 @@ Result<wire::Command> CommandFromConsole(const json& request,
   return c;
 }
 
+std::optional<std::string> QueryParam(std::string_view target, std::string_view key) {
+  const size_t q = target.find('?');
+  if (q == std::string_view::npos) return std::nullopt;
+  std::string_view query = target.substr(q + 1);
+  while (!query.empty()) {
+    const size_t amp = query.find('&');
+    const std::string_view pair = query.substr(0, amp);
+    const size_t eq = pair.find('=');
+    if (pair.substr(0, eq) == key) {
+      return std::string(eq == std::string_view::npos ? std::string_view() : pair.substr(eq + 1));
+    }
+    if (amp == std::string_view::npos) break;
+    query = query.substr(amp + 1);
+  }
+  return std::nullopt;
+}
+
 std::optional<TileKey> ParseTileTarget(std::string_view target) {
   if (const size_t q = target.find('?'); q != std::string_view::npos) target = target.substr(0, q);
   constexpr std::string_view kPrefix = "/tiles/";

@@ -4,6 +4,7 @@
 #include <boost/beast/http.hpp>
 #include <boost/beast/websocket.hpp>
 #include <deque>
+#include <map>
 
 #include "fls/common/log.h"
 
@@ -36,14 +37,28 @@ struct ConsoleServer::Core {
   std::vector<std::weak_ptr<beast::tcp_stream>> http_streams;
   bool stopped = false;
 
+  // The vehicle a request names, or the first with none; nullopt for one the station lacks.
+  std::optional<std::string> Vehicle(const std::optional<std::string>& asked) const {
+    if (!asked || asked->empty()) {
+      return handlers.vehicles.empty() ? std::string() : handlers.vehicles.front();
+    }
+    for (const auto& v : handlers.vehicles) {
+      if (v == *asked) return v;
+    }
+    return std::nullopt;
+  }
+  static std::string NoSuchVehicle(const std::string& name) {
+    return "no vehicle '" + name + "' at this station";
+  }
+
   size_t OpenWebSockets() {
     std::erase_if(sockets, [](const auto& w) { return w.expired(); });
     return sockets.size();
   }
 
-  // A command from a page, as the JSON answer to send back.
-  json Command(const json& command) {
-    auto id = handlers.command(command);
+  // A command from a page for `vehicle` (one of the station's), as the JSON answer.
+  json Command(const std::string& vehicle, const json& command) {
+    auto id = handlers.command(vehicle, command);
     if (!id.ok()) {
       ++stats.commands_refused;
       return {{"ok", false}, {"error", id.status().message()}};
@@ -56,22 +71,30 @@ struct ConsoleServer::Core {
 // One page's WebSocket: reads commands, writes states and answers, one write in flight.
 class WebSocketSession : public std::enable_shared_from_this<WebSocketSession> {
  public:
-  WebSocketSession(std::shared_ptr<ConsoleServer::Core> core, tcp::socket socket)
-      : core_(std::move(core)), ws_(std::move(socket)) {}
+  WebSocketSession(std::shared_ptr<ConsoleServer::Core> core, tcp::socket socket,
+                   std::string vehicle)
+      : core_(std::move(core)), ws_(std::move(socket)), vehicle_(std::move(vehicle)) {}
 
   void Accept(http::request<http::string_body> request) {
     ws_.set_option(websocket::stream_base::timeout::suggested(beast::role_type::server));
     ws_.read_message_max(kMaxWebSocketMessage);
     ws_.async_accept(request, [self = shared_from_this()](beast::error_code ec) {
       if (ec) return;
-      self->Send(std::make_shared<const std::string>(self->core_->handlers.state().dump()), true);
+      self->open_ = true;
+      self->SendState();
       self->Read();
     });
   }
 
+  // The vehicle this page follows: Broadcast sends it that vehicle's state.
+  const std::string& vehicle() const { return vehicle_; }
+
   // Queues a message; a state replaces a state that is still waiting (not the one on the wire).
+  // Nothing goes out before the handshake is done (a frame written then would go out as a
+  // client's, masked, and the browser would drop the connection); the state sent on opening is
+  // the newest anyway.
   void Send(std::shared_ptr<const std::string> message, bool is_state) {
-    if (closed_) return;
+    if (closed_ || !open_) return;
     if (is_state) {
       for (size_t i = writing_ ? 1 : 0; i < queue_.size(); ++i) {
         if (queue_[i].is_state) {
@@ -138,10 +161,34 @@ class WebSocketSession : public std::enable_shared_from_this<WebSocketSession> {
       answer["type"] = "error";
       answer["error"] = "a message must be a JSON object with \"op\" (command, state)";
     } else if (request["op"] == "state") {
-      Send(std::make_shared<const std::string>(core_->handlers.state().dump()), true);
+      SendState();
       return;
+    } else if (request["op"] == "select") {
+      const json& v = request.contains("vehicle") ? request["vehicle"] : json();
+      auto vehicle = v.is_string() ? core_->Vehicle(v.get<std::string>()) : std::nullopt;
+      if (!vehicle) {
+        ++core_->stats.bad_requests;
+        answer["type"] = "error";
+        answer["error"] = v.is_string() ? ConsoleServer::Core::NoSuchVehicle(v.get<std::string>())
+                                        : "select needs \"vehicle\": a name";
+      } else {
+        vehicle_ = *vehicle;
+        SendState();
+        return;
+      }
     } else if (request["op"] == "command") {
-      answer.update(core_->Command(request.value("command", json())));
+      // A page names the vehicle it means, so that a command can never go to another one
+      // after a switch; without a name, the vehicle it follows.
+      const json& v = request.contains("vehicle") ? request["vehicle"] : json();
+      auto vehicle = v.is_string() ? core_->Vehicle(v.get<std::string>())
+                                   : std::optional<std::string>(vehicle_);
+      if (!vehicle) {
+        ++core_->stats.commands_refused;
+        answer.update(
+            {{"ok", false}, {"error", ConsoleServer::Core::NoSuchVehicle(v.get<std::string>())}});
+      } else {
+        answer.update(core_->Command(*vehicle, request.value("command", json())));
+      }
     } else {
       ++core_->stats.bad_requests;
       answer["type"] = "error";
@@ -150,11 +197,17 @@ class WebSocketSession : public std::enable_shared_from_this<WebSocketSession> {
     Send(std::make_shared<const std::string>(answer.dump()), false);
   }
 
+  void SendState() {
+    Send(std::make_shared<const std::string>(core_->handlers.state(vehicle_).dump()), true);
+  }
+
   std::shared_ptr<ConsoleServer::Core> core_;
   websocket::stream<beast::tcp_stream> ws_;
+  std::string vehicle_;
   beast::flat_buffer buffer_;
   std::deque<Outgoing> queue_;
   bool writing_ = false;
+  bool open_ = false;  // Handshake done.
   bool closed_ = false;
 };
 
@@ -195,22 +248,29 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
 
   void OnRequest(Request request) {
     ++core_->stats.http_requests;
+    const std::string target(request.target());
+    const std::string path = target.substr(0, target.find('?'));
+    const auto asked = QueryParam(target, "vehicle");
+    const auto vehicle = core_->Vehicle(asked);
+    if (!vehicle) {
+      ++core_->stats.bad_requests;
+      return Respond(Text(request, http::status::not_found,
+                          ConsoleServer::Core::NoSuchVehicle(*asked) + "\n"));
+    }
     if (websocket::is_upgrade(request)) {
-      if (request.target() != "/ws")
+      if (path != "/ws")
         return Respond(Text(request, http::status::not_found, "no such WebSocket\n"));
       if (core_->OpenWebSockets() >= ConsoleServer::kMaxWebSockets) {
         return Respond(
             Text(request, http::status::service_unavailable, "too many consoles open\n"));
       }
       stream_->expires_never();
-      auto ws = std::make_shared<WebSocketSession>(core_, stream_->release_socket());
+      auto ws = std::make_shared<WebSocketSession>(core_, stream_->release_socket(), *vehicle);
       core_->sockets.push_back(ws);
       ++core_->stats.websocket_sessions;
       ws->Accept(std::move(request));
       return;
     }
-    const std::string target(request.target());
-    const std::string path = target.substr(0, target.find('?'));
     if (request.method() == http::verb::post && path == "/api/commands") {
       json body = json::parse(request.body(), nullptr, /*allow_exceptions=*/false);
       if (body.is_discarded()) {
@@ -218,7 +278,7 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
         return Respond(Json(request, http::status::bad_request,
                             {{"ok", false}, {"error", "the body is not JSON"}}));
       }
-      json answer = core_->Command(body);
+      json answer = core_->Command(*vehicle, body);
       const auto status = answer["ok"].get<bool>() ? http::status::ok : http::status::bad_request;
       return Respond(Json(request, status, answer));
     }
@@ -228,10 +288,10 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
           Text(request, http::status::method_not_allowed, "GET or POST /api/commands\n"));
     }
     if (path == "/api/state")
-      return Respond(Json(request, http::status::ok, core_->handlers.state()));
+      return Respond(Json(request, http::status::ok, core_->handlers.state(*vehicle)));
     if (auto tile = ParseTileTarget(target)) {
       ++core_->stats.tiles_served;
-      std::vector<unsigned char> png = core_->handlers.tile_png(*tile);
+      std::vector<unsigned char> png = core_->handlers.tile_png(*vehicle, *tile);
       http::response<http::string_body> res{http::status::ok, request.version()};
       res.set(http::field::content_type, "image/png");
       res.set(http::field::cache_control, "no-cache");
@@ -356,9 +416,16 @@ uint16_t ConsoleServer::port() const {
 
 void ConsoleServer::Broadcast() {
   if (core_->OpenWebSockets() == 0) return;
-  auto message = std::make_shared<const std::string>(core_->handlers.state().dump());
+  // Each vehicle's state is built once, for the pages that follow it.
+  std::map<std::string, std::shared_ptr<const std::string>> states;
   for (const auto& w : core_->sockets) {
-    if (auto s = w.lock()) s->Send(message, true);
+    auto s = w.lock();
+    if (!s) continue;
+    auto& message = states[s->vehicle()];
+    if (!message) {
+      message = std::make_shared<const std::string>(core_->handlers.state(s->vehicle()).dump());
+    }
+    s->Send(message, true);
   }
 }
 

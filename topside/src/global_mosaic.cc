@@ -3,6 +3,9 @@
 #include <cmath>
 #include <opencv2/imgproc.hpp>
 
+#include "fls/common/files.h"
+#include "fls/common/log.h"
+
 namespace fls::topside {
 namespace {
 
@@ -38,6 +41,7 @@ Result<GlobalMosaic::AddResult> GlobalMosaic::Add(const wire::PartialMosaic& par
   } else {
     if (!mosaic_) {
       mosaic_.emplace(requested_cell_m_ > 0 ? requested_cell_m_ : r.cell_m, tile_cells_, blend_);
+      SpillLayer(*mosaic_);
     }
     BlendRaster(r, partial.detail());
     for (const PartialRaster& early : early_details_) BlendRaster(early, true);
@@ -50,7 +54,10 @@ Result<GlobalMosaic::AddResult> GlobalMosaic::Add(const wire::PartialMosaic& par
 
 void GlobalMosaic::BlendRaster(const PartialRaster& r, bool detail) {
   // A detail mosaic goes into its own layer on the same grid (averaged with other details only).
-  if (detail && !detail_) detail_.emplace(mosaic_->cell_m(), tile_cells_, blend_);
+  if (detail && !detail_) {
+    detail_.emplace(mosaic_->cell_m(), tile_cells_, blend_);
+    SpillLayer(*detail_);
+  }
   TileMosaic& layer = detail ? *detail_ : *mosaic_;
   const double g = layer.cell_m();
   if (std::abs(r.cell_m - g) <= 1e-9 * g) {
@@ -77,6 +84,34 @@ void GlobalMosaic::BlendRaster(const PartialRaster& r, bool detail) {
                    cv::BORDER_CONSTANT);
     layer.AddRaster(c0, r0, values, mask);
   }
+}
+
+Status GlobalMosaic::EnableSpill(const std::string& dir, size_t memory_budget_bytes) {
+  spill_dir_ = dir;
+  spill_budget_bytes_ = memory_budget_bytes;
+  for (auto* layer : {mosaic_ ? &*mosaic_ : nullptr, detail_ ? &*detail_ : nullptr}) {
+    if (!layer) continue;
+    if (Status s = layer->EnableSpill(spill_dir_, spill_budget_bytes_); !s.ok()) return s;
+  }
+  // Made now, so that a directory that cannot be made is an error at start, not later.
+  return EnsureDirectory(spill_dir_);
+}
+
+void GlobalMosaic::SpillLayer(TileMosaic& layer) {
+  if (spill_dir_.empty()) return;
+  // It worked at EnableSpill; a failure now (the disk gone) leaves this layer in memory.
+  if (Status s = layer.EnableSpill(spill_dir_, spill_budget_bytes_); !s.ok()) {
+    spdlog::error("global mosaic: tiles stay in memory: {}", s.message());
+  }
+}
+
+size_t GlobalMosaic::memory_bytes() const {
+  return (mosaic_ ? mosaic_->memory_bytes() : 0) + (detail_ ? detail_->memory_bytes() : 0);
+}
+
+size_t GlobalMosaic::spilled_tiles() const {
+  return (mosaic_ ? mosaic_->spilled_tile_count() : 0) +
+         (detail_ ? detail_->spilled_tile_count() : 0);
 }
 
 CellBox GlobalMosaic::Bounds() const {

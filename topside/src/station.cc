@@ -45,6 +45,9 @@ Status ValidateConfig(const config::TopsideConfig& c) {
   if (!(c.go_back_first_detection_radius_m() >= 0 && c.go_back_first_detection_radius_m() <= 500)) {
     return bad("go_back_first_detection_radius_m must be in [0, 500]");
   }
+  if (!(c.memory_budget_mb() >= 0 && c.memory_budget_mb() <= 1e6)) {
+    return bad("memory_budget_mb must be in [0, 1e6]");
+  }
   if (!(c.console_push_interval_s() >= 0.05 && c.console_push_interval_s() <= 60)) {
     return bad("console_push_interval_s must be in [0.05, 60]");
   }
@@ -78,6 +81,20 @@ Result<std::unique_ptr<Station>> Station::Create(const config::TopsideConfig& co
   auto commands = LoadCommands(config);
   if (!commands.ok()) return commands.status();
   std::unique_ptr<Station> station(new Station(config));
+  if (config.memory_budget_mb() > 0) {
+    if (config.state_dir().empty()) {
+      return Status::InvalidArgument("memory_budget_mb needs a state_dir for the tiles it spills");
+    }
+    // Scratch: what a killed station left there is of no use (the log rebuilds the mosaic).
+    const std::string spill = config.state_dir() + "/spill";
+    std::error_code ec;
+    std::filesystem::remove_all(spill, ec);
+    if (Status s = station->mosaic_.EnableSpill(
+            spill, static_cast<size_t>(config.memory_budget_mb() * 1024 * 1024));
+        !s.ok()) {
+      return s;
+    }
+  }
   for (auto& c : commands.value()) {
     if (auto id = station->commands_.Add(std::move(c)); !id.ok()) return id.status();
   }
@@ -409,7 +426,9 @@ nlohmann::json Station::StatsJson() const {
                    {"width_cells", mosaic_.Bounds().width()},
                    {"height_cells", mosaic_.Bounds().height()},
                    {"utm_zone", mosaic_.zone()->utm_zone},
-                   {"utm_north", mosaic_.zone()->utm_north}};
+                   {"utm_north", mosaic_.zone()->utm_north},
+                   {"memory_bytes", mosaic_.memory_bytes()},
+                   {"spilled_tiles", mosaic_.spilled_tiles()}};
   }
   return j;
 }

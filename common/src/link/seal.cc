@@ -220,7 +220,6 @@ std::array<uint8_t, 16> AeadTag(std::span<const uint8_t, kKeyBytes> key,
 
 Sealer::Sealer(Options options, SealState initial, Persist persist)
     : options_(options),
-      tag_bytes_(options.tag_bytes),
       state_(initial),
       next_counter_(initial.send_reserved),
       persist_(std::move(persist)) {
@@ -284,7 +283,7 @@ Result<std::vector<uint8_t>> Sealer::Seal(uint8_t byte0, std::span<const uint8_t
   crypto_aead_chacha20poly1305_ietf_encrypt_detached(out.data() + ad_bytes, tag.data(), &tag_len,
                                                      body.data(), body.size(), out.data(), ad_bytes,
                                                      nullptr, nonce.data(), send_key_.data());
-  out.insert(out.end(), tag.begin(), tag.begin() + static_cast<std::ptrdiff_t>(tag_bytes_));
+  out.insert(out.end(), tag.begin(), tag.begin() + static_cast<std::ptrdiff_t>(options_.tag_bytes));
   ++stats_.sealed;
   return out;
 }
@@ -317,19 +316,19 @@ Result<std::vector<uint8_t>> Sealer::Open(std::span<const uint8_t> sealed, bool 
     return Status::Corruption(std::string(what) + ": the wrong kind in byte 0");
   }
   const auto counter = GetCounter(sealed);
-  if (!counter || sealed.size() < 1 + counter->second + tag_bytes_) {
+  if (!counter || sealed.size() < 1 + counter->second + options_.tag_bytes) {
     ++stats_.refused_malformed;
     return Status::Corruption(std::string(what) + ": too short or a bad counter");
   }
   const size_t ad_bytes = 1 + counter->second;
   const std::span<const uint8_t> ad = sealed.first(ad_bytes);
   const std::span<const uint8_t> ct =
-      sealed.subspan(ad_bytes, sealed.size() - ad_bytes - tag_bytes_);
-  const std::span<const uint8_t> tag = sealed.last(tag_bytes_);
+      sealed.subspan(ad_bytes, sealed.size() - ad_bytes - options_.tag_bytes);
+  const std::span<const uint8_t> tag = sealed.last(options_.tag_bytes);
   const std::array<uint8_t, kNonceBytes> nonce = NonceOf(counter->first);
   // Verify first, so that neither the window nor the plaintext sees a forgery.
   const std::array<uint8_t, 16> expected = AeadTag(recv_key_, nonce, ad, ct);
-  if (sodium_memcmp(expected.data(), tag.data(), tag_bytes_) != 0) {
+  if (sodium_memcmp(expected.data(), tag.data(), options_.tag_bytes) != 0) {
     ++stats_.refused_forged;
     return Status::Corruption(std::string(what) +
                               ": authentication failed (forged, corrupted, or another key)");

@@ -8,6 +8,7 @@
 #include <filesystem>
 #include <opencv2/core.hpp>
 
+#include "fls/common/files.h"
 #include "fls/common/image_codec.h"
 #include "fls/common/partial_codec.h"
 #include "fls/common/tile_mosaic.h"
@@ -41,6 +42,17 @@ std::optional<std::string> OculusCapturePath(const std::string& name) {
   const std::string path = SourceDir() + "/../shared/data/oculus/" + name;
   if (!std::filesystem::exists(path)) return std::nullopt;
   return path;
+}
+
+nlohmann::json ReadJson(const std::string& path) {
+  auto json = ReadJsonFile(path);
+  EXPECT_TRUE(json.ok()) << json.status().message();
+  return json.ok() ? std::move(json).value() : nlohmann::json::object();
+}
+
+std::string ReadText(const std::string& path) {
+  auto text = ReadTextFile(path);
+  return text.ok() ? std::move(text).value() : std::string();
 }
 
 int RunCommand(const std::string& command, std::string* output) {

@@ -39,6 +39,11 @@ int main(int argc, char** argv) {
       "        100 forged + 100 replayed packets: nothing lost or duplicated, the mosaic\n"
       "        pixel-identical, every command executed once, no attack accepted (--warp,\n"
       "        --soak-frames, --keep-dir; docs/security.md).\n"
+      "  load  issue 8: one fls-topside serving 8 vehicles, each through its own fls-link-sim\n"
+      "        (clean-5400, 5 % loss) and key, and 20 console pages (files, WebSocket, tiles;\n"
+      "        one in ten slow): nothing lost, no cross-talk, every command executed, the\n"
+      "        station's memory over the mission (--vehicles, --clients, --load-frames,\n"
+      "        --warp, --keep-dir; docs/console.md).\n"
       "With --json the last line of stdout is one JSON object."};
   po::options_description options("Options");
   // clang-format off
@@ -88,9 +93,13 @@ int main(int argc, char** argv) {
       ("out-dir", po::value<std::string>(),
        "reduction: write NAME_mosaic.png, NAME_sent_psnrF.png (decoded) and 500 x 500-cell "
        "close-ups there")
-      ("warp", po::value<double>()->default_value(40.0), "soak: mission time per wall second")
+      ("warp", po::value<double>(), "soak, load: mission time per wall second (soak 40, load 20)")
       ("soak-frames", po::value<int>()->default_value(500), "soak: pings of the mission (2 Hz)")
-      ("keep-dir", po::value<std::string>(), "soak: run the two missions in this directory and "
+      ("vehicles", po::value<int>()->default_value(8), "load: vehicles of the fleet (1..64)")
+      ("clients", po::value<int>()->default_value(20), "load: console pages (0..200)")
+      ("load-frames", po::value<int>()->default_value(300), "load: each vehicle's pings (2 Hz)")
+      ("station-budget-mb", po::value<double>()->default_value(16), "load: fls-topside's --memory-budget-mb (0: no limit)")
+      ("keep-dir", po::value<std::string>(), "soak, load: run the missions in this directory and "
        "keep their logs, state and outputs (default: a temporary one, removed)")
       ("memory-budget-mb", po::value<int>()->default_value(256),
        "mosaic: tiles kept in memory, the rest spilled to a temp dir; 0: no limit");
@@ -118,7 +127,7 @@ int main(int argc, char** argv) {
   }
   if (!vm.count("suite"))
     return fls::Fail(spec.program,
-                     "name a SUITE (atr, link, mosaic, reduction, registration, sim, soak)",
+                     "name a SUITE (atr, link, load, mosaic, reduction, registration, sim, soak)",
                      fls::kExitUsage);
   const std::string suite = vm["suite"].as<std::string>();
   if ((vm.count("frames") && vm["frames"].as<int>() < 1) || vm["repetitions"].as<int>() < 1) {
@@ -126,7 +135,7 @@ int main(int argc, char** argv) {
   }
   fls::Result<nlohmann::json> result = fls::Status::InvalidArgument(
       "unknown suite '" + suite +
-      "' (this build has: atr, link, mosaic, reduction, registration, sim, soak)");
+      "' (this build has: atr, link, load, mosaic, reduction, registration, sim, soak)");
   if (suite == "mosaic") {
     fls::bench::MosaicBenchOptions o;
     if (vm.count("frames")) o.frames = vm["frames"].as<int>();
@@ -195,7 +204,7 @@ int main(int argc, char** argv) {
     fls::bench::SoakOptions o;
     o.bin_dir = fls::ExecutableDir();
     o.seed = vm["seed"].as<uint64_t>();
-    o.warp = vm["warp"].as<double>();
+    if (vm.count("warp")) o.warp = vm["warp"].as<double>();
     o.frames = vm["soak-frames"].as<int>();
     if (!(o.warp >= 1 && o.warp <= 200)) {
       return fls::Fail(spec.program, "--warp must be in [1, 200]", fls::kExitUsage);
@@ -206,6 +215,25 @@ int main(int argc, char** argv) {
     }
     if (vm.count("keep-dir")) o.work_dir = vm["keep-dir"].as<std::string>();
     result = fls::bench::RunSoakBench(o);
+  } else if (suite == "load") {
+    fls::bench::LoadOptions o;
+    o.bin_dir = fls::ExecutableDir();
+    o.seed = vm["seed"].as<uint64_t>();
+    if (vm.count("warp")) o.warp = vm["warp"].as<double>();
+    o.vehicles = vm["vehicles"].as<int>();
+    o.clients = vm["clients"].as<int>();
+    o.frames = vm["load-frames"].as<int>();
+    o.memory_budget_mb = vm["station-budget-mb"].as<double>();
+    if (!(o.warp >= 1 && o.warp <= 200)) {
+      return fls::Fail(spec.program, "--warp must be in [1, 200]", fls::kExitUsage);
+    }
+    if (o.vehicles < 1 || o.vehicles > 64 || o.clients < 0 || o.clients > 200 || o.frames < 40) {
+      return fls::Fail(spec.program,
+                       "--vehicles must be 1..64, --clients 0..200 and --load-frames >= 40",
+                       fls::kExitUsage);
+    }
+    if (vm.count("keep-dir")) o.work_dir = vm["keep-dir"].as<std::string>();
+    result = fls::bench::RunLoadBench(o);
   } else if (suite == "sim") {
     fls::bench::SimBenchOptions o;
     if (vm.count("frames")) o.frames = vm["frames"].as<int>();

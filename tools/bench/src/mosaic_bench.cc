@@ -214,8 +214,8 @@ Result<nlohmann::json> RunMosaicBench(const MosaicBenchOptions& o) {
       // survey, so the shift itself means nothing here; its cost does).
       const auto footprint = projector.FootprintOf(frame, track[i]);
       const auto clip = footprint ? subsea::RegistrationClip(*footprint, reg) : std::nullopt;
-      const subsea::GridRaster probe = clip ? projector.Project(frame, track[i], *clip)
-                                            : projector.Project(frame, track[i]);
+      const subsea::GridRaster probe =
+          clip ? projector.Project(frame, track[i], *clip) : projector.Project(frame, track[i]);
       const auto r0 = Clock::now();
       const subsea::RegistrationResult rr =
           subsea::RegisterOnMosaic(mosaic, probe, subsea::Matcher::kNcc, reg);

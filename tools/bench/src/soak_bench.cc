@@ -46,6 +46,7 @@
 #include "fls/common/link/priority_queue.h"
 #include "fls/common/link/queue_journal.h"
 #include "fls/demo/child_process.h"
+#include "process_support.h"
 
 namespace fls::bench {
 namespace {
@@ -57,35 +58,6 @@ using SteadyClock = std::chrono::steady_clock;
 
 constexpr uint64_t kForgedCommandIdBase = uint64_t{0xF0} << 56;  // fls-link-sim's attacker.
 constexpr double kStatsEveryS = 5.0;                             // Mission time.
-
-std::string Fmt(double v) {
-  std::ostringstream s;
-  s << v;
-  return s.str();
-}
-
-std::string ReadText(const std::string& path) {
-  std::ifstream in(path);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
-
-nlohmann::json ReadJsonOrEmpty(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) return nlohmann::json::object();
-  nlohmann::json j = nlohmann::json::parse(in, nullptr, false);
-  return j.is_discarded() ? nlohmann::json::object() : j;
-}
-
-uint64_t Num(const nlohmann::json& j, std::initializer_list<const char*> path) {
-  const nlohmann::json* at = &j;
-  for (const char* k : path) {
-    if (!at->is_object() || !at->contains(k)) return 0;
-    at = &(*at)[k];
-  }
-  return at->is_number() ? at->get<uint64_t>() : 0;
-}
 
 // POST a console command (JSON) to fls-topside's console at `url` ("http://HOST:PORT/").
 Status PostCommand(const std::string& url, const std::string& body) {
@@ -119,31 +91,6 @@ Status PostCommand(const std::string& url, const std::string& body) {
     return Status::Unavailable(std::string("console: ") + e.what());
   }
   return Status::Ok();
-}
-
-// A port free on loopback now (the daemons are told it before fls-link-sim binds it).
-Result<unsigned> FreePort() {
-  try {
-    boost::asio::io_context io;
-    boost::asio::ip::tcp::acceptor a(
-        io, boost::asio::ip::tcp::endpoint(boost::asio::ip::make_address("127.0.0.1"), 0));
-    return static_cast<unsigned>(a.local_endpoint().port());
-  } catch (const std::exception& e) {
-    return Status::Unavailable(std::string("no free port: ") + e.what());
-  }
-}
-
-// Waits until `path` holds `text` (a daemon's log line), or the process ends, or 60 s.
-Status WaitForLine(const std::string& path, const std::string& text, ChildProcess& p) {
-  const auto until = SteadyClock::now() + std::chrono::seconds(60);
-  while (SteadyClock::now() < until) {
-    if (ReadText(path).find(text) != std::string::npos) return Status::Ok();
-    if (auto c = p.Poll()) {
-      return Status::Unavailable(p.name() + " exited with " + std::to_string(*c) + "; see " + path);
-    }
-    std::this_thread::sleep_for(milliseconds(20));
-  }
-  return Status::Unavailable("no '" + text + "' in " + path + " within 60 s");
 }
 
 struct Mission {
@@ -246,7 +193,9 @@ Result<Mission> RunMission(const SoakOptions& o, bool faulted, const std::string
   if (!url.ok()) return url.status();
   auto subsea = start_subsea();
   if (!subsea.ok()) return subsea.status();
-  if (Status s = WaitForLine(mission.subsea_logs.back(), "link: authenticated", *subsea); !s.ok()) {
+  if (Status s = WaitForLine(mission.subsea_logs.back(), "link: authenticated", *subsea,
+                             std::chrono::seconds(60));
+      !s.ok()) {
     return s;
   }
   const auto t0 = SteadyClock::now();
@@ -383,7 +332,7 @@ std::map<uint64_t, int> AcceptedCommands(const std::vector<std::string>& logs,
   const std::regex accepted("command ([0-9]+) accepted");
   const std::regex any("command ([0-9]+)");
   for (const std::string& path : logs) {
-    std::istringstream in(ReadText(path));
+    std::istringstream in(ReadTextOrEmpty(path));
     std::string line;
     while (std::getline(in, line)) {
       std::smatch m;

@@ -17,7 +17,10 @@
   L.control.scale({ imperial: false, position: 'bottomleft' }).addTo(map);
   map.on('movestart zoomstart', () => { if (!programmatic) follow = false; });
 
-  const tiles = L.tileLayer('/tiles/{z}/{x}/{y}.png?v={v}', {
+  // A station with several vehicles shows one at a time: ?vehicle=NAME in the page's address
+  // picks the first, the selector in the bar switches (docs/console.md "Several vehicles").
+  let selected = new URLSearchParams(location.search).get('vehicle') || '';
+  const tiles = L.tileLayer('/tiles/{z}/{x}/{y}.png?vehicle={vehicle}&v={v}', {
     tileSize: 256,
     minZoom: -6,
     maxZoom: 6,
@@ -26,6 +29,7 @@
     noWrap: true,
     keepBuffer: 4,
     v: 0,
+    vehicle: selected,
   }).addTo(map);
   const track = L.polyline([], { color: '#4fc3f7', weight: 2, opacity: 0.8 }).addTo(map);
   const detectionLayer = L.layerGroup().addTo(map);
@@ -142,8 +146,11 @@
       return;
     }
     const id = nextRequest++;
-    waiting.set(id, what);
-    socket.send(JSON.stringify({ op: 'command', request_id: id, command: command }));
+    const to = state && state.vehicle_name ? state.vehicle_name : '';
+    waiting.set(id, to ? to + ': ' + what : what);
+    const message = { op: 'command', request_id: id, command: command };
+    if (to) message.vehicle = to;  // Never another vehicle's, even right after a switch.
+    socket.send(JSON.stringify(message));
   }
 
   // --- Rendering the state -----------------------------------------------------------------
@@ -219,8 +226,54 @@
     }
   }
 
+  // The fleet's selector: one option per vehicle, with its detections and whether it is heard.
+  function renderFleet(s) {
+    const sel = $('vehicle-select');
+    const vs = s.vehicles || [];
+    sel.hidden = vs.length === 0;
+    if (!vs.length) return;
+    if (sel.options.length !== vs.length) {
+      sel.innerHTML = '';
+      for (const v of vs) sel.append(new Option(v.name, v.name));
+    }
+    vs.forEach((v, i) => {
+      const o = sel.options[i];
+      o.value = v.name;
+      o.textContent = v.name + ' · ' + v.detection_count + ' det' + (v.connected ? '' : ' · link down') +
+        (v.mission_complete ? ' · done' : '');
+    });
+    sel.value = s.vehicle_name;
+  }
+  function switchVehicle(name) {
+    if (!socket || socket.readyState !== WebSocket.OPEN || (state && state.vehicle_name === name)) return;
+    selected = name;
+    clearPending();
+    if (vehicle) { map.removeLayer(vehicle); vehicle = null; }
+    mosaicVersion = -1;
+    lastTileRefresh = 0;
+    follow = true;
+    $('range-m').value = '';
+    $('tilt-deg').value = '';
+    tiles.options.vehicle = name;
+    tiles.redraw();
+    const u = new URL(location.href);
+    u.searchParams.set('vehicle', name);
+    history.replaceState(null, '', u);
+    socket.send(JSON.stringify({ op: 'select', vehicle: name }));
+  }
+  $('vehicle-select').addEventListener('change', (e) => switchVehicle(e.target.value));
+
   function render(s) {
+    if (s.vehicle_name !== undefined) {
+      // A state of the vehicle followed before a switch, already on its way: skip it.
+      if (selected && s.vehicle_name !== selected) return;
+      if (!selected) {
+        selected = s.vehicle_name;
+        tiles.options.vehicle = selected;
+      }
+    }
     state = s;
+    renderFleet(s);
     $('mission-time').textContent = 'T+' + fmt(s.mission_time_s, 0) + ' s';
     const v = s.vehicle;
     const vs = $('vehicle-state');
@@ -293,10 +346,13 @@
   // --- The WebSocket -----------------------------------------------------------------------
   function connect() {
     const proto = location.protocol === 'https:' ? 'wss://' : 'ws://';
-    socket = new WebSocket(proto + location.host + '/ws');
+    socket = new WebSocket(proto + location.host + '/ws' +
+      (selected ? '?vehicle=' + encodeURIComponent(selected) : ''));
     const ss = $('socket-state');
-    socket.onopen = () => { ss.textContent = 'console live'; ss.className = 'chip good'; };
+    let opened = false;
+    socket.onopen = () => { opened = true; ss.textContent = 'console live'; ss.className = 'chip good'; };
     socket.onclose = () => {
+      if (!opened) selected = '';  // A vehicle this station does not have: take its first.
       ss.textContent = 'console disconnected, retrying';
       ss.className = 'chip bad';
       setTimeout(connect, 2000);

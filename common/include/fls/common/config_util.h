@@ -17,6 +17,13 @@ Status ParseTextConfig(const std::string& text, const std::string& source,
 // Reads and parses the file at `path`.
 Status LoadTextConfig(const std::string& path, google::protobuf::Message* message);
 
+// Where the config file at `path` sets the field a validation error is about: `message` starts
+// with the field's dotted name (as "partials.jpeg_quality must be 1..100" does). Returns
+// " (PATH line N sets NAME)", or "" when the file does not set it (a default or a flag's value)
+// or cannot be read. For the one line a daemon prints when its config is refused.
+std::string WhereConfigSets(const std::string& path, const google::protobuf::Message& prototype,
+                            const std::string& message);
+
 // Sets every unset optional field of `*message` (recursively) to its default, so that the
 // text form shows every setting.
 void FillDefaults(google::protobuf::Message* message);

@@ -21,6 +21,11 @@ Status WriteJsonFile(const std::string& path, const nlohmann::json& json);
 
 // The whole file, or an error naming it.
 Result<std::vector<uint8_t>> ReadFileBytes(const std::string& path);
+// The whole file as text, or an error naming it (NotFound if it cannot be opened).
+Result<std::string> ReadTextFile(const std::string& path);
+// The file parsed as JSON: NotFound if it cannot be opened, Corruption (naming it) if it is not
+// JSON.
+Result<nlohmann::json> ReadJsonFile(const std::string& path);
 
 // Creates `dir` and its parents if missing; an error names the directory.
 Status EnsureDirectory(const std::string& dir);

@@ -127,17 +127,24 @@ class TileMosaic {
   //    coordinates, CRC-32C) on reload: that tile is lost; it stays counted in tile_count(),
   //    renders as uncovered, and rasters that fall on it are dropped rather than blended into
   //    a tile that no longer holds its past;
-  //  - a tile that could not be written: it stays in memory and spilling stops (the budget is
-  //    no longer kept) until Clear.
+  //  - a tile that could not be written (a full disk, a file size limit): it stays in memory,
+  //    whole, and spilling pauses (the budget is no longer kept; spill_stats().writes_paused),
+  //    tried again each time kSpillRetryTiles more tiles are in memory, and resumed (logged
+  //    once) when a write succeeds. Files already written are never touched by a failed write.
+  // The first failure stays here after spilling resumes, until Clear.
   Status spill_status() const;
 
   struct SpillStats {
-    size_t spilled_tiles = 0;   // Tiles on disk only, now.
-    size_t lost_tiles = 0;      // Tiles whose file could not be read back, now.
-    uint64_t tile_writes = 0;   // Tile files written (a tile reloaded and unchanged is not
-                                // written again when it is evicted).
-    uint64_t tile_reloads = 0;  // Tiles read back from disk.
+    size_t spilled_tiles = 0;     // Tiles on disk only, now.
+    size_t lost_tiles = 0;        // Tiles whose file could not be read back, now.
+    uint64_t tile_writes = 0;     // Tile files written (a tile reloaded and unchanged is not
+                                  // written again when it is evicted).
+    uint64_t tile_reloads = 0;    // Tiles read back from disk.
+    uint64_t write_failures = 0;  // Tile writes that failed (kept since EnableSpill).
+    bool writes_paused = false;   // A write failed and none has succeeded since.
   };
+  // After a failed tile write, how many more tiles must be in memory before spilling tries again.
+  static constexpr size_t kSpillRetryTiles = 16;
   SpillStats spill_stats() const;
   size_t spilled_tile_count() const { return spill_stats().spilled_tiles; }
 

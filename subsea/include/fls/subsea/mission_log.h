@@ -3,9 +3,9 @@
 // fls-subsea rebuilds the vehicle the killed one was by running the same inputs again
 // (ResumableVehicle, docs/mission.md "Restarts").
 //
-// File: records, each one frame of common/framing (magic, length, CRC-32C of header and body),
-// written with one write(2) and made durable with fdatasync(2) before the call returns. Bodies,
-// little-endian:
+// File: an AppendLog (common/append_log.h), strict and locked: records, each one frame of
+// common/framing (magic, length, CRC-32C of header and body), written with one write(2) and made
+// durable with fdatasync(2) before the call returns. Bodies, little-endian:
 //   header (1): u32 version (1), u32 n, n bytes: the mission's config (MissionConfigOf),
 //               serialized; always the first record
 //   step   (2): u8 kind (1 ping, 2 message, 3 status), u64 pings, f64 now_s,
@@ -26,6 +26,7 @@
 #include <string>
 #include <vector>
 
+#include "fls/common/append_log.h"
 #include "fls/common/status.h"
 #include "fls/proto/config.pb.h"
 
@@ -105,23 +106,20 @@ class MissionLog {
   Status AppendStep(const MissionStep& step);
   Status AppendHanded();
 
-  uint64_t bytes() const { return bytes_; }
-  uint64_t records() const { return records_; }
+  uint64_t bytes() const { return file_->bytes(); }
+  uint64_t records() const { return file_->records(); }
   // What Open found at the end of the file ("" when it was clean).
-  const std::string& replay_note() const { return replay_note_; }
+  const std::string& replay_note() const { return file_->replay_note(); }
 
  private:
-  MissionLog(int fd, std::string path) : fd_(fd), path_(std::move(path)) {}
+  explicit MissionLog(std::string path) : path_(std::move(path)) {}
   Status Append(const MissionRecord& record);
 
-  int fd_;
   std::string path_;
+  std::unique_ptr<AppendLog> file_;  // The records' framing, durability and lock.
   std::optional<std::string> mission_;
   std::vector<MissionStep> steps_;
   bool last_step_handed_ = true;
-  uint64_t bytes_ = 0;
-  uint64_t records_ = 0;
-  std::string replay_note_;
 };
 
 }  // namespace fls::subsea

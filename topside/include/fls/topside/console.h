@@ -87,6 +87,11 @@ struct TileKey {
   int64_t x = 0;
   int64_t y = 0;
 };
+// The value of `key` in a request target's query string ("/x?vehicle=a&v=3": "a" for
+// "vehicle"), taken as it is (no percent-decoding: vehicle names need none); nullopt when
+// absent.
+std::optional<std::string> QueryParam(std::string_view target, std::string_view key);
+
 // Parses a request target "/tiles/Z/X/Y.png" (a query string is ignored); nullopt otherwise.
 std::optional<TileKey> ParseTileTarget(std::string_view target);
 // The tile's pixels from the global mosaic: BGRA, alpha 0 where no sonar data fell; bilinear

@@ -12,7 +12,11 @@
 //   GET  /ws                          WebSocket: server -> page {"type": "state", ...};
 //                                     page -> server {"op": "command", "request_id", "command"}
 //                                     answered {"type": "command_result", "request_id", "ok",
-//                                     "id" | "error"}, and {"op": "state"} for a state now.
+//                                     "id" | "error"}, and {"op": "state"} for a state now,
+//                                     {"op": "select", "vehicle"} to follow another vehicle.
+// A station with several vehicles (fleet.h) serves each one's state, tiles and commands: add
+// ?vehicle=NAME to any of these (none: the first vehicle); a page's WebSocket follows one
+// vehicle at a time. An unknown vehicle is answered 404 (HTTP) or an error (WebSocket).
 #pragma once
 
 #include <cstdint>
@@ -41,11 +45,16 @@ struct ConsoleServerStats {
 
 class ConsoleServer {
  public:
+  // Each handler gets the vehicle's name, one of `vehicles` (the first when a request names
+  // none); with `vehicles` empty there is one vehicle and its name is "".
   struct Handlers {
-    std::function<nlohmann::json()> state;  // The state message now.
+    std::function<nlohmann::json(const std::string& vehicle)> state;  // The state message now.
     // A command from a page; the id queued, or why not.
-    std::function<Result<uint64_t>(const nlohmann::json& command)> command;
-    std::function<std::vector<unsigned char>(TileKey)> tile_png;  // A tile, PNG-encoded.
+    std::function<Result<uint64_t>(const std::string& vehicle, const nlohmann::json& command)>
+        command;
+    // A tile, PNG-encoded.
+    std::function<std::vector<unsigned char>(const std::string& vehicle, TileKey)> tile_png;
+    std::vector<std::string> vehicles;
   };
   // At most this many WebSocket pages at once; more are answered 503.
   static constexpr size_t kMaxWebSockets = 64;

@@ -10,6 +10,7 @@
 #include <cstdint>
 #include <optional>
 #include <set>
+#include <string>
 #include <utility>
 #include <vector>
 
@@ -40,6 +41,14 @@ class GlobalMosaic {
   const TileMosaic* mosaic() const { return mosaic_ ? &*mosaic_ : nullptr; }
   // The detail layer; null before the first detail mosaic.
   const TileMosaic* detail() const { return detail_ ? &*detail_ : nullptr; }
+  // Keeps at most `memory_budget_bytes` of each layer's tiles in memory, the rest spilled under
+  // `dir` (TileMosaic::EnableSpill), from now on and for layers made later. Error: the
+  // directory cannot be made.
+  Status EnableSpill(const std::string& dir, size_t memory_budget_bytes);
+  // Tiles in memory (bytes) and on disk, both layers.
+  size_t memory_bytes() const;
+  size_t spilled_tiles() const;
+
   // Grows by one with every partial added (a cache key for renderings of the mosaic).
   uint64_t version() const { return version_; }
   std::optional<GridZone> zone() const { return zone_; }
@@ -57,6 +66,9 @@ class GlobalMosaic {
   uint64_t version_ = 0;
   std::optional<GridZone> zone_;
   std::set<std::pair<uint32_t, uint64_t>> seen_;  // (vehicle, partial id).
+  std::string spill_dir_;                         // Empty: no spilling.
+  size_t spill_budget_bytes_ = 0;
+  void SpillLayer(TileMosaic& layer);
 };
 
 }  // namespace fls::topside

@@ -138,8 +138,8 @@ class Sealer {
   Sealer& operator=(const Sealer&) = delete;
 
   // How many bytes a sealed packet may have more than its plain packet.
-  size_t overhead_bytes() const { return tag_bytes_ + kCounterBudgetBytes - 4; }
-  size_t tag_bytes() const { return tag_bytes_; }
+  size_t overhead_bytes() const { return tag_bytes() + kCounterBudgetBytes - 4; }
+  size_t tag_bytes() const { return options_.tag_bytes; }
 
   // A plain modem packet (packet.h, with its CRC) to its sealed bytes. IoError if the counter
   // reservation could not be persisted, Unavailable when the counters are exhausted (re-key),
@@ -164,7 +164,6 @@ class Sealer {
   Result<std::vector<uint8_t>> Open(std::span<const uint8_t> sealed, bool message);
 
   Options options_;
-  size_t tag_bytes_;
   std::array<uint8_t, kKeyBytes> send_key_{};
   std::array<uint8_t, kKeyBytes> recv_key_{};
   SealState state_;

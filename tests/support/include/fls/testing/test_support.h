@@ -3,6 +3,7 @@
 
 #include <gtest/gtest.h>
 
+#include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
 
@@ -20,6 +21,12 @@ std::string TempDir(const std::string& tag);
 
 // The path of a real Oculus capture in shared/data/oculus/ beside the repository, or nullopt.
 std::optional<std::string> OculusCapturePath(const std::string& name);
+
+// The JSON file at `path` (a daemon's --stats-json, say); on failure an EXPECT fails naming the
+// file and an empty object is returned, so the test reports what is missing and goes on.
+nlohmann::json ReadJson(const std::string& path);
+// The whole file at `path` as text; "" if it cannot be read (a log not written yet).
+std::string ReadText(const std::string& path);
 
 // Runs a shell command; returns its exit status (0..255) and captures stdout+stderr.
 int RunCommand(const std::string& command, std::string* output);

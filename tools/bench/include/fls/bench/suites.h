@@ -161,4 +161,29 @@ struct SoakOptions {
 // commands_executed_once; and how each was measured (docs/security.md).
 Result<nlohmann::json> RunSoakBench(const SoakOptions& options);
 
+struct LoadOptions {
+  std::string bin_dir;   // Where the daemons are.
+  std::string work_dir;  // Where the fleet runs; kept. "": a temporary folder, removed.
+  uint64_t seed = 1;     // Vehicle i flies seed + i.
+  int vehicles = 8;
+  int clients = 20;  // Console pages; one in ten reads slowly.
+  double warp = 20.0;
+  int frames = 300;  // Each vehicle's pings along its transect.
+  double ping_rate_hz = 2.0;
+  int partial_every = 20;
+  double cell_m = 0.5;
+  std::string modem = "clean-5400";  // fls-link-sim's preset, one per vehicle.
+  double loss = 0.05;                // I.i.d. packet loss on each vehicle's link.
+  double timeout_s = 600;            // Wall time once the vehicles are up.
+  // fls-topside --memory-budget-mb: the fleet's mosaic tiles in memory (2 MB, 4 tiles, per
+  // vehicle by default, so that spilling runs under the load too); 0: no limit.
+  double memory_budget_mb = 16;
+};
+// issue 8's load: one fls-topside serving `vehicles` vehicles, each through its own
+// fls-link-sim and key, and `clients` console pages that do what the page does (its files, a
+// WebSocket, tiles on each new mosaic). Per vehicle, partials sent against received (nothing
+// lost, nothing of another vehicle's), each vehicle's console command executed; per page,
+// states and tiles; fls-topside's memory over the mission (docs/console.md "Several vehicles").
+Result<nlohmann::json> RunLoadBench(const LoadOptions& options);
+
 }  // namespace fls::bench

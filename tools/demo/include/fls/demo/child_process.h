@@ -33,6 +33,7 @@ class ChildProcess {
   int Stop(std::chrono::milliseconds grace);
 
   const std::string& name() const { return name_; }
+  pid_t pid() const { return pid_; }  // For /proc figures; the process may have ended.
   const std::string& stderr_path() const { return stderr_path_; }
 
  private:
