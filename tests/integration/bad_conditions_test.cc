@@ -179,6 +179,18 @@ TEST(BadConditions, AnOutOfRangeValueInTheConfigNamesTheFileAndField) {
   EXPECT_TRUE(Has(line, "jpeg_quality")) << out;
 }
 
+TEST(BadConditions, AnOutOfRangeValueInTheStationsConfigNamesTheFileLineAndField) {
+  const std::string dir = test::TempDir("bad_topside_range");
+  const std::string path = dir + "/t.pb.txt";
+  std::ofstream(path) << "out_dir: \"" << dir << "/out\"\n"
+                      << "link {\n  port: 4002\n  fec_group: 65\n}\n";
+  std::string out;
+  EXPECT_EQ(RunGuarded(Exe("fls-topside") + " --config " + path, &out), 2) << out;
+  EXPECT_EQ(LastLine(out), "fls-topside: config: link.fec_group must be 0..64 (" + path +
+                               " line 4 sets link.fec_group)")
+      << out;
+}
+
 TEST(BadConditions, AMissingOrDirectoryInputIsOneLineNamingIt) {
   const std::string dir = test::TempDir("bad_input");
   for (const std::string& input : std::vector<std::string>{dir + "/none.flsr", dir}) {

@@ -113,7 +113,11 @@ int main(int argc, char** argv) {
     }
   }
   if (auto s = fls::topside::ValidateConfig(config); !s.ok()) {
-    return fls::Fail(spec.program, "config: " + s.message(), fls::kExitUsage);
+    const std::string where =
+        vm.count("config")
+            ? fls::WhereConfigSets(vm["config"].as<std::string>(), config, s.message())
+            : "";
+    return fls::Fail(spec.program, "config: " + s.message() + where, fls::kExitUsage);
   }
   // Commands and the fleet are checked before start too: a typo is bad usage, not a failure
   // at sea.

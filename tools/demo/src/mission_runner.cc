@@ -96,14 +96,13 @@ Result<std::string> DemoCommands(bool go_back) {
   return s.str();
 }
 
+// A daemon's statistics file; a missing one is the daemon's fault, and the error says so.
 Result<nlohmann::json> ReadJson(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) return Status::NotFound(path + ": missing (the daemon did not write its statistics)");
-  try {
-    return nlohmann::json::parse(in);
-  } catch (const std::exception& e) {
-    return Status::Corruption(path + ": " + e.what());
+  auto json = ReadJsonFile(path);
+  if (!json.ok() && json.status().code() == Status::Code::kNotFound) {
+    return Status::NotFound(path + ": missing (the daemon did not write its statistics)");
   }
+  return json;
 }
 
 }  // namespace
@@ -251,10 +250,9 @@ Result<MissionOutcome> RunMission(const config::DemoConfig& requested, const Mis
   // With a console, fls-topside stays up after the mission; its statistics file says when the
   // mission is complete.
   auto topside_says_complete = [&] {
-    if (!serving || !fs::exists(topside_stats)) return false;
-    std::ifstream in(topside_stats);
-    const nlohmann::json j = nlohmann::json::parse(in, nullptr, false);
-    return !j.is_discarded() && j.value("mission_complete", false);
+    if (!serving) return false;
+    const auto j = ReadJsonFile(topside_stats);  // Missing or half-written: not yet.
+    return j.ok() && j->value("mission_complete", false);
   };
   std::vector<std::string> subsea_args = {
       "--link",         "127.0.0.1:" + std::to_string(subsea_port),
