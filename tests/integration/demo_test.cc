@@ -164,5 +164,84 @@ TEST(Demo, RefusesLossWithoutAModemAndAnUnknownModem) {
   EXPECT_NE(out.find("tin-can"), std::string::npos) << out;
 }
 
+// A fleet: two vehicles, each its own fls-subsea, fls-link-sim and key, into one fls-topside.
+// Each vehicle's mosaic, truth and figures are its own, and the report adds them up.
+TEST(Demo, AFleetOfTwoGivesEachVehicleItsOwnMosaicTruthKeyAndFigures) {
+  const std::string dir = test::TempDir("demo_fleet");
+  // An earlier one-vehicle mission's outputs, a larger fleet's, and the user's own file.
+  std::ofstream(dir + "/global_mosaic.png") << "earlier";
+  std::filesystem::create_directories(dir + "/auv-3");
+  std::ofstream(dir + "/notes.txt") << "mine";
+  std::string out;
+  const int rc = test::RunCommand(
+      test::BinDir() +
+          "/fls-demo --vehicles 2 --scenario transect --frames 30 --bitrate-bps 1000000 "
+          "--no-go-back --delay-ms 100 --warp 4 --out " +
+          dir,
+      &out);
+  ASSERT_EQ(rc, 0) << out;
+  const auto report = test::ReadJson(dir + "/report.json");
+  EXPECT_EQ(report["vehicle_count"], 2);
+  EXPECT_EQ(report["link_sealed"], true);
+  ASSERT_TRUE(report.contains("vehicles")) << report.dump();
+  uint64_t frames = 0, received = 0, acked = 0;
+  std::vector<std::string> truths, keys;
+  for (const std::string name : {"auv-1", "auv-2"}) {
+    SCOPED_TRACE(name);
+    ASSERT_TRUE(report["vehicles"].contains(name)) << report["vehicles"].dump();
+    const auto& v = report["vehicles"][name];
+    EXPECT_EQ(v["frames_processed"], 30);
+    EXPECT_GE(v["partial_mosaics_sent"].get<int>(), 1);
+    EXPECT_EQ(v["partial_mosaics_received"], v["partial_mosaics_sent"]);
+    EXPECT_GE(v["commands_acked"].get<int>(), 1);
+    EXPECT_EQ(v["commands_acked"], v["commands_sent"]);
+    EXPECT_GT(v["bytes_subsea_to_topside"].get<int>(), 8000);
+    frames += v["frames_processed"].get<uint64_t>();
+    received += v["partial_mosaics_received"].get<uint64_t>();
+    acked += v["commands_acked"].get<uint64_t>();
+    const std::string vdir = dir + "/" + name;
+    for (const char* f : {"truth.json", "detections.geojson", "track.geojson", "global_mosaic.pgw",
+                          "global_mosaic.tif", "global_mosaic.kml"}) {
+      EXPECT_TRUE(std::filesystem::exists(vdir + "/" + f)) << f;
+    }
+    const cv::Mat png = cv::imread(vdir + "/global_mosaic.png", cv::IMREAD_UNCHANGED);
+    ASSERT_FALSE(png.empty());
+    ASSERT_EQ(png.channels(), 4);
+    std::vector<cv::Mat> planes;
+    cv::split(png, planes);
+    EXPECT_GT(cv::countNonZero(planes[3]), png.total() / 3);
+    truths.push_back(test::ReadText(vdir + "/truth.json"));
+    const std::string key = dir + "/keys/" + name + ".key";
+    keys.push_back(test::ReadText(key));
+    EXPECT_FALSE(keys.back().empty()) << key;
+    EXPECT_EQ(std::filesystem::status(key).permissions() & std::filesystem::perms::all,
+              std::filesystem::perms::owner_read | std::filesystem::perms::owner_write)
+        << key;
+  }
+  EXPECT_EQ(report["frames_processed"], frames);
+  EXPECT_EQ(report["partial_mosaics_received"], received);
+  EXPECT_EQ(report["commands_acked"], acked);
+  // Each vehicle surveyed its own seabed (seed + 1) under its own key: not one copied twice.
+  EXPECT_NE(truths[0], truths[1]);
+  EXPECT_NE(keys[0], keys[1]);
+  EXPECT_NE(test::ReadText(dir + "/auv-1/global_mosaic.png"),
+            test::ReadText(dir + "/auv-2/global_mosaic.png"));
+  // Nothing of a fleet lands in OUT/ itself, and what earlier missions left there is gone; the
+  // user's own file stays.
+  EXPECT_FALSE(std::filesystem::exists(dir + "/global_mosaic.png"));
+  EXPECT_FALSE(std::filesystem::exists(dir + "/auv-3"));
+  EXPECT_EQ(test::ReadText(dir + "/notes.txt"), "mine");
+}
+
+TEST(Demo, RefusesAFleetOfNoneOrOfMoreThanEight) {
+  for (const char* n : {"0", "9"}) {
+    std::string out;
+    EXPECT_EQ(
+        test::RunCommand(test::BinDir() + "/fls-demo --vehicles " + n + " --out /tmp/x", &out), 2)
+        << n;
+    EXPECT_NE(out.find("vehicles must be 1..8"), std::string::npos) << out;
+  }
+}
+
 }  // namespace
 }  // namespace fls

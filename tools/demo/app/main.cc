@@ -40,6 +40,7 @@ int main(int argc, char** argv) {
       ("insecure-link", "run the link in plaintext, unauthenticated (default: sealed under a key generated for the mission, OUT/link.key; docs/security.md)")
       ("no-go-back", "the scripted operator sends no GO BACK (shorter missions; go_back_executed is then false)")
       ("partial-every", po::value<unsigned>(), "fls-subsea publishes a partial mosaic every N pings (default: mcm 30, others 10)")
+      ("vehicles", po::value<unsigned>(), "a fleet of N vehicles (1..8, default 1), each its own fls-subsea, fls-link-sim and key, into one fls-topside; outputs per vehicle in OUT/auv-N/")
       ("serve", po::value<unsigned>(), "serve the operator console on this port (0: any free one; printed as console_url=...)")
       ("config", po::value<std::string>(), "config file, protobuf text format (fls.config.DemoConfig)")
       ("print-config", "print the effective config and exit");
@@ -65,6 +66,7 @@ int main(int argc, char** argv) {
   if (vm.count("no-go-back")) config.set_go_back(false);
   if (vm.count("insecure-link")) config.set_insecure_link(true);
   if (vm.count("partial-every")) config.set_partial_every(vm["partial-every"].as<unsigned>());
+  if (vm.count("vehicles")) config.set_vehicles(vm["vehicles"].as<unsigned>());
   if (vm.count("serve")) {
     if (vm["serve"].as<unsigned>() > 65535) {
       return fls::Fail(spec.program, "--serve: port must be 0..65535", fls::kExitUsage);
@@ -110,7 +112,11 @@ int main(int argc, char** argv) {
             << r["bytes_subsea_to_topside"] << " bytes up the link in " << r["mission_time_s"]
             << " s of mission time\n"
             << "fls-demo: results in " << config.out_dir()
-            << " (report.json, global_mosaic.png/.tif/.kml, detections.geojson, track.geojson)\n";
+            << (r.contains("vehicles")
+                    ? " (report.json; each vehicle's global_mosaic.png/.tif/.kml, "
+                      "detections.geojson, track.geojson in auv-N/)\n"
+                    : " (report.json, global_mosaic.png/.tif/.kml, detections.geojson, "
+                      "track.geojson)\n");
   if (!outcome->success) return fls::Fail(spec.program, outcome->why, fls::kExitFailure);
   return fls::kExitOk;
 }

@@ -6,9 +6,11 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <optional>
 #include <regex>
 #include <sstream>
 #include <thread>
+#include <vector>
 
 #include "fls/common/files.h"
 #include "fls/common/geo.h"
@@ -138,234 +140,129 @@ Status ValidateConfig(const config::DemoConfig& in) {
     }
   }
   if (!(c.loss() >= 0 && c.loss() < 1)) return Status::InvalidArgument("loss must be in [0, 1)");
+  if (c.vehicles() < 1 || c.vehicles() > kMaxDemoVehicles) {
+    return Status::InvalidArgument("vehicles must be 1.." + std::to_string(kMaxDemoVehicles));
+  }
   if (c.loss() > 0 && c.modem().empty())
     return Status::InvalidArgument("--loss needs --modem (the frame channel has no loss model)");
   return Status::Ok();
 }
 
-Result<MissionOutcome> RunMission(const config::DemoConfig& requested, const MissionHooks& hooks) {
-  const auto wall_start = std::chrono::steady_clock::now();
-  const bool mcm = requested.scenario() == "mcm";
-  const config::DemoConfig c = EffectiveConfig(requested);
-  const fs::path out = c.out_dir();
-  const fs::path logs = out / "logs";
-  if (Status s = EnsureDirectory(logs.string()); !s.ok()) return s;
-  const std::string bin = BinDir(c);
-  auto commands = mcm ? McmCommands() : DemoCommands(c.go_back());
-  if (!commands.ok()) return commands.status();
-  const std::string commands_path = (out / "commands.pb.txt").string();
-  if (Status s = WriteFileAtomic(commands_path, commands.value()); !s.ok()) return s;
+namespace {
 
-  // Mission time allowed: the pings, the data over the link at the configured rate (with loss,
-  // each packet needs 1 / (1 - loss) tries and the ARQ waits out lost polls), margin.
-  const double ping_rate_hz = 10.0;
-  double bitrate_bps = c.bitrate_bps();
-  if (!c.modem().empty()) bitrate_bps = link_sim::ModemPreset(c.modem())->bitrate_bps;
-  const double delivered = (1.0 - c.loss()) * (1.0 - c.loss());
-  const double timeout_s =
-      c.timeout_s() > 0
-          ? c.timeout_s()
-          : c.frames() / ping_rate_hz * 2 + c.frames() * 20000.0 / bitrate_bps / delivered +
-                (c.loss() > 0 ? 120 : 60) + (c.go_back() ? kGoBackAllowanceS : 0.0);
-  const std::string warp = Fmt(c.warp());
-  const std::string link_stats = (out / "logs" / "link_stats.json").string();
-  const std::string topside_stats = (out / "logs" / "topside_stats.json").string();
-  const std::string subsea_stats = (out / "logs" / "subsea_stats.json").string();
-  for (const auto& f : {link_stats, topside_stats, subsea_stats}) fs::remove(f);
-  // A new mission: the daemons' link state (queues, received ids) of an earlier run in this
-  // directory must not replay into it.
-  const fs::path topside_state = out / "state";
-  const fs::path subsea_state = out / "subsea_state";
-  for (const auto& d : {topside_state, subsea_state}) {
-    std::error_code ec;
-    fs::remove_all(d, ec);
-    if (ec) return Status::IoError(d.string() + ": cannot remove: " + ec.message());
-  }
-  // A new key for each mission, private to this user: the counters of an earlier mission's
-  // key are gone with its state, so its key must not be used again (docs/security.md).
-  const fs::path key_file = out / "link.key";
-  std::vector<std::string> key_args;
-  {
-    std::error_code ec;
-    fs::remove(key_file, ec);
-    if (ec) return Status::IoError(key_file.string() + ": cannot remove: " + ec.message());
-  }
-  if (!c.insecure_link()) {
-    if (auto key = link::CreateKeyFile(key_file.string()); !key.ok()) return key.status();
-    key_args = {"--key-file", key_file.string()};
-  }
-
-  std::vector<std::string> link_args = {
-      "--subsea-port", "0",  "--topside-port", "0",       "--bitrate-bps", Fmt(c.bitrate_bps()),
-      "--warp",        warp, "--stats-json",   link_stats};
-  if (c.has_delay_ms()) link_args.insert(link_args.end(), {"--delay-ms", Fmt(c.delay_ms())});
-  if (!c.modem().empty()) {
-    link_args.insert(link_args.end(), {"--modem", c.modem(), "--seed", std::to_string(c.seed())});
-    if (c.loss() > 0) link_args.insert(link_args.end(), {"--loss", Fmt(c.loss())});
-  }
-  auto link =
-      ChildProcess::Start(bin + "/fls-link-sim", link_args, (logs / "fls-link-sim.out").string(),
-                          (logs / "fls-link-sim.log").string());
-  if (!link.ok()) return link.status();
+// One vehicle of the mission: its own fls-link-sim (its acoustic channel), fls-subsea, key,
+// state, logs and outputs. A mission of one vehicle keeps the files where they always were
+// (OUT/, OUT/logs/, OUT/link.key); a fleet puts each vehicle's in OUT/NAME/, OUT/logs/NAME/
+// and OUT/keys/NAME.key.
+struct VehicleRun {
+  std::string name;  // "" when the mission has one vehicle.
+  fs::path out, logs, subsea_state, key_file;
+  std::string link_stats, subsea_stats;
+  std::optional<ChildProcess> link, subsea;
   unsigned subsea_port = 0, topside_port = 0;
-  if (Status s = ReadLinkSimPorts((logs / "fls-link-sim.out").string(), *link, &subsea_port,
-                                  &topside_port);
-      !s.ok()) {
-    return s;
-  }
 
-  std::vector<std::string> topside_args = {"--link",
-                                           "127.0.0.1:" + std::to_string(topside_port),
-                                           "--out",
-                                           out.string(),
-                                           "--commands-file",
-                                           commands_path,
-                                           "--exit-when-complete",
-                                           "--max-runtime-s",
-                                           Fmt(timeout_s),
-                                           "--warp",
-                                           warp,
-                                           "--stats-json",
-                                           topside_stats,
-                                           "--state-dir",
-                                           topside_state.string()};
-  topside_args.insert(topside_args.end(), key_args.begin(), key_args.end());
-  if (mcm && c.go_back()) {
-    topside_args.insert(topside_args.end(), {"--go-back-first-detection", Fmt(kMcmGoBackRadiusM)});
+  // `what`, prefixed with the vehicle's name in a fleet.
+  std::string Named(const std::string& what) const {
+    return name.empty() || what.empty() ? what : name + ": " + what;
   }
-  const bool serving = c.has_serve_port();
-  if (serving) {
-    topside_args.insert(topside_args.end(),
-                        {"--serve", std::to_string(c.serve_port()), "--serve-after-complete"});
-  }
-  auto topside =
-      ChildProcess::Start(bin + "/fls-topside", topside_args, (logs / "fls-topside.out").string(),
-                          (logs / "fls-topside.log").string());
-  if (!topside.ok()) return topside.status();
-  if (serving) {
-    auto url = ReadConsoleUrl((logs / "fls-topside.out").string(), *topside);
-    if (!url.ok()) return url.status();
-    if (hooks.on_console_url) hooks.on_console_url(*url);
-  }
-  // With a console, fls-topside stays up after the mission; its statistics file says when the
-  // mission is complete.
-  auto topside_says_complete = [&] {
-    if (!serving) return false;
-    const auto j = ReadJsonFile(topside_stats);  // Missing or half-written: not yet.
-    return j.ok() && j->value("mission_complete", false);
-  };
-  std::vector<std::string> subsea_args = {
-      "--link",         "127.0.0.1:" + std::to_string(subsea_port),
-      "--frames",       std::to_string(c.frames()),
-      "--seed",         std::to_string(c.seed()),
-      "--scenario",     c.scenario(),
-      "--cell-m",       Fmt(kDemoCellM),
-      "--ping-rate-hz", Fmt(ping_rate_hz),
-      "--warp",         warp,
-      "--stats-json",   subsea_stats,
-      "--truth-json",   (out / "truth.json").string(),
-      "--state-dir",    subsea_state.string()};
-  subsea_args.insert(subsea_args.end(), key_args.begin(), key_args.end());
-  if (mcm) subsea_args.insert(subsea_args.end(), {"--target-kinds", kMcmTargetKinds});
-  if (c.has_partial_every()) {
-    subsea_args.insert(subsea_args.end(), {"--partial-every", std::to_string(c.partial_every())});
-  }
-  auto subsea =
-      ChildProcess::Start(bin + "/fls-subsea", subsea_args, (logs / "fls-subsea.out").string(),
-                          (logs / "fls-subsea.log").string());
-  if (!subsea.ok()) return subsea.status();
+};
 
-  // The topside ends the mission: it exits once everything is in (or at its time limit).
-  std::optional<int> topside_code;
-  const auto wall_limit = milliseconds(static_cast<int64_t>(timeout_s / c.warp() * 1000) + 30000);
-  const auto deadline = std::chrono::steady_clock::now() + wall_limit;
-  std::string failure;
-  while (!(topside_code = topside->Poll()) && !topside_says_complete()) {
-    for (ChildProcess* p : {&link.value(), &subsea.value()}) {
-      if (auto code = p->Poll()) {
-        failure =
-            p->name() + " exited early with " + std::to_string(*code) + "; see " + p->stderr_path();
-      }
-    }
-    if (!failure.empty()) break;
-    if (std::chrono::steady_clock::now() >= deadline) {
-      failure =
-          "fls-topside did not finish within the wall-clock limit; see " + topside->stderr_path();
-      break;
-    }
-    std::this_thread::sleep_for(milliseconds(50));
+std::vector<VehicleRun> PlanFleet(const config::DemoConfig& c, const fs::path& out) {
+  std::vector<VehicleRun> fleet(c.vehicles());
+  for (uint32_t i = 0; i < c.vehicles(); ++i) {
+    VehicleRun& v = fleet[i];
+    if (c.vehicles() > 1) v.name = "auv-" + std::to_string(i + 1);
+    v.out = v.name.empty() ? out : out / v.name;
+    v.logs = v.name.empty() ? out / "logs" : out / "logs" / v.name;
+    v.subsea_state = v.name.empty() ? out / "subsea_state" : out / "subsea_state" / v.name;
+    v.key_file = v.name.empty() ? out / "link.key" : out / "keys" / (v.name + ".key");
+    v.link_stats = (v.logs / "link_stats.json").string();
+    v.subsea_stats = (v.logs / "subsea_stats.json").string();
   }
-  const int subsea_code = subsea->Stop(milliseconds(5000));
-  const int link_code = link->Stop(milliseconds(5000));
-  const int topside_rc =
-      topside_code.value_or(serving && failure.empty() ? 0 : topside->Stop(milliseconds(5000)));
-  if (failure.empty() && topside_rc != 0) {
-    failure =
-        "fls-topside exited with " + std::to_string(topside_rc) + "; see " + topside->stderr_path();
-  }
-  if (failure.empty() && subsea_code != 0) {
-    failure =
-        "fls-subsea exited with " + std::to_string(subsea_code) + "; see " + subsea->stderr_path();
-  }
-  if (failure.empty() && link_code != 0) {
-    failure =
-        "fls-link-sim exited with " + std::to_string(link_code) + "; see " + link->stderr_path();
-  }
+  return fleet;
+}
 
-  auto ls = ReadJson(link_stats);
-  auto ts = ReadJson(topside_stats);
-  auto ss = ReadJson(subsea_stats);
-  for (const auto* r : {&ls, &ts, &ss}) {
-    if (!r->ok())
-      return Status::Unavailable((failure.empty() ? "" : failure + "; ") + r->status().message());
+// A new mission in `out`: what an earlier one wrote there goes first, fls-demo's own names
+// only. Its link state (queues, received ids) and keys must not replay into the new one, and
+// a new key for each mission, private to this user: the counters of an earlier mission's key
+// are gone with its state, so its key must not be used again (docs/security.md). Its outputs
+// must not stand beside the new ones (a fleet after one vehicle, or the other way round, would
+// leave the other layout's files).
+Status RemoveEarlierMission(const fs::path& out) {
+  std::vector<fs::path> earlier = {
+      "state",      "subsea_state",       "keys",          "link.key",       "logs", "report.json",
+      "truth.json", "detections.geojson", "track.geojson", "commands.pb.txt"};
+  for (const char* ext : {".png", ".pgw", ".tif", ".kml"}) {
+    earlier.push_back(std::string("global_mosaic") + ext);
   }
-  const nlohmann::json& L = ls.value();
-  const nlohmann::json& T = ts.value();
-  const nlohmann::json& S = ss.value();
-  MissionOutcome outcome;
-  nlohmann::json& r = outcome.report;
-  r["frames_processed"] = S["frames_processed"];
-  r["partial_mosaics_sent"] = S["partial_mosaics_sent"];
-  r["partial_mosaics_received"] = T["partial_mosaics_received"];
-  r["bytes_subsea_to_topside"] = L["subsea_to_topside"]["bytes_delivered"];
-  r["bytes_topside_to_subsea"] = L["topside_to_subsea"]["bytes_delivered"];
-  r["commands_sent"] = T["commands_sent"];
-  r["commands_acked"] = T["commands_acked"];
-  r["commands_rejected"] = T["commands_rejected"];
-  r["commands_executed"] = T["commands_executed"];
-  r["commands"] = T["commands"];
-  r["mission_time_s"] = T["mission_time_s"];
-  r["wall_s"] =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count();
-  r["warp"] = c.warp();
-  r["frames_requested"] = c.frames();
-  r["scenario"] = requested.scenario();
-  r["modem"] = c.modem();
-  r["loss"] = c.loss();
-  r["link_sealed"] = !c.insecure_link();
-  if (mcm) r["target_kinds"] = kMcmTargetKinds;
+  for (uint32_t i = 1; i <= kMaxDemoVehicles; ++i) earlier.push_back("auv-" + std::to_string(i));
+  for (const fs::path& name : earlier) {
+    std::error_code ec;
+    fs::remove_all(out / name, ec);
+    if (ec) return Status::IoError((out / name).string() + ": cannot remove: " + ec.message());
+  }
+  return Status::Ok();
+}
+
+// The counts a fleet's report adds up over its vehicles (each vehicle's own are under
+// vehicles.NAME).
+constexpr const char* kSummedKeys[] = {"frames_processed",
+                                       "partial_mosaics_sent",
+                                       "partial_mosaics_received",
+                                       "bytes_subsea_to_topside",
+                                       "bytes_topside_to_subsea",
+                                       "commands_sent",
+                                       "commands_acked",
+                                       "commands_rejected",
+                                       "commands_executed",
+                                       "partial_summaries_sent",
+                                       "partial_summaries_received",
+                                       "detections_topside",
+                                       "targets_total",
+                                       "targets_found"};
+
+// A mine-like target is found when a detection in detections.geojson (what the operator's GIS
+// shows) lies within this distance of it (issue 7).
+constexpr double kFoundM = 1.5;
+
+// One vehicle's figures from its link's (L), its station's (T) and its own (S) statistics, and
+// its ATR against the simulator's truth in `dir`.
+Result<nlohmann::json> VehicleReport(const nlohmann::json& L, const nlohmann::json& T,
+                                     const nlohmann::json& S, const fs::path& dir) {
+  nlohmann::json r;
+  r["frames_processed"] = S.value("frames_processed", uint64_t{0});
+  r["partial_mosaics_sent"] = S.value("partial_mosaics_sent", uint64_t{0});
+  r["partial_mosaics_received"] = T.value("partial_mosaics_received", uint64_t{0});
+  const nlohmann::json none = nlohmann::json::object();
+  r["bytes_subsea_to_topside"] =
+      L.value("subsea_to_topside", none).value("bytes_delivered", uint64_t{0});
+  r["bytes_topside_to_subsea"] =
+      L.value("topside_to_subsea", none).value("bytes_delivered", uint64_t{0});
+  r["commands_sent"] = T.value("commands_sent", uint64_t{0});
+  r["commands_acked"] = T.value("commands_acked", uint64_t{0});
+  r["commands_rejected"] = T.value("commands_rejected", uint64_t{0});
+  r["commands_executed"] = T.value("commands_executed", uint64_t{0});
+  r["commands"] = T.value("commands", nlohmann::json::array());
+  r["mission_time_s"] = T.value("mission_time_s", 0.0);
   r["link"] = L;
   // Each daemon's end of the reliable transport (LinkClientJson; docs/link.md).
   r["transport"] = {{"subsea", S.value("link", nlohmann::json::object())},
                     {"topside", T.value("link", nlohmann::json::object())}};
   r["global_mosaic"] = T.value("mosaic", nlohmann::json::object());
-  // The ATR against the simulator's truth: a mine-like target is found when a detection in
-  // detections.geojson (what the operator's GIS shows) lies within kFoundM of it (issue 7).
-  constexpr double kFoundM = 1.5;
   bool go_back_executed = false;
-  for (const auto& cmd : T.value("commands", nlohmann::json::array())) {
+  for (const auto& cmd : r["commands"]) {
     if (cmd.value("kind", "") == "go_back" && cmd.value("state", "") == "executed") {
       go_back_executed = true;
     }
   }
   r["go_back_executed"] = go_back_executed;
-  r["partial_summaries_sent"] = S.value("partial_summaries_sent", 0);
-  r["partial_summaries_received"] = T.value("partial_summaries_received", 0);
-  r["detections_topside"] = T.value("detections_topside", 0);
-  if (auto truth = ReadJson((out / "truth.json").string());
+  r["partial_summaries_sent"] = S.value("partial_summaries_sent", uint64_t{0});
+  r["partial_summaries_received"] = T.value("partial_summaries_received", uint64_t{0});
+  r["detections_topside"] = T.value("detections_topside", uint64_t{0});
+  if (auto truth = ReadJson((dir / "truth.json").string());
       truth.ok() && truth->contains("targets")) {
     const nlohmann::json targets = (*truth)["targets"];
-    auto geojson = ReadJson((out / "detections.geojson").string());
+    auto geojson = ReadJson((dir / "detections.geojson").string());
     if (!geojson.ok()) return geojson.status();
     auto frame = geo::LocalFrame::Create(
         {truth->at("origin").value("lat", 0.0), truth->at("origin").value("lon", 0.0)});
@@ -390,23 +287,262 @@ Result<MissionOutcome> RunMission(const config::DemoConfig& requested, const Mis
     r["targets_found"] = found;
     r["target_found_radius_m"] = kFoundM;
   }
+  return r;
+}
+
+// What a vehicle's mission lacks ("" when nothing): a partial mosaic sent but not received, a
+// command not acknowledged, no global mosaic in `dir`.
+std::string Shortfall(const nlohmann::json& r, const fs::path& dir) {
+  const uint64_t sent = r["partial_mosaics_sent"].get<uint64_t>();
+  const uint64_t received = r["partial_mosaics_received"].get<uint64_t>();
+  const uint64_t commands_sent = r["commands_sent"].get<uint64_t>();
+  const uint64_t commands_acked = r["commands_acked"].get<uint64_t>();
+  if (sent == 0 || received != sent) {
+    return std::to_string(received) + " of " + std::to_string(sent) + " partial mosaics received";
+  }
+  if (commands_acked != commands_sent || commands_sent == 0) {
+    return std::to_string(commands_acked) + " of " + std::to_string(commands_sent) +
+           " commands acknowledged";
+  }
+  if (!fs::exists(dir / "global_mosaic.png")) return "no global_mosaic.png was written";
+  return "";
+}
+
+}  // namespace
+
+Result<MissionOutcome> RunMission(const config::DemoConfig& requested, const MissionHooks& hooks) {
+  const auto wall_start = std::chrono::steady_clock::now();
+  const bool mcm = requested.scenario() == "mcm";
+  const config::DemoConfig c = EffectiveConfig(requested);
+  const fs::path out = c.out_dir();
+  const fs::path logs = out / "logs";
+  if (Status s = RemoveEarlierMission(out); !s.ok()) return s;
+  if (Status s = EnsureDirectory(logs.string()); !s.ok()) return s;
+  const std::string bin = BinDir(c);
+  auto commands = mcm ? McmCommands() : DemoCommands(c.go_back());
+  if (!commands.ok()) return commands.status();
+  const std::string commands_path = (out / "commands.pb.txt").string();
+  if (Status s = WriteFileAtomic(commands_path, commands.value()); !s.ok()) return s;
+
+  // Mission time allowed: the pings, the data over the link at the configured rate (with loss,
+  // each packet needs 1 / (1 - loss) tries and the ARQ waits out lost polls), margin.
+  const double ping_rate_hz = 10.0;
+  double bitrate_bps = c.bitrate_bps();
+  if (!c.modem().empty()) bitrate_bps = link_sim::ModemPreset(c.modem())->bitrate_bps;
+  const double delivered = (1.0 - c.loss()) * (1.0 - c.loss());
+  const double timeout_s =
+      c.timeout_s() > 0
+          ? c.timeout_s()
+          : c.frames() / ping_rate_hz * 2 + c.frames() * 20000.0 / bitrate_bps / delivered +
+                (c.loss() > 0 ? 120 : 60) + (c.go_back() ? kGoBackAllowanceS : 0.0);
+  const std::string warp = Fmt(c.warp());
+  const std::string topside_stats = (out / "logs" / "topside_stats.json").string();
+  const fs::path topside_state = out / "state";
+  std::vector<VehicleRun> fleet = PlanFleet(c, out);
+  for (VehicleRun& v : fleet) {
+    for (const fs::path& d : {v.out, v.logs}) {
+      if (Status s = EnsureDirectory(d.string()); !s.ok()) return s;
+    }
+    if (!c.insecure_link()) {
+      if (Status s = EnsureDirectory(v.key_file.parent_path().string()); !s.ok()) return s;
+      if (auto key = link::CreateKeyFile(v.key_file.string()); !key.ok()) return key.status();
+    }
+  }
+
+  // One fls-link-sim per vehicle: each its own acoustic channel.
+  for (size_t i = 0; i < fleet.size(); ++i) {
+    VehicleRun& v = fleet[i];
+    std::vector<std::string> link_args = {
+        "--subsea-port", "0",  "--topside-port", "0",         "--bitrate-bps", Fmt(c.bitrate_bps()),
+        "--warp",        warp, "--stats-json",   v.link_stats};
+    if (c.has_delay_ms()) link_args.insert(link_args.end(), {"--delay-ms", Fmt(c.delay_ms())});
+    if (!c.modem().empty()) {
+      link_args.insert(link_args.end(),
+                       {"--modem", c.modem(), "--seed", std::to_string(c.seed() + i)});
+      if (c.loss() > 0) link_args.insert(link_args.end(), {"--loss", Fmt(c.loss())});
+    }
+    auto link = ChildProcess::Start(bin + "/fls-link-sim", link_args,
+                                    (v.logs / "fls-link-sim.out").string(),
+                                    (v.logs / "fls-link-sim.log").string());
+    if (!link.ok()) return link.status();
+    v.link.emplace(std::move(link).value());
+    if (Status s = ReadLinkSimPorts((v.logs / "fls-link-sim.out").string(), *v.link, &v.subsea_port,
+                                    &v.topside_port);
+        !s.ok()) {
+      return s;
+    }
+  }
+
+  std::vector<std::string> topside_args = {"--out",
+                                           out.string(),
+                                           "--commands-file",
+                                           commands_path,
+                                           "--exit-when-complete",
+                                           "--max-runtime-s",
+                                           Fmt(timeout_s),
+                                           "--warp",
+                                           warp,
+                                           "--stats-json",
+                                           topside_stats,
+                                           "--state-dir",
+                                           topside_state.string()};
+  if (fleet.size() == 1) {
+    topside_args.insert(topside_args.end(),
+                        {"--link", "127.0.0.1:" + std::to_string(fleet[0].topside_port)});
+    if (!c.insecure_link()) {
+      topside_args.insert(topside_args.end(), {"--key-file", fleet[0].key_file.string()});
+    }
+  } else {
+    for (const VehicleRun& v : fleet) {
+      topside_args.insert(
+          topside_args.end(),
+          {"--vehicle", v.name + "=127.0.0.1:" + std::to_string(v.topside_port) +
+                            (c.insecure_link() ? "" : ",key=" + v.key_file.string())});
+    }
+  }
+  if (mcm && c.go_back()) {
+    topside_args.insert(topside_args.end(), {"--go-back-first-detection", Fmt(kMcmGoBackRadiusM)});
+  }
+  const bool serving = c.has_serve_port();
+  if (serving) {
+    topside_args.insert(topside_args.end(),
+                        {"--serve", std::to_string(c.serve_port()), "--serve-after-complete"});
+  }
+  auto topside =
+      ChildProcess::Start(bin + "/fls-topside", topside_args, (logs / "fls-topside.out").string(),
+                          (logs / "fls-topside.log").string());
+  if (!topside.ok()) return topside.status();
+  if (serving) {
+    auto url = ReadConsoleUrl((logs / "fls-topside.out").string(), *topside);
+    if (!url.ok()) return url.status();
+    if (hooks.on_console_url) hooks.on_console_url(*url);
+  }
+  // With a console, fls-topside stays up after the mission; its statistics file says when the
+  // mission is complete.
+  auto topside_says_complete = [&] {
+    if (!serving) return false;
+    const auto j = ReadJsonFile(topside_stats);  // Missing or half-written: not yet.
+    return j.ok() && j->value("mission_complete", false);
+  };
+  for (size_t i = 0; i < fleet.size(); ++i) {
+    VehicleRun& v = fleet[i];
+    std::vector<std::string> subsea_args = {
+        "--link",         "127.0.0.1:" + std::to_string(v.subsea_port),
+        "--vehicle-id",   std::to_string(i + 1),
+        "--frames",       std::to_string(c.frames()),
+        "--seed",         std::to_string(c.seed() + i),
+        "--scenario",     c.scenario(),
+        "--cell-m",       Fmt(kDemoCellM),
+        "--ping-rate-hz", Fmt(ping_rate_hz),
+        "--warp",         warp,
+        "--stats-json",   v.subsea_stats,
+        "--truth-json",   (v.out / "truth.json").string(),
+        "--state-dir",    v.subsea_state.string()};
+    if (!c.insecure_link())
+      subsea_args.insert(subsea_args.end(), {"--key-file", v.key_file.string()});
+    if (mcm) subsea_args.insert(subsea_args.end(), {"--target-kinds", kMcmTargetKinds});
+    if (c.has_partial_every()) {
+      subsea_args.insert(subsea_args.end(), {"--partial-every", std::to_string(c.partial_every())});
+    }
+    auto subsea =
+        ChildProcess::Start(bin + "/fls-subsea", subsea_args, (v.logs / "fls-subsea.out").string(),
+                            (v.logs / "fls-subsea.log").string());
+    if (!subsea.ok()) return subsea.status();
+    v.subsea.emplace(std::move(subsea).value());
+  }
+
+  // The topside ends the mission: it exits once everything is in (or at its time limit).
+  std::optional<int> topside_code;
+  const auto wall_limit = milliseconds(static_cast<int64_t>(timeout_s / c.warp() * 1000) + 30000);
+  const auto deadline = std::chrono::steady_clock::now() + wall_limit;
+  std::string failure;
+  while (!(topside_code = topside->Poll()) && !topside_says_complete()) {
+    for (VehicleRun& v : fleet) {
+      for (ChildProcess* p : {&*v.link, &*v.subsea}) {
+        if (auto code = p->Poll(); code && failure.empty()) {
+          failure = v.Named(p->name() + " exited early with " + std::to_string(*code) + "; see " +
+                            p->stderr_path());
+        }
+      }
+    }
+    if (!failure.empty()) break;
+    if (std::chrono::steady_clock::now() >= deadline) {
+      failure =
+          "fls-topside did not finish within the wall-clock limit; see " + topside->stderr_path();
+      break;
+    }
+    std::this_thread::sleep_for(milliseconds(50));
+  }
+  std::string vehicle_failure;
+  for (VehicleRun& v : fleet) {
+    const int subsea_code = v.subsea->Stop(milliseconds(5000));
+    const int link_code = v.link->Stop(milliseconds(5000));
+    if (vehicle_failure.empty() && subsea_code != 0) {
+      vehicle_failure = v.Named("fls-subsea exited with " + std::to_string(subsea_code) + "; see " +
+                                v.subsea->stderr_path());
+    }
+    if (vehicle_failure.empty() && link_code != 0) {
+      vehicle_failure = v.Named("fls-link-sim exited with " + std::to_string(link_code) + "; see " +
+                                v.link->stderr_path());
+    }
+  }
+  const int topside_rc =
+      topside_code.value_or(serving && failure.empty() ? 0 : topside->Stop(milliseconds(5000)));
+  if (failure.empty() && topside_rc != 0) {
+    failure =
+        "fls-topside exited with " + std::to_string(topside_rc) + "; see " + topside->stderr_path();
+  }
+  if (failure.empty()) failure = vehicle_failure;
+
+  auto ts = ReadJson(topside_stats);
+  if (!ts.ok()) {
+    return Status::Unavailable((failure.empty() ? "" : failure + "; ") + ts.status().message());
+  }
+  const nlohmann::json& T = ts.value();
+  MissionOutcome outcome;
+  nlohmann::json& r = outcome.report;
+  r = nlohmann::json::object();
+  std::string why;  // The first vehicle's shortfall.
+  for (const VehicleRun& v : fleet) {
+    auto ls = ReadJson(v.link_stats);
+    auto ss = ReadJson(v.subsea_stats);
+    for (const auto* j : {&ls, &ss}) {
+      if (!j->ok()) {
+        return Status::Unavailable((failure.empty() ? "" : failure + "; ") + j->status().message());
+      }
+    }
+    const nlohmann::json& Tv =
+        v.name.empty()
+            ? T
+            : T.value("vehicles", nlohmann::json::object()).value(v.name, nlohmann::json::object());
+    auto vr = VehicleReport(*ls, Tv, *ss, v.out);
+    if (!vr.ok()) return vr.status();
+    if (why.empty()) why = v.Named(Shortfall(*vr, v.out));
+    if (fleet.size() == 1) {
+      r = std::move(vr).value();
+    } else {
+      for (const char* key : kSummedKeys) {
+        if (vr->contains(key)) r[key] = r.value(key, uint64_t{0}) + (*vr)[key].get<uint64_t>();
+      }
+      r["go_back_executed"] =
+          r.value("go_back_executed", true) && vr->value("go_back_executed", false);
+      r["vehicles"][v.name] = std::move(vr).value();
+    }
+  }
+  r["mission_time_s"] = T["mission_time_s"];
+  r["wall_s"] =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count();
+  r["warp"] = c.warp();
+  r["frames_requested"] = c.frames();
+  r["scenario"] = requested.scenario();
+  r["modem"] = c.modem();
+  r["loss"] = c.loss();
+  r["link_sealed"] = !c.insecure_link();
+  r["vehicle_count"] = fleet.size();
+  if (mcm) r["target_kinds"] = kMcmTargetKinds;
   if (Status s = WriteJsonFile((out / "report.json").string(), r); !s.ok()) return s;
 
-  const uint64_t sent = S["partial_mosaics_sent"].get<uint64_t>();
-  const uint64_t received = T["partial_mosaics_received"].get<uint64_t>();
-  const uint64_t commands_sent = T["commands_sent"].get<uint64_t>();
-  const uint64_t commands_acked = T["commands_acked"].get<uint64_t>();
-  if (!failure.empty()) {
-    outcome.why = failure;
-  } else if (sent == 0 || received != sent) {
-    outcome.why =
-        std::to_string(received) + " of " + std::to_string(sent) + " partial mosaics received";
-  } else if (commands_acked != commands_sent || commands_sent == 0) {
-    outcome.why = std::to_string(commands_acked) + " of " + std::to_string(commands_sent) +
-                  " commands acknowledged";
-  } else if (!fs::exists(out / "global_mosaic.png")) {
-    outcome.why = "no global_mosaic.png was written";
-  }
+  outcome.why = failure.empty() ? why : failure;
   outcome.success = outcome.why.empty();
   if (serving && !topside_code) {
     if (hooks.on_mission_done) hooks.on_mission_done(outcome);

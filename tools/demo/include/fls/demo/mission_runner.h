@@ -20,6 +20,8 @@ Status ValidateConfig(const config::DemoConfig& config);
 config::DemoConfig EffectiveConfig(const config::DemoConfig& config);
 // Pings of the mcm mission's lawnmower at 10 Hz (the planned route ends at ping 2,202).
 constexpr uint32_t kMcmFrames = 2210;
+// The largest fleet fls-demo runs on one machine (each vehicle is two more processes).
+constexpr uint32_t kMaxDemoVehicles = 8;
 
 struct MissionOutcome {
   nlohmann::json report;  // As written to report.json.
