@@ -1,9 +1,7 @@
 #include "fls/subsea/mission_log.h"
 
 #include <bit>
-#include <cerrno>
 #include <cmath>
-#include <cstring>
 
 #include "fls/common/append_log.h"
 

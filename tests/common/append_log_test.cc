@@ -72,18 +72,22 @@ TEST(AppendLog, ATornTailIsCutAndNewRecordsFollowTheGoodOnes) {
   EXPECT_EQ(Replay(path), (std::vector<std::string>{"kept", "after"}));
 }
 
-TEST(AppendLog, ADamagedRecordStopsTheReplayThereAndSaysWhere) {
-  const std::string path = test::TempDir("append_log_bad") + "/log";
+// Writes the records "a", "bbbbbbbb" and "c" to `path`, then flips a byte of the second's
+// payload.
+void WriteThreeAndDamageTheSecond(const std::string& path) {
   {
     auto log = AppendLog::Open(path, [](std::span<const uint8_t>) {});
     ASSERT_TRUE(log.ok());
     for (const char* r : {"a", "bbbbbbbb", "c"}) ASSERT_TRUE((*log)->Append(Rec(r)).ok());
   }
-  {  // Flip a byte of the second record's payload.
-    std::fstream f(path, std::ios::in | std::ios::out | std::ios::binary);
-    f.seekp(static_cast<std::streamoff>(kFrameHeaderBytes + 1 + kFrameHeaderBytes + 3));
-    f.put('X');
-  }
+  std::fstream f(path, std::ios::in | std::ios::out | std::ios::binary);
+  f.seekp(static_cast<std::streamoff>(kFrameHeaderBytes + 1 + kFrameHeaderBytes + 3));
+  f.put('X');
+}
+
+TEST(AppendLog, ADamagedRecordStopsTheReplayThereAndSaysWhere) {
+  const std::string path = test::TempDir("append_log_bad") + "/log";
+  ASSERT_NO_FATAL_FAILURE(WriteThreeAndDamageTheSecond(path));
   std::string note;
   EXPECT_EQ(Replay(path, &note), std::vector<std::string>{"a"});
   EXPECT_NE(note.find("bad record"), std::string::npos) << note;
@@ -104,16 +108,7 @@ AppendLogOptions Strict() {
 
 TEST(AppendLog, StrictADamagedRecordIsCorruptionNamingItsIndexAndOffsetAndCutsNothing) {
   const std::string path = test::TempDir("append_log_strict") + "/log";
-  {
-    auto log = AppendLog::Open(path, [](std::span<const uint8_t>) {});
-    ASSERT_TRUE(log.ok());
-    for (const char* r : {"a", "bbbbbbbb", "c"}) ASSERT_TRUE((*log)->Append(Rec(r)).ok());
-  }
-  {  // Flip a byte of the second record's payload.
-    std::fstream f(path, std::ios::in | std::ios::out | std::ios::binary);
-    f.seekp(static_cast<std::streamoff>(kFrameHeaderBytes + 1 + kFrameHeaderBytes + 3));
-    f.put('X');
-  }
+  ASSERT_NO_FATAL_FAILURE(WriteThreeAndDamageTheSecond(path));
   const auto size = std::filesystem::file_size(path);
   auto log = AppendLog::Open(
       path, [](std::span<const uint8_t>) { return Status::Ok(); }, Strict());

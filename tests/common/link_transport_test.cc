@@ -2,10 +2,8 @@
 // simulated acoustic medium in virtual time, with losses, restarts from the state directory, and
 // the priority rules. Every expectation is checked against what was sent.
 #include <gtest/gtest.h>
-#include <sys/resource.h>
 
 #include <algorithm>
-#include <csignal>
 #include <filesystem>
 #include <fstream>
 #include <functional>
@@ -683,23 +681,6 @@ TEST(SecureTransport, FrameModeSealsWholeMessagesAndRefusesPlainOnes) {
 namespace fls::link {
 namespace {
 
-// A full disk (issue 8, item 6), made by the file-size limit: writes past it fail as they do
-// on a full file system (EFBIG instead of ENOSPC).
-class FileSizeLimit {
- public:
-  explicit FileSizeLimit(rlim_t bytes) {
-    ::signal(SIGXFSZ, SIG_IGN);
-    ::getrlimit(RLIMIT_FSIZE, &saved_);
-    rlimit l = saved_;
-    l.rlim_cur = bytes;
-    ::setrlimit(RLIMIT_FSIZE, &l);
-  }
-  ~FileSizeLimit() { ::setrlimit(RLIMIT_FSIZE, &saved_); }
-
- private:
-  rlimit saved_{};
-};
-
 TEST(Transport, AFullDiskQueuesInMemorySaysSoAndCorruptsNothingStored) {
   const std::string dir = test::TempDir("transport_full_disk");
   std::map<uint64_t, std::vector<uint8_t>> sent;
@@ -712,7 +693,7 @@ TEST(Transport, AFullDiskQueuesInMemorySaysSoAndCorruptsNothingStored) {
     }
     stored = t->pending_messages();
     const auto before = std::filesystem::file_size(dir + "/outgoing.journal");
-    FileSizeLimit full(before + 3000);  // Room for one more record, then the disk is full.
+    test::FileSizeLimit full(before + 3000);  // Room for one more record, then the disk is full.
     for (uint32_t i = 5; i < 10; ++i) {
       auto b = Bytes(2000, i);
       auto id = t->Send(Seconds(i), MessageClass::kPartialMosaic, b);

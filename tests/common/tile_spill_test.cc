@@ -1,9 +1,7 @@
 // Spilling tiles to disk under a memory budget: the mosaic must come back bit-exact, stay within
 // its budget, report damaged files instead of using them, and clean up after itself.
 #include <gtest/gtest.h>
-#include <sys/resource.h>
 
-#include <csignal>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -376,25 +374,6 @@ TEST(TileSpill, MovedMosaicKeepsItsSpilledTiles) {
   ExpectSameContent(ref, other, ref.Bounds());
 }
 
-// A full disk, as a file size limit for this process (writes past it fail with EFBIG, as they
-// fail with ENOSPC on a full file system); lifted at the end of the scope.
-class FileSizeLimit {
- public:
-  explicit FileSizeLimit(rlim_t bytes) {
-    ::signal(SIGXFSZ, SIG_IGN);
-    ::getrlimit(RLIMIT_FSIZE, &saved_);
-    rlimit l = saved_;
-    l.rlim_cur = bytes;
-    ::setrlimit(RLIMIT_FSIZE, &l);
-  }
-  ~FileSizeLimit() { ::setrlimit(RLIMIT_FSIZE, &saved_); }
-  FileSizeLimit(const FileSizeLimit&) = delete;
-  FileSizeLimit& operator=(const FileSizeLimit&) = delete;
-
- private:
-  rlimit saved_{};
-};
-
 // Each file in `dir` by name: its size and CRC-32C, short enough to print when they differ.
 std::map<std::string, std::pair<size_t, uint32_t>> Contents(const std::string& dir) {
   std::map<std::string, std::pair<size_t, uint32_t>> out;
@@ -424,7 +403,7 @@ TEST(TileSpill, AFullDiskKeepsTilesInMemoryCorruptsNoFileAndResumesWhenThereIsRo
   ASSERT_EQ(spilled_before.size(), 3u);
 
   {
-    FileSizeLimit full(kFileBytes / 2);  // Every tile file would be cut short.
+    test::FileSizeLimit full(kFileBytes / 2);  // Every tile file would be cut short.
     add_tile();
     EXPECT_TRUE(m.spill_stats().writes_paused);
     EXPECT_EQ(m.spill_stats().write_failures, 1u);

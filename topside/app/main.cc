@@ -47,7 +47,7 @@ int main(int argc, char** argv) {
       ("serve-address", po::value<std::string>(), "address the console listens on (default 127.0.0.1; 0.0.0.0 for the vessel's network)")
       ("serve-after-complete", "with --exit-when-complete: keep the console up after the mission, until SIGINT or SIGTERM")
       ("go-back-first-detection", po::value<double>(), "scripted operator: GO BACK to the first detection that arrives, with this second-look radius in metres")
-      ("memory-budget-mb", po::value<double>(), "global mosaic tiles kept in memory, MB, all vehicles together; the rest wait on disk in STATE/spill (default 0: no limit)")
+      ("memory-budget-mb", po::value<double>(), "global mosaic tiles kept in memory, MB, all vehicles together (a vehicle's detail layer gets its share again); the rest wait on disk in STATE/spill (default 0: no limit)")
       ("stats-every", po::value<double>(), "also write --stats-json every this many seconds of mission time (default: only at exit)")
       ("vehicle", po::value<std::vector<std::string>>(), "NAME=HOST:PORT[,key=FILE]: one vehicle of a fleet, each through its own link (its fls-link-sim's topside port) and key; repeatable. Each keeps its mosaic and exports in OUT/NAME and its state in STATE/NAME; the console shows one at a time (docs/console.md \"Several vehicles\"). Without it: the one vehicle on --link")
       ("key-file", po::value<std::string>(), "the vehicle's pre-shared link key (64 hex digits, mode 0600; fls-key generate FILE): every packet authenticated and encrypted, forged and replayed ones dropped; its counters and replay window live in the state directory (docs/security.md)")

@@ -3,6 +3,7 @@
 #include <sys/wait.h>
 
 #include <array>
+#include <csignal>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
@@ -54,6 +55,16 @@ std::string ReadText(const std::string& path) {
   auto text = ReadTextFile(path);
   return text.ok() ? std::move(text).value() : std::string();
 }
+
+FileSizeLimit::FileSizeLimit(rlim_t bytes) {
+  ::signal(SIGXFSZ, SIG_IGN);
+  ::getrlimit(RLIMIT_FSIZE, &saved_);
+  rlimit l = saved_;
+  l.rlim_cur = bytes;
+  ::setrlimit(RLIMIT_FSIZE, &l);
+}
+
+FileSizeLimit::~FileSizeLimit() { ::setrlimit(RLIMIT_FSIZE, &saved_); }
 
 int RunCommand(const std::string& command, std::string* output) {
   output->clear();

@@ -2,6 +2,7 @@
 #pragma once
 
 #include <gtest/gtest.h>
+#include <sys/resource.h>
 
 #include <nlohmann/json.hpp>
 #include <optional>
@@ -27,6 +28,20 @@ std::optional<std::string> OculusCapturePath(const std::string& name);
 nlohmann::json ReadJson(const std::string& path);
 // The whole file at `path` as text; "" if it cannot be read (a log not written yet).
 std::string ReadText(const std::string& path);
+
+// A full disk for this process, as a file size limit: writes past `bytes` fail with EFBIG, as
+// they fail with ENOSPC on a full file system (SIGXFSZ is ignored so that they fail rather than
+// kill). Lifted at the end of the scope.
+class FileSizeLimit {
+ public:
+  explicit FileSizeLimit(rlim_t bytes);
+  ~FileSizeLimit();
+  FileSizeLimit(const FileSizeLimit&) = delete;
+  FileSizeLimit& operator=(const FileSizeLimit&) = delete;
+
+ private:
+  rlimit saved_{};
+};
 
 // Runs a shell command; returns its exit status (0..255) and captures stdout+stderr.
 int RunCommand(const std::string& command, std::string* output);
