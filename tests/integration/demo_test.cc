@@ -165,7 +165,10 @@ TEST(Demo, RefusesLossWithoutAModemAndAnUnknownModem) {
 }
 
 // A fleet: two vehicles, each its own fls-subsea, fls-link-sim and key, into one fls-topside.
-// Each vehicle's mosaic, truth and figures are its own, and the report adds them up.
+// Each vehicle's mosaic, truth and figures are its own, and the report adds them up. Every
+// partial goes whole (--send-threshold 0): on a 30-ping transect the ATR's count is 0 to 4
+// objects, depending on the ping at which the script's range change lands, and a vehicle whose
+// partials all went as summaries has no coarse mosaic (it failed so once under ASan).
 TEST(Demo, AFleetOfTwoGivesEachVehicleItsOwnMosaicTruthKeyAndFigures) {
   const std::string dir = test::TempDir("demo_fleet");
   // An earlier one-vehicle mission's outputs, a larger fleet's, and the user's own file.
@@ -176,7 +179,7 @@ TEST(Demo, AFleetOfTwoGivesEachVehicleItsOwnMosaicTruthKeyAndFigures) {
   const int rc = test::RunCommand(
       test::BinDir() +
           "/fls-demo --vehicles 2 --scenario transect --frames 30 --bitrate-bps 1000000 "
-          "--no-go-back --delay-ms 100 --warp 4 --out " +
+          "--no-go-back --send-threshold 0 --delay-ms 100 --warp 4 --out " +
           dir,
       &out);
   ASSERT_EQ(rc, 0) << out;
@@ -193,6 +196,7 @@ TEST(Demo, AFleetOfTwoGivesEachVehicleItsOwnMosaicTruthKeyAndFigures) {
     EXPECT_EQ(v["frames_processed"], 30);
     EXPECT_GE(v["partial_mosaics_sent"].get<int>(), 1);
     EXPECT_EQ(v["partial_mosaics_received"], v["partial_mosaics_sent"]);
+    EXPECT_EQ(v["partial_summaries_sent"], 0);  // --send-threshold 0 reached the vehicle.
     EXPECT_GE(v["commands_acked"].get<int>(), 1);
     EXPECT_EQ(v["commands_acked"], v["commands_sent"]);
     EXPECT_GT(v["bytes_subsea_to_topside"].get<int>(), 8000);

@@ -40,6 +40,7 @@ int main(int argc, char** argv) {
       ("insecure-link", "run the link in plaintext, unauthenticated (default: sealed under a key generated for the mission, OUT/link.key; docs/security.md)")
       ("no-go-back", "the scripted operator sends no GO BACK (shorter missions; go_back_executed is then false)")
       ("partial-every", po::value<unsigned>(), "fls-subsea publishes a partial mosaic every N pings (default: mcm 30, others 10)")
+      ("send-threshold", po::value<unsigned>(), "fls-subsea sends a partial mosaic whole when its ATR counts at least N objects, else a summary (default 1; 0: every partial whole)")
       ("vehicles", po::value<unsigned>(), "a fleet of N vehicles (1..8, default 1), each its own fls-subsea, fls-link-sim and key, into one fls-topside; outputs per vehicle in OUT/auv-N/")
       ("serve", po::value<unsigned>(), "serve the operator console on this port (0: any free one; printed as console_url=...)")
       ("config", po::value<std::string>(), "config file, protobuf text format (fls.config.DemoConfig)")
@@ -66,6 +67,7 @@ int main(int argc, char** argv) {
   if (vm.count("no-go-back")) config.set_go_back(false);
   if (vm.count("insecure-link")) config.set_insecure_link(true);
   if (vm.count("partial-every")) config.set_partial_every(vm["partial-every"].as<unsigned>());
+  if (vm.count("send-threshold")) config.set_send_threshold(vm["send-threshold"].as<unsigned>());
   if (vm.count("vehicles")) config.set_vehicles(vm["vehicles"].as<unsigned>());
   if (vm.count("serve")) {
     if (vm["serve"].as<unsigned>() > 65535) {

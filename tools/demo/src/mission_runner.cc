@@ -444,6 +444,10 @@ Result<MissionOutcome> RunMission(const config::DemoConfig& requested, const Mis
     if (c.has_partial_every()) {
       subsea_args.insert(subsea_args.end(), {"--partial-every", std::to_string(c.partial_every())});
     }
+    if (c.has_send_threshold()) {
+      subsea_args.insert(subsea_args.end(),
+                         {"--send-threshold", std::to_string(c.send_threshold())});
+    }
     auto subsea =
         ChildProcess::Start(bin + "/fls-subsea", subsea_args, (v.logs / "fls-subsea.out").string(),
                             (v.logs / "fls-subsea.log").string());
