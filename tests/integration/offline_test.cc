@@ -27,7 +27,7 @@ std::string Subsea(const std::string& args) {
 }
 
 TEST(Offline, RealOculusCaptureGivesAFanOfTheRightSizeInTheLocalFrame) {
-  const std::string capture = test::SourceDir() + "/../shared/data/oculus/three_pings_8bit.raw";
+  const std::string capture = test::SourceDir() + "/tests/data/oculus/three_pings_8bit.raw";
   if (!std::filesystem::exists(capture)) GTEST_SKIP() << "no capture at " << capture;
   const std::string dir = test::TempDir("offline");
   std::string out;
@@ -112,7 +112,7 @@ TEST(Offline, SimulatedRecordingMosaicsInUtmWithItsPartials) {
 }
 
 TEST(Offline, DamagedInputIsAFailureAfterMosaickingWhatCameBefore) {
-  const std::string capture = test::SourceDir() + "/../shared/data/oculus/three_pings_8bit.raw";
+  const std::string capture = test::SourceDir() + "/tests/data/oculus/three_pings_8bit.raw";
   if (!std::filesystem::exists(capture)) GTEST_SKIP() << "no capture at " << capture;
   const std::string dir = test::TempDir("offline");
   std::filesystem::copy_file(capture, dir + "/cut.raw");

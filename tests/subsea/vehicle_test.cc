@@ -527,7 +527,7 @@ TEST(Vehicle, ReplaysARecordingAndRefusesToSteerIt) {
 }
 
 TEST(Vehicle, MosaicsARealOculusLogAsAStaticSonarAtTheOriginHeadingNorth) {
-  const std::string path = test::SourceDir() + "/../shared/data/oculus/one_ping_8bit.raw";
+  const std::string path = test::SourceDir() + "/tests/data/oculus/one_ping_8bit.raw";
   if (!std::filesystem::exists(path)) GTEST_SKIP() << "no Oculus capture at " << path;
   config::SubseaConfig c;
   c.set_input(path);

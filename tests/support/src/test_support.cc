@@ -40,7 +40,7 @@ std::string TempDir(const std::string& tag) {
 }
 
 std::optional<std::string> OculusCapturePath(const std::string& name) {
-  const std::string path = SourceDir() + "/../shared/data/oculus/" + name;
+  const std::string path = SourceDir() + "/tests/data/oculus/" + name;
   if (!std::filesystem::exists(path)) return std::nullopt;
   return path;
 }

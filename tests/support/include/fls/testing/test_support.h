@@ -20,7 +20,8 @@ std::string SourceDir();
 // A fresh, empty directory under the system temp dir, unique to this test.
 std::string TempDir(const std::string& tag);
 
-// The path of a real Oculus capture in shared/data/oculus/ beside the repository, or nullopt.
+// The path of a real Oculus capture in tests/data/oculus/ (BSD-3, its LICENSE beside it), or
+// nullopt.
 std::optional<std::string> OculusCapturePath(const std::string& name);
 
 // The JSON file at `path` (a daemon's --stats-json, say); on failure an EXPECT fails naming the
@@ -58,7 +59,7 @@ wire::PartialMosaic ConstantPartial(uint64_t id, int64_t col0, int64_t row0, int
   const std::optional<std::string> var##_opt = ::fls::test::OculusCapturePath(name); \
   if (!var##_opt) {                                                                  \
     GTEST_SKIP() << "real Oculus capture " << name << " not found under "            \
-                 << ::fls::test::SourceDir() << "/../shared/data/oculus/";           \
+                 << ::fls::test::SourceDir() << "/tests/data/oculus/";               \
   }                                                                                  \
   const std::string var = *var##_opt
 
