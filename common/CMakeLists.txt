@@ -8,6 +8,7 @@ fls_library(fls_codecs
     src/envelope.cc
     src/framing.cc
     src/image_codec.cc
+    src/limits.cc
     src/link/arq.cc src/link/fragmenter.cc src/link/packet.cc src/link/seal.cc
     src/oculus_reader.cc
     src/recording.cc

@@ -42,12 +42,14 @@ fls_test(subsea_test
   SOURCES subsea/nav_filter_test.cc subsea/projector_test.cc subsea/registration_test.cc
           subsea/partial_policy_test.cc subsea/static_sonar_test.cc subsea/vehicle_test.cc
           subsea/vehicle_registration_test.cc subsea/resumable_vehicle_test.cc
+          subsea/limits_test.cc
   DEPS fls_subsea)
 fls_test(atr_test SOURCES subsea/atr_test.cc DEPS fls_subsea)
 fls_test(mission_executor_test SOURCES subsea/mission_executor_test.cc DEPS fls_subsea)
 fls_test(topside_test THREADED
   SOURCES topside/command_tracker_test.cc topside/console_test.cc topside/global_mosaic_test.cc
           topside/fleet_test.cc topside/station_test.cc
+          topside/operating_area_test.cc
   DEPS fls_topside)
 fls_test(frame_source_test SOURCES common/frame_source_test.cc DEPS fls_common)
 fls_test(sim_test
@@ -57,6 +59,7 @@ fls_test(integration_test
   SOURCES integration/cli_test.cc integration/demo_test.cc integration/inspect_test.cc
           integration/offline_test.cc integration/sim_cli_test.cc integration/bench_link_test.cc
           integration/bench_soak_test.cc integration/bench_load_test.cc
+          integration/hostile_input_test.cc
   DEPS fls_common)
 add_dependencies(integration_test fls-demo fls-link-sim fls-subsea fls-topside fls-inspect fls-sim
                  fls-bench fls-linkbudget)

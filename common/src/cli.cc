@@ -9,12 +9,39 @@ namespace po = boost::program_options;
 
 const char* VersionString() { return FLS_VERSION_STRING; }
 
+namespace {
+
+template <typename T>
+bool Holds(const po::value_semantic* semantic) {
+  return dynamic_cast<const po::typed_value<T>*>(semantic) != nullptr;
+}
+
+// Boost reads "-1" for an unsigned option as its two's complement (2^32 - 1): refused here.
+bool IsUnsigned(const po::value_semantic* s) {
+  return Holds<unsigned short>(s) || Holds<unsigned>(s) || Holds<unsigned long>(s) ||
+         Holds<unsigned long long>(s);
+}
+
+}  // namespace
+
 std::optional<int> ParseCommandLine(const CliSpec& spec, po::options_description& options, int argc,
                                     char** argv, po::variables_map* vm) {
   options.add_options()("help,h", "print this help and exit")("version",
                                                               "print the version and exit");
   try {
-    po::store(po::command_line_parser(argc, argv).options(options).run(), *vm);
+    const po::parsed_options parsed = po::command_line_parser(argc, argv).options(options).run();
+    for (const po::option& o : parsed.options) {
+      const po::option_description* d = options.find_nothrow(o.string_key, false);
+      if (d == nullptr || !IsUnsigned(d->semantic().get())) continue;
+      for (const std::string& v : o.value) {
+        if (v.find('-') != std::string::npos) {
+          std::cerr << spec.program << ": --" << o.string_key << " " << v
+                    << ": a whole number >= 0 is needed (see " << spec.program << " --help)\n";
+          return kExitUsage;
+        }
+      }
+    }
+    po::store(parsed, *vm);
     if (vm->count("help")) {
       std::cout << "Usage: " << spec.program << " " << spec.synopsis << "\n\n"
                 << spec.summary << "\n\n"

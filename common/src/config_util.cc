@@ -3,6 +3,7 @@
 #include <google/protobuf/descriptor.h>
 #include <google/protobuf/io/tokenizer.h>
 #include <google/protobuf/text_format.h>
+#include <sys/stat.h>
 
 #include <cerrno>
 #include <cstring>
@@ -10,6 +11,8 @@
 #include <fstream>
 #include <memory>
 #include <sstream>
+
+#include "fls/common/limits.h"
 
 namespace fls {
 namespace {
@@ -65,35 +68,57 @@ Status ParseTextConfig(const std::string& text, const std::string& source, pb::M
   return Status::Ok();
 }
 
-Status LoadTextConfig(const std::string& path, pb::Message* message) {
-  // An ifstream opens a directory and reads it as empty: the defaults would run unsaid.
-  std::error_code ec;
-  if (std::filesystem::is_directory(path, ec)) {
-    return Status::InvalidArgument(path + ": cannot open config file: it is a directory");
+Result<std::string> ReadConfigText(const std::string& path, uint64_t max_bytes) {
+  // Only a regular file: a directory reads as empty (the defaults would run unsaid), and a
+  // device or a pipe (/dev/zero, /dev/urandom, a FIFO) never ends.
+  struct stat st {};
+  if (::stat(path.c_str(), &st) != 0) {
+    return Status::NotFound(path + ": cannot open config file: " + std::strerror(errno));
   }
+  if (!S_ISREG(st.st_mode)) {
+    const char* kind = S_ISDIR(st.st_mode)    ? "a directory"
+                       : S_ISCHR(st.st_mode)  ? "a character device"
+                       : S_ISBLK(st.st_mode)  ? "a block device"
+                       : S_ISFIFO(st.st_mode) ? "a pipe"
+                       : S_ISSOCK(st.st_mode) ? "a socket"
+                                              : "not a regular file";
+    return Status::InvalidArgument(path + ": cannot open config file: it is " + kind);
+  }
+  auto too_big = [&](uint64_t size) {
+    return Status::InvalidArgument(path + ": config file of " + std::to_string(size) +
+                                   " bytes or more; the limit is " + std::to_string(max_bytes));
+  };
+  if (static_cast<uint64_t>(st.st_size) > max_bytes) return too_big(st.st_size);
   std::ifstream in(path, std::ios::binary);
   if (!in) return Status::NotFound(path + ": cannot open config file: " + std::strerror(errno));
-  std::ostringstream text;
-  text << in.rdbuf();
+  std::string text(max_bytes + 1, '\0');  // One more than allowed: a file that grew is seen.
+  in.read(text.data(), static_cast<std::streamsize>(text.size()));
   if (in.bad()) return Status::IoError(path + ": read failed");
-  return ParseTextConfig(text.str(), path, message);
+  text.resize(static_cast<size_t>(in.gcount()));
+  if (text.size() > max_bytes) return too_big(text.size());
+  return text;
+}
+
+Status LoadTextConfig(const std::string& path, pb::Message* message) {
+  auto text = ReadConfigText(path);
+  if (!text.ok()) return text.status();
+  return ParseTextConfig(*text, path, message);
 }
 
 std::string WhereConfigSets(const std::string& path, const pb::Message& prototype,
                             const std::string& message) {
   const size_t name_end = message.find_first_not_of("abcdefghijklmnopqrstuvwxyz0123456789_.");
   const std::string name = message.substr(0, name_end);
-  std::ifstream in(path, std::ios::binary);
-  if (name.empty() || !in) return "";
-  std::ostringstream text;
-  text << in.rdbuf();
+  if (name.empty()) return "";
+  auto text = ReadConfigText(path);
+  if (!text.ok()) return "";
   std::unique_ptr<pb::Message> parsed(prototype.New());
   pb::TextFormat::ParseInfoTree tree;
   pb::TextFormat::Parser parser;
   parser.WriteLocationsTo(&tree);
-  FirstErrorCollector quiet(text.str());
+  FirstErrorCollector quiet(*text);
   parser.RecordErrorsTo(&quiet);
-  if (!parser.ParseFromString(text.str(), parsed.get())) return "";
+  if (!parser.ParseFromString(*text, parsed.get())) return "";
   // Down the dotted name as far as the file goes; the deepest field it sets is the answer.
   const pb::Descriptor* d = parsed->GetDescriptor();
   const pb::TextFormat::ParseInfoTree* at = &tree;

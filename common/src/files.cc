@@ -9,7 +9,32 @@
 
 namespace fls {
 
+Status CheckOutputFile(const std::string& path) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  if (path.empty()) return Status::InvalidArgument("an empty path");
+  if (fs::is_directory(path, ec)) {
+    return Status::InvalidArgument(path + ": is a directory; a file path is needed");
+  }
+  fs::path parent = fs::path(path).parent_path();
+  if (parent.empty()) parent = ".";
+  if (!fs::is_directory(parent, ec)) {
+    return Status::InvalidArgument(path + ": its directory " + parent.string() + " does not exist");
+  }
+  if (::access(parent.c_str(), W_OK) != 0) {
+    return Status::InvalidArgument(path + ": its directory " + parent.string() +
+                                   " is not writable: " + std::strerror(errno));
+  }
+  return Status::Ok();
+}
+
 Status WriteFileAtomic(const std::string& path, std::span<const uint8_t> bytes) {
+  {
+    std::error_code ec;
+    if (std::filesystem::is_directory(path, ec)) {
+      return Status::IoError(path + ": cannot write: it is a directory");
+    }
+  }
   const std::string tmp = path + ".tmp." + std::to_string(::getpid());
   {
     std::ofstream out(tmp, std::ios::binary | std::ios::trunc);

@@ -328,6 +328,12 @@ void LinkClient::Pump() {
   do {
     pump_again_ = false;
     const Seconds now = clock_.Now();
+    // Delivered first: an ACK goes only for what the application kept.
+    transport_->Deliver([this](link::DeliveredMessage& message) {
+      refuse_delivery_ = false;
+      if (handlers_.on_payload) handlers_.on_payload(std::move(message.bytes));
+      return !std::exchange(refuse_delivery_, false);
+    });
     if (mode_ == "frames" && connected()) {
       for (auto& bytes : transport_->TakeForFrames(now)) connection_->Send(bytes);
     }
@@ -336,9 +342,6 @@ void LinkClient::Pump() {
       if (!packet) break;
       connection_->Send(*packet, kFrameModemPacket);
       --grants_;
-    }
-    for (auto& message : transport_->TakeDelivered()) {
-      if (handlers_.on_payload) handlers_.on_payload(std::move(message.bytes));
     }
     for (const link::TransportEvent& e : transport_->TakeEvents(now)) {
       if (e.kind == link::TransportEvent::Kind::kExpired) {
@@ -378,6 +381,7 @@ nlohmann::json LinkClientJson(const LinkClient& link) {
   j["messages_framed"] = s.messages_framed;
   j["messages_delivered"] = s.messages_delivered;
   j["messages_duplicate"] = s.messages_duplicate;
+  j["messages_refused_by_receiver"] = s.messages_refused_by_receiver;
   j["packets_out"] = s.packets_out;
   j["packets_in"] = s.packets_in;
   j["packets_refused"] = s.packets_refused;

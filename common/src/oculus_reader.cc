@@ -275,6 +275,12 @@ OculusParse ParseOculusMessage(std::span<const uint8_t> bytes) {
     return p;
   }
 
+  if (version > 2) {
+    // A later firmware's layout read as V1 would be garbage that passes for a ping.
+    return Bad(StrCat("simple ping: message version ", version,
+                      " (field at +8) is not one this reader knows (0 or 1: V1, 2: V2)"),
+               id, version);
+  }
   const PingLayout& at = version == 2 ? kV2 : kV1;
   if (payload > kOculusMaxSimplePingPayload) {
     return Bad(

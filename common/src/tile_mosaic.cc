@@ -1,5 +1,6 @@
 #include "fls/common/tile_mosaic.h"
 
+#include <signal.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -8,6 +9,7 @@
 #include <cassert>
 #include <cerrno>
 #include <cmath>
+#include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -355,6 +357,31 @@ void TileMosaic::NoteFailure(const Status& status) const {
   if (spill_->status.ok()) spill_->status = status;
 }
 
+size_t RemoveStaleSpillDirs(const std::string& dir) {
+  namespace fs = std::filesystem;
+  size_t removed = 0;
+  std::error_code ec;
+  for (fs::directory_iterator it(dir, ec), end; !ec && it != end; it.increment(ec)) {
+    const std::string name = it->path().filename().string();
+    constexpr std::string_view kPrefix = "fls_tiles_";
+    if (name.rfind(kPrefix, 0) != 0 || !it->is_directory(ec)) continue;
+    // fls_tiles_<pid>_<n>: stale when no process has that pid (one that does may be another
+    // process reusing it; then the folder waits for the next sweep).
+    const std::string rest = name.substr(kPrefix.size());
+    const size_t underscore = rest.find('_');
+    if (underscore == std::string::npos || underscore == 0) continue;
+    const std::string pid_text = rest.substr(0, underscore);
+    if (pid_text.find_first_not_of("0123456789") != std::string::npos) continue;
+    const long pid = std::strtol(pid_text.c_str(), nullptr, 10);
+    if (pid <= 0 || pid == ::getpid()) continue;
+    if (::kill(static_cast<pid_t>(pid), 0) == 0 || errno != ESRCH) continue;
+    std::error_code rm;
+    fs::remove_all(it->path(), rm);
+    if (!rm) ++removed;
+  }
+  return removed;
+}
+
 Status TileMosaic::EnableSpill(const std::string& dir, size_t memory_budget_bytes) {
   if (spill_) {
     if (dir != spill_->parent) {
@@ -367,6 +394,7 @@ Status TileMosaic::EnableSpill(const std::string& dir, size_t memory_budget_byte
   }
   Status st = EnsureDirectory(dir);
   if (!st.ok()) return st.WithContext("tile spill directory");
+  RemoveStaleSpillDirs(dir);
   // A directory of this mosaic's own, so mosaics and processes sharing `dir` never collide.
   static std::atomic<uint64_t> next_id{0};
   std::string own;
@@ -406,7 +434,11 @@ void TileMosaic::AddRaster(int64_t col0, int64_t row0, const cv::Mat& values, co
   const int64_t t = tile_cells_;
   const int64_t col1 = col0 + values.cols;
   const int64_t row1 = row0 + values.rows;
-  bool any = false;
+  const cv::Rect tight =
+      mask.empty() ? cv::Rect(0, 0, values.cols, values.rows) : cv::boundingRect(mask);
+  const CellBox tight_box{col0 + tight.x, row0 + tight.y, col0 + tight.x + tight.width,
+                          row0 + tight.y + tight.height};
+  CellBox added;
   for (int64_t ty = FloorDiv(row0, t); ty * t < row1; ++ty) {
     for (int64_t tx = FloorDiv(col0, t); tx * t < col1; ++tx) {
       // Overlap of the raster with this tile, in grid cells.
@@ -416,6 +448,10 @@ void TileMosaic::AddRaster(int64_t col0, int64_t row0, const cv::Mat& values, co
       const cv::Rect src(static_cast<int>(c0 - col0), static_cast<int>(r0 - row0),
                          static_cast<int>(c1 - c0), static_cast<int>(r1 - r0));
       if (!mask.empty() && cv::countNonZero(mask(src)) == 0) continue;
+      if (max_tiles_ > 0 && tiles_.size() >= max_tiles_ && !tiles_.count(Key(tx, ty))) {
+        ++tiles_refused_;  // A new tile beyond the cap: these cells are dropped.
+        continue;
+      }
       Tile* tile_ptr = TileAt(tx, ty);
       if (!tile_ptr) continue;  // Lost: blending into it would pass a part for the whole.
       Tile& tile = *tile_ptr;
@@ -458,15 +494,12 @@ void TileMosaic::AddRaster(int64_t col0, int64_t row0, const cv::Mat& values, co
           }
         }
       }
-      any = true;
+      added = added.Union(tight_box.Intersect({c0, r0, c1, r1}));
       EnforceBudget();  // This tile is the most recent: spilled last.
     }
   }
-  if (!any) return;
-  const cv::Rect tight =
-      mask.empty() ? cv::Rect(0, 0, values.cols, values.rows) : cv::boundingRect(mask);
-  bounds_ = bounds_.Union({col0 + tight.x, row0 + tight.y, col0 + tight.x + tight.width,
-                           row0 + tight.y + tight.height});
+  if (added.empty()) return;
+  bounds_ = bounds_.Union(added);
 }
 
 void TileMosaic::Render(const CellBox& box, cv::Mat* values, cv::Mat* alpha) const {

@@ -3,6 +3,7 @@
 
 #include "fls/common/cli.h"
 #include "fls/common/config_util.h"
+#include "fls/common/files.h"
 #include "fls/common/log.h"
 #include "fls/link_sim/link_sim_app.h"
 #include "fls/link_sim/relay.h"
@@ -152,6 +153,11 @@ int main(int argc, char** argv) {
   if (vm.count("print-config")) {
     std::cout << fls::ConfigToText(config);
     return fls::kExitOk;
+  }
+  if (!config.stats_json().empty()) {
+    if (auto s = fls::CheckOutputFile(config.stats_json()); !s.ok()) {
+      return fls::Fail(spec.program, "--stats-json: " + s.message(), fls::kExitUsage);
+    }
   }
   if (!fls::InitLogging(spec.program, vm["log-level"].as<std::string>())) {
     return fls::Fail(spec.program, "unknown --log-level", fls::kExitUsage);

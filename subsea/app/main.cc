@@ -6,6 +6,7 @@
 
 #include "fls/common/cli.h"
 #include "fls/common/config_util.h"
+#include "fls/common/files.h"
 #include "fls/common/log.h"
 #include "fls/subsea/offline.h"
 #include "fls/subsea/subsea_app.h"
@@ -146,18 +147,26 @@ int main(int argc, char** argv) {
     std::cout << fls::ConfigToText(config);
     return fls::kExitOk;
   }
+  for (const auto& [flag, path] : {std::pair{"--stats-json", config.stats_json()},
+                                   std::pair{"--truth-json", config.truth_json()}}) {
+    if (path.empty()) continue;
+    if (auto s = fls::CheckOutputFile(path); !s.ok()) {
+      return fls::Fail(spec.program, std::string(flag) + ": " + s.message(), fls::kExitUsage);
+    }
+  }
   if (!fls::InitLogging(spec.program, vm["log-level"].as<std::string>())) {
     return fls::Fail(spec.program, "unknown --log-level", fls::kExitUsage);
   }
 
   if (offline) {
     auto result = fls::subsea::RunOffline(config, vm["out"].as<std::string>(), ::isatty(2) == 1);
-    if (!result.ok()) return fls::Fail(spec.program, result.status().message(), fls::kExitFailure);
+    if (!result.ok())
+      return fls::Fail(spec.program, result.status().message(), fls::ExitCodeOf(result.status()));
     std::cout << "fls-subsea: " << result->frames << " frames, " << result->partials
               << " partial mosaics; mosaic in " << vm["out"].as<std::string>() << "/mosaic.png\n";
     return fls::kExitOk;
   }
   fls::subsea::SubseaApp app(config);
-  if (auto s = app.Run(); !s.ok()) return fls::Fail(spec.program, s.message(), fls::kExitFailure);
+  if (auto s = app.Run(); !s.ok()) return fls::Fail(spec.program, s.message(), fls::ExitCodeOf(s));
   return fls::kExitOk;
 }

@@ -1,6 +1,9 @@
 #include "fls/subsea/offline.h"
 
+#include <signal.h>
+
 #include <chrono>
+#include <csignal>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -15,6 +18,34 @@ namespace fls::subsea {
 namespace {
 
 constexpr uint64_t kMaxPartialCells = 64'000'000;
+
+// SIGINT or SIGTERM during a run: the loop stops after the ping in hand, so the mosaic so far
+// is written and the tile spill folder removed (a default handler would leave it behind).
+volatile std::sig_atomic_t g_stop_signal = 0;
+extern "C" void OnStopSignal(int signo) { g_stop_signal = signo; }
+
+// Installs OnStopSignal for SIGINT and SIGTERM while in scope.
+class StopSignals {
+ public:
+  StopSignals() {
+    g_stop_signal = 0;
+    struct sigaction sa {};
+    sa.sa_handler = OnStopSignal;
+    sigemptyset(&sa.sa_mask);
+    ::sigaction(SIGINT, &sa, &old_int_);
+    ::sigaction(SIGTERM, &sa, &old_term_);
+  }
+  ~StopSignals() {
+    ::sigaction(SIGINT, &old_int_, nullptr);
+    ::sigaction(SIGTERM, &old_term_, nullptr);
+  }
+  StopSignals(const StopSignals&) = delete;
+  StopSignals& operator=(const StopSignals&) = delete;
+
+ private:
+  struct sigaction old_int_ {};
+  struct sigaction old_term_ {};
+};
 
 void DrawProgress(double fraction, uint64_t frames, uint64_t partials) {
   constexpr int kWidth = 40;
@@ -87,7 +118,8 @@ Result<OfflineResult> RunOffline(const config::SubseaConfig& config, const std::
   std::ofstream records(record_path);
   if (!records) return Status::IoError("cannot write " + record_path);
   uint64_t recorded = 0;
-  while (more) {
+  StopSignals stop_signals;
+  while (more && g_stop_signal == 0) {
     more = v.Ping(t, &out);  // The call that finds the end publishes the last partial.
     if (v.counters().frames_processed > recorded) {
       recorded = v.counters().frames_processed;
@@ -102,6 +134,7 @@ Result<OfflineResult> RunOffline(const config::SubseaConfig& config, const std::
     }
   }
   result.frames = v.counters().frames_processed;
+  const int stopped_by = g_stop_signal;
   if (progress) {
     DrawProgress(1.0, result.frames, result.partials);
     std::fputc('\n', stderr);
@@ -116,6 +149,8 @@ Result<OfflineResult> RunOffline(const config::SubseaConfig& config, const std::
   if (Status s = WriteJsonFile((out_path / "detections.json").string(), detections); !s.ok())
     return s;
   result.summary = {{"frames", result.frames},
+                    {"frames_refused", v.counters().frames_refused},
+                    {"frames_clipped", v.counters().frames_clipped},
                     {"partial_mosaics", result.partials},
                     {"detections", detections.size()},
                     {"cell_m", m.cell_m()},
@@ -127,10 +162,16 @@ Result<OfflineResult> RunOffline(const config::SubseaConfig& config, const std::
                     {"utm_north", origin.north},
                     {"wall_s", wall_s},
                     {"frames_per_s", wall_s > 0 ? result.frames / wall_s : 0.0},
+                    {"stopped_by_signal", stopped_by},
                     {"source_error", v.source_status().ok() ? "" : v.source_status().message()}};
   if (Status s = WriteJsonFile((out_path / "offline.json").string(), result.summary); !s.ok())
     return s;
   if (!v.source_status().ok()) return v.source_status();
+  if (stopped_by != 0) {
+    return Status::Unavailable("stopped by signal " + std::to_string(stopped_by) + " after " +
+                               std::to_string(result.frames) + " frames; " + out_dir +
+                               " holds the mosaic of those");
+  }
   return result;
 }
 

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
+#include <filesystem>
 
 #include "fls/common/files.h"
 #include "fls/common/link/queue_journal.h"
@@ -16,6 +17,9 @@ namespace {
 // The link transport's journal in its state directory (common/link/transport.cc).
 constexpr const char* kLinkJournal = "/outgoing.journal";
 constexpr const char* kMissionLog = "/mission.log";
+// A mission log that could not be appended to (a full disk), renamed so that no restart
+// resumes from it.
+constexpr const char* kCutMissionLog = "/mission.log.cut";
 constexpr const char* kDiffers =
     ": the replay differs from the mission that wrote the log (another build or input file?); "
     "move the state directory away to start the mission afresh";
@@ -100,6 +104,13 @@ Result<std::unique_ptr<ResumableVehicle>> ResumableVehicle::Open(
   // The log first: a log of another mission, or a damaged one, is refused before the source
   // is opened.
   if (Status s = EnsureDirectory(dir); !s.ok()) return s;
+  if (std::error_code ec; std::filesystem::exists(dir + kCutMissionLog, ec)) {
+    return Status::Corruption(
+        dir + kCutMissionLog +
+        ": the mission log was cut short when the state disk filled, and the mission went on "
+        "without it; it cannot be resumed (what was sent after the cut is not on record). Move "
+        "the state directory away to start the mission afresh");
+  }
   auto log = MissionLog::Open(dir + kMissionLog);
   if (!log.ok()) return log.status();
   const config::SubseaConfig mission = MissionConfigOf(config);
@@ -237,16 +248,39 @@ Status ResumableVehicle::Record(MissionStep step, const Outbox& made) {
   }
   // The owner hands each step's messages to the link before it asks for the next step.
   if (Status s = Handed(); !s.ok()) return s;
+  if (!log_) return Status::Ok();  // Handed() found the disk full.
   for (const auto& m : made) step.outputs.push_back(DigestOf(m));
-  if (Status s = log_->AppendStep(step); !s.ok()) return s;
+  if (Status s = log_->AppendStep(step); !s.ok()) return GoOnWithoutLog(s);
   unhanded_ = !made.empty() && step.kind != MissionStep::Kind::kStatus;
   return Status::Ok();
 }
 
 Status ResumableVehicle::Handed() {
   if (!log_ || !unhanded_) return Status::Ok();
-  if (Status s = log_->AppendHanded(); !s.ok()) return s;
+  if (Status s = log_->AppendHanded(); !s.ok()) return GoOnWithoutLog(s);
   unhanded_ = false;
+  return Status::Ok();
+}
+
+Status ResumableVehicle::GoOnWithoutLog(const Status& why) {
+  const std::string path = log_->path();
+  const std::string cut = path + ".cut";
+  // A restart must not resume from a log that ends before what was sent: renamed (which
+  // needs no free space), it is refused with the reason instead.
+  std::error_code ec;
+  std::filesystem::rename(path, cut, ec);
+  if (ec) {
+    // Neither recorded nor marked: stopping is the only way not to resume wrongly later.
+    return why.WithContext("the mission log cannot be appended to nor renamed to " + cut + " (" +
+                           ec.message() + ")");
+  }
+  log_.reset();
+  unhanded_ = false;
+  report_.log_cut = why.message();
+  spdlog::error(
+      "{}; the mission goes on WITHOUT its log, renamed {}: a restart from now cannot resume "
+      "the mission (it will say so) until the state directory is moved away",
+      why.message(), cut);
   return Status::Ok();
 }
 

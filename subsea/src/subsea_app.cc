@@ -157,6 +157,8 @@ Status SubseaApp::Run() {
                            {"link", LinkClientJson(link)},
                            {"link_send_errors", send_errors},
                            {"frames_processed", c.frames_processed},
+                           {"frames_refused", c.frames_refused},
+                           {"frames_clipped", c.frames_clipped},
                            {"partial_mosaics_sent", c.partial_mosaics_sent},
                            {"partial_bytes_sent", c.partial_bytes_sent},
                            {"partials_adapted", c.partials_adapted},
@@ -182,6 +184,8 @@ Status SubseaApp::Run() {
                              {"mission_time_s", resumed.mission_time_s},
                              {"unsent", resumed.unsent},
                              {"held_back", resumed.held_back}}},
+                           {"mission_log_durable", resumable.durable()},
+                           {"mission_log_cut", resumed.log_cut},
                            {"mosaic_cell_m", vehicle.mosaic().cell_m()},
                            {"mosaic_spill", SpillJson(vehicle.mosaic())}});
   };

@@ -5,6 +5,7 @@
 #include <string>
 
 #include "fls/common/envelope.h"
+#include "fls/common/limits.h"
 #include "fls/common/log.h"
 
 namespace fls::subsea {
@@ -240,11 +241,22 @@ Result<std::unique_ptr<Vehicle>> Vehicle::Create(const config::SubseaConfig& con
   // The first frame sizes the mosaic's default cell: twice the raw range resolution.
   std::optional<SonarFrame> first = source->Next();
   if (!first) {
-    return source->status().ok() ? Status::InvalidArgument(source->Describe() + " has no frames")
+    return source->status().ok() ? Status::Corruption(source->Describe() + " has no frames")
                                  : source->status();
   }
+  if (Status s = limits::CheckFrame(*first); !s.ok()) {
+    return Status::Corruption(source->Describe() + ": " + s.message());
+  }
   double cell_m = config.mosaic().cell_m();
-  if (cell_m <= 0) cell_m = 2.0 * first->range_resolution_m;
+  const bool default_cell = cell_m <= 0;
+  if (default_cell) cell_m = 2.0 * first->range_resolution_m;
+  if (Status s = limits::CheckCellForFrame(
+          cell_m, *first, config.mosaic().near_cut_m(),
+          default_cell ? "the default cell (twice the first ping's range resolution)"
+                       : "mosaic.cell_m (--cell-m)");
+      !s.ok()) {
+    return s;
+  }
   return std::unique_ptr<Vehicle>(new Vehicle(config, std::move(frame.value()), std::move(source),
                                               simulator, std::move(first), cell_m));
 }
@@ -277,6 +289,14 @@ Vehicle::Vehicle(const config::SubseaConfig& config, geo::LocalFrame frame,
     nav_filter_.emplace(NavFilterConfig{nf.max_speed_mps(), nf.max_accel_mps2(), nf.tolerance_m(),
                                         nf.reacquire_s(), nf.heading_time_constant_s()});
   }
+  if (const uint32_t mb = config.mosaic().max_mosaic_mb(); mb > 0) {
+    mosaic_.set_max_tiles(
+        std::max<size_t>(1, (static_cast<size_t>(mb) << 20) / mosaic_.tile_bytes()));
+  }
+  // A partial holds what the station takes whole: four times its cell bound, in tiles.
+  const uint64_t tile_cells = config.mosaic().tile_cells();
+  partial_.set_max_tiles(
+      std::max<uint64_t>(4, 4 * limits::kMaxPartialCells / (tile_cells * tile_cells)));
   if (const uint32_t mb = config.mosaic().memory_budget_mb(); mb > 0) {
     std::string dir = config.mosaic().spill_dir();
     std::error_code ec;
@@ -326,6 +346,20 @@ Eigen::Vector3d Vehicle::LocalPose(const SonarFrame& f) {
   return {n.x_m, n.y_m, n.heading_deg};
 }
 
+Status Vehicle::CheckPing(const SonarFrame& frame) const {
+  if (Status s = limits::CheckFrame(frame); !s.ok()) return s;
+  if (const auto& n = frame.nav; n && (n->lat_deg != 0.0 || n->lon_deg != 0.0)) {
+    // A fix the mission's grid cannot hold would put the ping at the origin.
+    if (auto xy = frame_.ToLocal({n->lat_deg, n->lon_deg}); !xy.ok()) {
+      return Status::InvalidArgument("ping " + std::to_string(frame.ping_id) + ": its fix " +
+                                     limits::Num(n->lat_deg) + ", " + limits::Num(n->lon_deg) +
+                                     " is off the mission's UTM grid: " + xy.status().message());
+    }
+  }
+  return limits::CheckCellForFrame(mosaic_.cell_m(), frame, cut_.near_m,
+                                   "ping " + std::to_string(frame.ping_id) + ": the mosaic's cell");
+}
+
 bool Vehicle::Ping(double now_s, Outbox* out) {
   if (source_done_) return false;
   // Everything this ping hands to the link counts in the link budget's backlog.
@@ -349,6 +383,16 @@ bool Vehicle::Ping(double now_s, Outbox* out) {
   for (uint64_t id : fresh ? std::exchange(awaiting_next_ping_, {}) : std::vector<uint64_t>{}) {
     SendExecuted(id, now_s, out);
   }
+  if (Status s = CheckPing(*frame); !s.ok()) {
+    ++counters_.frames_refused;
+    if (uint64_t held = 0; refused_log_.Allow(now_s, &held)) {
+      spdlog::warn("{}: refused ({} frames refused so far{})", s.message(),
+                   counters_.frames_refused,
+                   held > 0 ? ", " + std::to_string(held) + " not logged" : "");
+    }
+    if (sim_ && sim_->done()) FinishMission(now_s, out);
+    return true;
+  }
   last_pose_ = LocalPose(*frame);
   frame_time_s_ = frame->timestamp_s;
   NoteNavigationStep(last_pose_.head<2>());
@@ -370,6 +414,7 @@ bool Vehicle::Ping(double now_s, Outbox* out) {
   const PartialPolicy::Action act =
       partial_policy_.OnFrame(last_pose_.x(), last_pose_.y(), last_pose_.z());
   if (act.publish_before && partial_frames_ > 0) PublishPartial(now_s, out);
+  const uint64_t refused_before = mosaic_.tiles_refused() + partial_.tiles_refused();
   mosaic_.AddRaster(raster.col0, raster.row0, raster.values, raster.mask);
   if (act.add) {
     partial_.AddRaster(raster.col0, raster.row0, raster.values, raster.mask);
@@ -381,6 +426,17 @@ bool Vehicle::Ping(double now_s, Outbox* out) {
     ++partial_frames_;
     partial_last_frame_ = frame->ping_id;
     partial_end_s_ = now_s;
+  }
+  if (mosaic_.tiles_refused() + partial_.tiles_refused() > refused_before) {
+    ++counters_.frames_clipped;
+    if (uint64_t held = 0; clipped_log_.Allow(now_s, &held)) {
+      spdlog::error(
+          "ping {}: the mosaic is full ({} tiles, mosaic.max_mosaic_mb {}; a partial at most {} "
+          "tiles): its cells beyond are dropped ({} pings clipped so far{})",
+          frame->ping_id, mosaic_.tile_count(), config_.mosaic().max_mosaic_mb(),
+          partial_.max_tiles(), counters_.frames_clipped,
+          held > 0 ? ", " + std::to_string(held) + " not logged" : "");
+    }
   }
   last_frame_ = frame->ping_id;
   last_frame_s_ = now_s;

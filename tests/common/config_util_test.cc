@@ -1,9 +1,12 @@
 #include "fls/common/config_util.h"
 
 #include <gtest/gtest.h>
+#include <sys/stat.h>
 
 #include <fstream>
 
+#include "fls/common/files.h"
+#include "fls/common/limits.h"
 #include "fls/proto/config.pb.h"
 #include "fls/testing/test_support.h"
 
@@ -84,6 +87,60 @@ TEST(ConfigUtil, PrintedConfigShowsEveryDefaultAndParsesBack) {
   ASSERT_OK(ParseTextConfig(text, "printed", &back));
   EXPECT_EQ(back.bitrate_bps(), 80);
   EXPECT_TRUE(back.has_topside_port());
+}
+
+TEST(ConfigUtil, RefusesDevicesPipesAndDirectoriesAsConfigsNamingWhatTheyAre) {
+  config::SubseaConfig c;
+  for (const auto& [path, kind] :
+       {std::pair{"/dev/zero", "a character device"},
+        std::pair{"/dev/urandom", "a character device"}, std::pair{"/tmp", "a directory"}}) {
+    const Status s = LoadTextConfig(path, &c);
+    ASSERT_FALSE(s.ok()) << path;
+    EXPECT_EQ(s.code(), Status::Code::kInvalidArgument) << path;
+    EXPECT_NE(s.message().find(kind), std::string::npos) << s.message();
+    EXPECT_NE(s.message().find(path), std::string::npos) << s.message();
+  }
+  const std::string fifo = test::TempDir("config_fifo") + "/config.fifo";
+  ASSERT_EQ(::mkfifo(fifo.c_str(), 0600), 0);
+  const Status s = LoadTextConfig(fifo, &c);  // Would block for ever if it were opened.
+  ASSERT_FALSE(s.ok());
+  EXPECT_NE(s.message().find("a pipe"), std::string::npos) << s.message();
+}
+
+TEST(ConfigUtil, RefusesAConfigLargerThanTheBound) {
+  const std::string path = test::TempDir("config_big") + "/big.pb.txt";
+  {
+    std::ofstream out(path);
+    const std::string line = "# a comment that makes the file long\n";
+    for (uint64_t n = 0; n <= limits::kMaxTextFileBytes; n += line.size()) out << line;
+    out << "vehicle_id: 3\n";
+  }
+  config::SubseaConfig c;
+  const Status s = LoadTextConfig(path, &c);
+  ASSERT_FALSE(s.ok());
+  EXPECT_NE(s.message().find("the limit is " + std::to_string(limits::kMaxTextFileBytes)),
+            std::string::npos)
+      << s.message();
+  // With a larger bound it is read.
+  auto text = ReadConfigText(path, limits::kMaxTextFileBytes * 2);
+  ASSERT_OK(text);
+  ASSERT_OK(ParseTextConfig(*text, path, &c));
+  EXPECT_EQ(c.vehicle_id(), 3u);
+}
+
+TEST(Files, AnOutputPathIsCheckedBeforeAnythingIsWritten) {
+  const std::string dir = test::TempDir("output_check");
+  EXPECT_OK(CheckOutputFile(dir + "/stats.json"));
+  const Status is_dir = CheckOutputFile(dir);
+  ASSERT_FALSE(is_dir.ok());
+  EXPECT_NE(is_dir.message().find("is a directory"), std::string::npos) << is_dir.message();
+  const Status no_parent = CheckOutputFile(dir + "/missing/stats.json");
+  ASSERT_FALSE(no_parent.ok());
+  EXPECT_NE(no_parent.message().find("does not exist"), std::string::npos) << no_parent.message();
+  // Writing onto a directory says so (it once said "cannot rename into place: Success").
+  const Status write = WriteJsonFile(dir, nlohmann::json::object());
+  ASSERT_FALSE(write.ok());
+  EXPECT_NE(write.message().find("it is a directory"), std::string::npos) << write.message();
 }
 
 }  // namespace

@@ -94,7 +94,15 @@ class TwoEnds {
         auto arrived = medium_.TakeArrived(now_, e);
         if (!end(e)) continue;
         for (auto& p : arrived) (void)end(e)->OnPacket(now_, p.bytes);
-        for (auto& d : end(e)->TakeDelivered()) got(e).push_back(std::move(d));
+        if (auto& keep = keep_[static_cast<size_t>(e)]) {
+          end(e)->Deliver([&](DeliveredMessage& d) {
+            if (!keep(d)) return false;
+            got(e).push_back(std::move(d));
+            return true;
+          });
+        } else {
+          for (auto& d : end(e)->TakeDelivered()) got(e).push_back(std::move(d));
+        }
         for (auto& ev : end(e)->TakeEvents(now_)) events(e).push_back(ev);
       }
       if (done()) return true;
@@ -122,6 +130,12 @@ class TwoEnds {
     return done();
   }
 
+  // End `e`'s application keeps a delivered message only if `keep` says so (its store can
+  // fail); unset, it keeps every one.
+  void SetKeep(End e, std::function<bool(const DeliveredMessage&)> keep) {
+    keep_[static_cast<size_t>(e)] = std::move(keep);
+  }
+
   // Moves time on (the daemon being down, say) with the medium still running.
   void Wait(double s) {
     now_ += Seconds(s);
@@ -134,6 +148,7 @@ class TwoEnds {
   std::array<std::vector<DeliveredMessage>, 2> got_;
   std::array<std::vector<TransportEvent>, 2> events_;
   std::array<std::vector<std::vector<uint8_t>>, 2> on_air_;
+  std::array<std::function<bool(const DeliveredMessage&)>, 2> keep_;
   Seconds now_{0};
 };
 
@@ -185,6 +200,26 @@ TEST(Transport, DeliversEveryMessageExactlyOnceThroughLossCorruptionDuplicatesAn
   EXPECT_GT(link.end(End::kTopside)->receiver()->stats().packets_refused +
                 link.end(End::kSubsea)->stats().packets_refused,
             0u);
+}
+
+TEST(Transport, AMessageTheReceiverCouldNotKeepIsNotAcknowledgedAndComesAgainUntilKept) {
+  const std::string dir = test::TempDir("transport_refuse");
+  TwoEnds link;
+  link.Open(End::kSubsea, Options(dir + "/subsea"));
+  link.Open(End::kTopside, Options(dir + "/topside"));
+  int refusals = 0;
+  link.SetKeep(End::kTopside, [&](const DeliveredMessage&) { return ++refusals > 2; });
+  const auto bytes = Bytes(3000, 5);  // Several fragments.
+  auto id = link.end(End::kSubsea)->Send(link.now(), MessageClass::kPartialMosaic, bytes);
+  ASSERT_TRUE(id.ok());
+  ASSERT_TRUE(link.RunUntil([&] { return link.end(End::kSubsea)->pending_messages() == 0; }, 900));
+  // Kept on the third delivery, once: the sender was told of it only then.
+  ASSERT_EQ(link.got(End::kTopside).size(), 1u);
+  EXPECT_EQ(link.got(End::kTopside)[0].bytes, bytes);
+  EXPECT_EQ(link.end(End::kTopside)->stats().messages_refused_by_receiver, 2u);
+  ASSERT_FALSE(link.events(End::kSubsea).empty());
+  EXPECT_EQ(link.events(End::kSubsea).back().kind, TransportEvent::Kind::kConfirmed);
+  EXPECT_EQ(link.events(End::kSubsea).back().id, *id);
 }
 
 TEST(Transport, ASenderKilledMidTransferResendsWhatWasQueuedAfterItsRestart) {

@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include "fls/common/mosaic_export.h"
+
 namespace fls {
 namespace {
 
@@ -83,6 +85,70 @@ TEST(TileMosaic, ClearForgetsEverything) {
   m.Clear();
   EXPECT_TRUE(m.Bounds().empty());
   EXPECT_EQ(m.tile_count(), 0u);
+}
+
+TEST(TileMosaic, ACappedMosaicDropsTheCellsOfNewTilesBeyondTheCapAndCountsThem) {
+  TileMosaic m(1.0, 16);
+  m.set_max_tiles(2);
+  // 64 x 16 cells: four tiles side by side; only the first two are made.
+  m.AddRaster(0, 0, cv::Mat(16, 64, CV_8UC1, cv::Scalar(90)), cv::Mat());
+  EXPECT_EQ(m.tile_count(), 2u);
+  EXPECT_EQ(m.tiles_refused(), 2u);
+  EXPECT_EQ(m.Bounds().col1, 32);  // The bounds hold what was kept, not what was offered.
+  // The tiles it has still take data.
+  m.AddRaster(0, 0, cv::Mat(16, 16, CV_8UC1, cv::Scalar(110)), cv::Mat());
+  cv::Mat v, a;
+  m.Render({0, 0, 64, 16}, &v, &a);
+  EXPECT_EQ(v.at<uint8_t>(0, 0), 100);
+  EXPECT_EQ(a.at<uint8_t>(0, 40), 0);
+  EXPECT_EQ(m.tiles_refused(), 2u);
+}
+
+TEST(MosaicExport, TheExportFactorIsTheSmallestThatFitsTheBound) {
+  EXPECT_EQ(ExportFactor({0, 0, 100, 100}, 10000), 1);
+  EXPECT_EQ(ExportFactor({0, 0, 101, 100}, 10000), 2);
+  EXPECT_EQ(ExportFactor({0, 0, 1000000, 1000000}, 64000000), 125);
+  const int f = ExportFactor({-7, 3, 99991, 45678}, 1000000);
+  EXPECT_LE(static_cast<double>(CeilDiv(99998, f)) * CeilDiv(45675, f), 1e6);
+  EXPECT_GT(static_cast<double>(CeilDiv(99998, f - 1)) * CeilDiv(45675, f - 1), 1e6);
+}
+
+TEST(MosaicExport, ADecimatedRenderIsTheMeanOfTheCoveredCellsOfEachBlock) {
+  TileMosaic m(0.5, 16);
+  cv::Mat values(7, 10, CV_8UC1), mask(7, 10, CV_8UC1, cv::Scalar(255));
+  for (int y = 0; y < values.rows; ++y) {
+    for (int x = 0; x < values.cols; ++x)
+      values.at<uint8_t>(y, x) = static_cast<uint8_t>(10 * x + y);
+  }
+  mask.at<uint8_t>(0, 1) = 0;  // An uncovered cell does not pull its block's mean down.
+  m.AddRaster(-3, 5, values, mask);
+  const CellBox box = m.Bounds();
+  cv::Mat v, a;
+  RenderDecimated(
+      box, 3, [&](const CellBox& b, cv::Mat* bv, cv::Mat* ba) { m.Render(b, bv, ba); }, &v, &a);
+  ASSERT_EQ(v.cols, 4);  // ceil(10 / 3)
+  ASSERT_EQ(v.rows, 3);  // ceil(7 / 3)
+  for (int by = 0; by < v.rows; ++by) {
+    for (int bx = 0; bx < v.cols; ++bx) {
+      double sum = 0;
+      int n = 0;
+      for (int y = by * 3; y < std::min(7, by * 3 + 3); ++y) {
+        for (int x = bx * 3; x < std::min(10, bx * 3 + 3); ++x) {
+          if (!mask.at<uint8_t>(y, x)) continue;
+          sum += values.at<uint8_t>(y, x);
+          ++n;
+        }
+      }
+      EXPECT_EQ(a.at<uint8_t>(by, bx), 255);
+      EXPECT_NEAR(v.at<uint8_t>(by, bx), sum / n, 0.5 + 1e-6) << bx << ", " << by;
+    }
+  }
+  // Factor 1 is the plain render.
+  cv::Mat v1, a1, v0, a0;
+  RenderDecimated(
+      box, 1, [&](const CellBox& b, cv::Mat* bv, cv::Mat* ba) { m.Render(b, bv, ba); }, &v1, &a1);
+  m.Render(box, &v0, &a0);
+  EXPECT_EQ(cv::norm(v1, v0, cv::NORM_INF), 0);
 }
 
 }  // namespace

@@ -7,7 +7,8 @@ add_custom_target(fls_fuzz)
 add_custom_target(fls_fuzz_all)
 add_dependencies(fls_fuzz_all fls_fuzz)
 
-# fls_fuzz_target(NAME [QUICK] DEPS ...): QUICK ones need only fls_codecs, so build in a minute.
+# fls_fuzz_target(NAME [QUICK] DEPS ...): QUICK ones run in CI (scripts/fuzz); most need only
+# fls_codecs, so build in a minute.
 function(fls_fuzz_target name)
   cmake_parse_arguments(ARG "QUICK" "" "DEPS" ${ARGN})
   set(source ${CMAKE_CURRENT_SOURCE_DIR}/${name}_fuzz.cc)
@@ -43,6 +44,7 @@ fls_fuzz_target(command_decoder QUICK DEPS fls_codecs)
 fls_fuzz_target(seal_open QUICK DEPS fls_codecs)
 fls_fuzz_target(console_input DEPS fls_topside)
 fls_fuzz_target(vehicle_command DEPS fls_subsea)
+fls_fuzz_target(partial_intake QUICK DEPS fls_topside)
 
 # Writes the generated seeds of every target: fls-fuzz-seeds tests/fuzz/corpus.
 add_executable(fls-fuzz-seeds make_seeds.cc)

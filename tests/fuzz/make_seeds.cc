@@ -5,6 +5,7 @@
 // per target. Exit 0, or 1 with a message when a file cannot be written.
 #include <unistd.h>
 
+#include <cmath>
 #include <cstdint>
 #include <cstdio>
 #include <filesystem>
@@ -16,6 +17,7 @@
 
 #include "fls/common/envelope.h"
 #include "fls/common/framing.h"
+#include "fls/common/image_codec.h"
 #include "fls/common/link/arq.h"
 #include "fls/common/link/packet.h"
 #include "fls/common/link/seal.h"
@@ -367,6 +369,64 @@ void SealSeeds(Writer& w) {
 }  // namespace
 }  // namespace fls
 
+namespace fls {
+namespace {
+
+// What reaches the station's intake: partial mosaics near and far (the adversarial trial's
+// three, across one UTM zone), a duplicate, a status with a fix, from the vehicle to the vessel.
+void PartialIntakeSeeds(Writer& w) {
+  const std::string t = "partial_intake";
+  auto partial = [](uint64_t id, double easting_m, double northing_m, double cell_m, int side) {
+    wire::PartialMosaic p;
+    p.set_id(id);
+    p.set_vehicle_id(1);
+    p.set_first_frame(10 * id);
+    p.set_last_frame(10 * id + 9);
+    auto* g = p.mutable_georef();
+    g->set_utm_zone(31);
+    g->set_utm_north(true);
+    g->set_top_left_easting_m(std::round(easting_m / cell_m) * cell_m);
+    g->set_top_left_northing_m(std::round(northing_m / cell_m) * cell_m);
+    g->set_cell_m(cell_m);
+    p.set_width_cells(side);
+    p.set_height_cells(side);
+    p.set_codec(wire::CODEC_PNG);
+    const cv::Mat image(side, side, CV_8UC1, cv::Scalar(static_cast<double>(40 + 20 * id)));
+    auto png = EncodeGrey(image, GreyCodec::kPng, 0);
+    FLS_FUZZ_CHECK(png.ok(), png.status().message());
+    p.set_image(std::string(png->begin(), png->end()));
+    return p;
+  };
+  auto from_vehicle = [](const google::protobuf::MessageLite& m, wire::MessageKind kind,
+                         uint64_t id) { return MakeEnvelope(1, kVesselId, id, kind, 12.5, m); };
+  Bytes trial, near;
+  const wire::PartialMosaic first = partial(1, 656000, 4773000, 0.2, 8);
+  fuzz::AppendChunk(&trial, from_vehicle(first, wire::KIND_PARTIAL_MOSAIC, 1));
+  fuzz::AppendChunk(
+      &trial, from_vehicle(partial(2, 200000, 9000000, 0.2, 8), wire::KIND_PARTIAL_MOSAIC, 2));
+  fuzz::AppendChunk(&trial,
+                    from_vehicle(partial(3, 830000, 100, 0.2, 8), wire::KIND_PARTIAL_MOSAIC, 3));
+  w.Write(t, "trial_far_partials", trial);
+  wire::VehicleStatus status;
+  status.mutable_pose()->set_lat_deg(43.095);
+  status.mutable_pose()->set_lon_deg(5.93);
+  status.set_partial_mosaics_sent(3);
+  fuzz::AppendChunk(&near, from_vehicle(status, wire::KIND_VEHICLE_STATUS, 1));
+  fuzz::AppendChunk(
+      &near, from_vehicle(partial(1, 737000, 4775000, 0.1, 16), wire::KIND_PARTIAL_MOSAIC, 2));
+  fuzz::AppendChunk(
+      &near, from_vehicle(partial(2, 737001.6, 4775000, 0.1, 16), wire::KIND_PARTIAL_MOSAIC, 3));
+  fuzz::AppendChunk(&near, from_vehicle(partial(2, 737001.6, 4775000, 0.1, 16),
+                                        wire::KIND_PARTIAL_MOSAIC, 4));  // A duplicate.
+  wire::PartialMosaic coarse = partial(3, 737000, 4775000, 2.0, 4);
+  coarse.set_detail(true);
+  fuzz::AppendChunk(&near, from_vehicle(coarse, wire::KIND_PARTIAL_MOSAIC, 5));
+  w.Write(t, "status_then_partials", near);
+}
+
+}  // namespace
+}  // namespace fls
+
 int main(int argc, char** argv) {
   if (argc != 2) {
     std::fprintf(stderr, "usage: fls-fuzz-seeds CORPUS_DIR (tests/fuzz/corpus)\n");
@@ -387,6 +447,7 @@ int main(int argc, char** argv) {
   fls::ConsoleSeeds(w);
   fls::VehicleSeeds(w);
   fls::SealSeeds(w);
+  fls::PartialIntakeSeeds(w);
   fs::remove_all(scratch, ec);
   if (!w.ok()) return 1;
   std::printf("fls-fuzz-seeds: seeds written under %s\n", root.c_str());

@@ -392,6 +392,39 @@ TEST(ResumableVehicle, AGoBackInProgressAtTheKillIsFlownOnAndItsRepeatIsAnswered
   EXPECT_EQ(v->vehicle().counters().commands_duplicate, 1u);
 }
 
+TEST(ResumableVehicle, AFullStateDiskCutsTheLogAndTheMissionGoesOnWithTheSameMessages) {
+  const std::string dir = test::TempDir("resume_full");
+  const Scenario s = RecordingMission(dir, dir + "/state");
+  const FakeLink want = Uninterrupted(s);
+  FakeLink link;
+  {
+    auto v = Open(s.config, link);
+    ASSERT_NE(v, nullptr);
+    const size_t half = IndexOfPing(s.script, 25);
+    RunEvents(*v, s.script, 0, half, &link, 0);
+    ASSERT_TRUE(v->durable());
+    {
+      // The disk fills: no record fits any more.
+      test::FileSizeLimit full(std::filesystem::file_size(dir + "/state/mission.log"));
+      RunEvents(*v, s.script, half, s.script.size(), &link, 0);
+    }
+    EXPECT_FALSE(v->durable());
+    EXPECT_NE(v->resume_report().log_cut.find("mission.log"), std::string::npos)
+        << v->resume_report().log_cut;
+    EXPECT_TRUE(v->vehicle().mission_complete());
+  }
+  ExpectSameMessages(link, want, "the state disk full from ping 25");
+  // The log was set aside, and a restart says it cannot resume rather than resuming wrongly.
+  EXPECT_FALSE(std::filesystem::exists(dir + "/state/mission.log"));
+  EXPECT_TRUE(std::filesystem::exists(dir + "/state/mission.log.cut"));
+  auto again = ResumableVehicle::Open(s.config, link.Pending());
+  ASSERT_FALSE(again.ok());
+  EXPECT_NE(again.status().message().find("mission.log.cut"), std::string::npos)
+      << again.status().message();
+  EXPECT_NE(again.status().message().find("Move the state directory away"), std::string::npos)
+      << again.status().message();
+}
+
 TEST(ResumableVehicle, RefusesToResumeWhenTheReplayDiffersFromTheLog) {
   const std::string dir = test::TempDir("resume");
   const Scenario s = RecordingMission(dir, dir + "/state");

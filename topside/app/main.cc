@@ -3,6 +3,7 @@
 
 #include "fls/common/cli.h"
 #include "fls/common/config_util.h"
+#include "fls/common/files.h"
 #include "fls/common/log.h"
 #include "fls/topside/fleet.h"
 #include "fls/topside/station.h"
@@ -112,7 +113,10 @@ int main(int argc, char** argv) {
       *config.add_vehicle() = std::move(vehicle).value();
     }
   }
-  if (auto s = fls::topside::ValidateConfig(config); !s.ok()) {
+  // --print-config shows what would run, so it does not need the output folder yet.
+  fls::config::TopsideConfig checked = config;
+  if (vm.count("print-config") && checked.out_dir().empty()) checked.set_out_dir("OUT");
+  if (auto s = fls::topside::ValidateConfig(checked); !s.ok()) {
     const std::string where =
         vm.count("config")
             ? fls::WhereConfigSets(vm["config"].as<std::string>(), config, s.message())
@@ -137,11 +141,16 @@ int main(int argc, char** argv) {
     std::cout << fls::ConfigToText(config);
     return fls::kExitOk;
   }
+  if (!config.stats_json().empty()) {
+    if (auto s = fls::CheckOutputFile(config.stats_json()); !s.ok()) {
+      return fls::Fail(spec.program, "--stats-json: " + s.message(), fls::kExitUsage);
+    }
+  }
   if (!fls::InitLogging(spec.program, vm["log-level"].as<std::string>())) {
     return fls::Fail(spec.program, "unknown --log-level", fls::kExitUsage);
   }
 
   fls::topside::TopsideApp app(config);
-  if (auto s = app.Run(); !s.ok()) return fls::Fail(spec.program, s.message(), fls::kExitFailure);
+  if (auto s = app.Run(); !s.ok()) return fls::Fail(spec.program, s.message(), fls::ExitCodeOf(s));
   return fls::kExitOk;
 }

@@ -4,13 +4,16 @@
 #include <google/protobuf/text_format.h>
 
 #include <algorithm>
+#include <cmath>
 #include <filesystem>
 
 #include "fls/common/append_log.h"
 #include "fls/common/config_util.h"
 #include "fls/common/envelope.h"
 #include "fls/common/files.h"
+#include "fls/common/geo.h"
 #include "fls/common/gis_export.h"
+#include "fls/common/limits.h"
 #include "fls/common/log.h"
 #include "fls/common/mosaic_export.h"
 
@@ -53,6 +56,19 @@ Status ValidateConfig(const config::TopsideConfig& c) {
   }
   if (Blend b; !ParseBlend(c.blend(), &b)) {
     return bad("blend '" + c.blend() + "' is not mean, average or new_only");
+  }
+  if (!(c.operating_area_radius_m() >= 1 &&
+        c.operating_area_radius_m() <= limits::kMaxOperatingRadiusM)) {
+    return bad("operating_area_radius_m must be in [1, " +
+               limits::Num(limits::kMaxOperatingRadiusM) + "]");
+  }
+  if (c.has_operating_area_lat_deg() != c.has_operating_area_lon_deg()) {
+    return bad("operating_area_lat_deg and operating_area_lon_deg go together");
+  }
+  if (c.has_operating_area_lat_deg() && !(std::abs(c.operating_area_lat_deg()) <= 84.0 &&
+                                          std::abs(c.operating_area_lon_deg()) <= 180.0)) {
+    return bad(
+        "operating_area_lat_deg/lon_deg: latitude must be within +-84 deg and longitude +-180 deg");
   }
   return Status::Ok();
 }
@@ -106,27 +122,33 @@ Station::Station(const config::TopsideConfig& config)
       mosaic_(config.cell_m(), 256, BlendOf(config.blend())),
       commands_(config.command_retry_s()) {}
 
-void Station::HandleMessage(std::span<const uint8_t> bytes, double now_s, Outbox* out) {
+Status Station::HandleMessage(std::span<const uint8_t> bytes, double now_s, Outbox* out) {
   counters_.bytes_received += bytes.size();
   auto env = ParseEnvelope(bytes);
   if (!env.ok()) {
     ++counters_.messages_bad;
     spdlog::warn("dropped a message from the link: {}", env.status().message());
-    return;
+    return Status::Ok();
   }
   if (env->destination_id() != kVesselId) {
     ++counters_.messages_bad;
     spdlog::warn("dropped {} addressed to {}, not the vessel", KindName(env->kind()),
                  env->destination_id());
-    return;
+    return Status::Ok();
   }
   if (log_ && !replaying_) {
     if (Status s = log_->Append(bytes); !s.ok()) {
+      // Not used either: what a restart would not have is not acted on nor acknowledged, and
+      // the vehicle sends it again (over a modem) until there is room.
       ++counters_.log_errors;
-      spdlog::error(
-          "received-messages log: {} (the message is used, but a restart will not "
-          "have it)",
-          s.message());
+      if (uint64_t held = 0; log_error_log_.Allow(now_s, &held)) {
+        spdlog::error(
+            "received-messages log: {}: the {} is not kept, so not used nor acknowledged ({} "
+            "so far{})",
+            s.message(), KindName(env->kind()), counters_.log_errors,
+            held > 0 ? ", " + std::to_string(held) + " not logged" : "");
+      }
+      return s;
     }
   }
   if (!replaying_) {
@@ -145,7 +167,20 @@ void Station::HandleMessage(std::span<const uint8_t> bytes, double now_s, Outbox
         spdlog::warn("{}", s.message());
         break;
       }
+      auto place = CheckPartialPlace(pm);
+      if (!place.ok()) {
+        if (refused_partials_.insert({pm.vehicle_id(), pm.id()}).second) {
+          ++counters_.partial_mosaics_refused;
+        }
+        if (uint64_t held = 0; refused_log_.Allow(now_s, &held)) {
+          spdlog::warn("refused: {} ({} refused so far{})", place.status().message(),
+                       counters_.partial_mosaics_refused,
+                       held > 0 ? ", " + std::to_string(held) + " not logged" : "");
+        }
+        break;
+      }
       auto added = mosaic_.Add(pm);
+      if (added.ok() && !area_centre_) area_centre_ = *place;
       if (!added.ok()) {
         ++counters_.partial_mosaics_bad;
         spdlog::warn("refused: {}", added.status().message());
@@ -220,6 +255,7 @@ void Station::HandleMessage(std::span<const uint8_t> bytes, double now_s, Outbox
                    env->source_id());
   }
   Tick(now_s, out);
+  return Status::Ok();
 }
 
 void Station::Tick(double now_s, Outbox* out) {
@@ -232,16 +268,70 @@ void Station::Tick(double now_s, Outbox* out) {
 }
 
 bool Station::Complete() const {
+  // A partial refused (outside the operating area, too large) is accounted for: it will not
+  // be any more in later.
   return last_status_ && last_status_->mission_state() == wire::MISSION_COMPLETE &&
-         counters_.partial_mosaics_received >= last_status_->partial_mosaics_sent() &&
+         counters_.partial_mosaics_received + counters_.partial_mosaics_refused >=
+             last_status_->partial_mosaics_sent() &&
          commands_.AllAnswered();
+}
+
+Result<Eigen::Vector2d> Station::CheckPartialPlace(const wire::PartialMosaic& pm) const {
+  const auto& g = pm.georef();
+  const std::string what =
+      std::string(pm.detail() ? "detail" : "partial") + " mosaic " + std::to_string(pm.id());
+  auto bad = [&](const std::string& m) { return Status::InvalidArgument(what + ": " + m); };
+  if (!(g.cell_m() > 0 && std::isfinite(g.cell_m()) && std::isfinite(g.top_left_easting_m()) &&
+        std::isfinite(g.top_left_northing_m()))) {
+    return bad("its georeference is not finite (cell_m " + limits::Num(g.cell_m()) + ")");
+  }
+  const double width_m = pm.width_cells() * g.cell_m();
+  const double height_m = pm.height_cells() * g.cell_m();
+  if (!(width_m <= limits::kMaxPartialSideM && height_m <= limits::kMaxPartialSideM)) {
+    return bad("spans " + limits::Num(width_m) + " x " + limits::Num(height_m) +
+               " m, more than the bound of " + limits::Num(limits::kMaxPartialSideM) + " m a side");
+  }
+  double grid_cell_m = config_.cell_m();
+  if (!(grid_cell_m > 0)) grid_cell_m = mosaic_.mosaic() ? mosaic_.mosaic()->cell_m() : g.cell_m();
+  const double resampled = (width_m / grid_cell_m) * (height_m / grid_cell_m);
+  if (!(resampled <= static_cast<double>(limits::kMaxResampledCells))) {
+    return bad("its " + limits::Num(g.cell_m()) + " m cells onto the station's " +
+               limits::Num(grid_cell_m) + " m grid would cover " + limits::Num(resampled) +
+               " cells, more than the bound " +
+               limits::Num(static_cast<double>(limits::kMaxResampledCells)));
+  }
+  const Eigen::Vector2d centre(g.top_left_easting_m() + 0.5 * width_m,
+                               g.top_left_northing_m() - 0.5 * height_m);
+  Eigen::Vector2d area = centre;
+  std::string area_name = "the first partial's centre";
+  if (area_centre_) {
+    area = *area_centre_;
+    area_name = "the operating area's centre";
+  } else if (config_.has_operating_area_lat_deg()) {
+    auto utm =
+        geo::LatLonToUtmInZone({config_.operating_area_lat_deg(), config_.operating_area_lon_deg()},
+                               g.utm_zone(), g.utm_north());
+    if (!utm.ok()) return bad("the operating area's centre: " + utm.status().message());
+    area = {utm->easting_m, utm->northing_m};
+    area_name = "the operating area's centre";
+  }
+  const double distance_m = (centre - area).norm();
+  const double radius_m = config_.operating_area_radius_m();
+  if (!(distance_m <= radius_m)) {
+    return bad("its centre (E" + limits::Num(centre.x()) + " N" + limits::Num(centre.y()) +
+               ") is " + limits::Num(distance_m) + " m from " + area_name + " (E" +
+               limits::Num(area.x()) + " N" + limits::Num(area.y()) +
+               "), outside the operating area's radius of " + limits::Num(radius_m) +
+               " m (operating_area_radius_m)");
+  }
+  return area;
 }
 
 Status Station::OpenLog(const std::string& path) {
   Outbox ignored;
   replaying_ = true;
   auto log = AppendLog::Open(path, [&](std::span<const uint8_t> record) {
-    HandleMessage(record, 0.0, &ignored);
+    (void)HandleMessage(record, 0.0, &ignored);  // Replaying: nothing is appended.
     ++counters_.messages_restored;
   });
   replaying_ = false;
@@ -356,11 +446,16 @@ Status Station::Export(const std::string& dir) const {
   if (mosaic_.empty()) return Status::Ok();
   const TileMosaic& m = *mosaic_.mosaic();
   const CellBox box = mosaic_.Bounds();
+  // Within the operating area the box is bounded, but not always small enough for one raster:
+  // a larger one is exported at a whole multiple of the grid's cell.
+  const int factor = ExportFactor(box, limits::kMaxExportCells);
   cv::Mat values, alpha;
-  mosaic_.Render(box, &values, &alpha);  // Detail mosaics over the coarse cells they cover.
+  RenderDecimated(  // Detail mosaics over the coarse cells they cover.
+      box, factor, [&](const CellBox& b, cv::Mat* v, cv::Mat* a) { mosaic_.Render(b, v, a); },
+      &values, &alpha);
   const RasterGeoref georef{.top_left_easting_m = m.EastingOf(box.col0),
                             .top_left_northing_m = m.NorthingOf(box.row0),
-                            .cell_m = m.cell_m(),
+                            .cell_m = m.cell_m() * factor,
                             .utm_zone = mosaic_.zone()->utm_zone,
                             .utm_north = mosaic_.zone()->utm_north};
   if (Status s =
@@ -395,6 +490,7 @@ nlohmann::json Station::StatsJson() const {
       {"partial_mosaics_received", counters_.partial_mosaics_received},
       {"partial_mosaics_duplicate", counters_.partial_mosaics_duplicate},
       {"partial_mosaics_bad", counters_.partial_mosaics_bad},
+      {"partial_mosaics_refused", counters_.partial_mosaics_refused},
       {"detail_mosaics_received", counters_.detail_mosaics_received},
       {"partial_summaries_received", counters_.partial_summaries_received},
       {"detections_topside", detections_.size()},

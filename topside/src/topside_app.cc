@@ -31,6 +31,9 @@ struct Channel {
   std::unique_ptr<Station> station;
   std::unique_ptr<LinkClient> link;
   double last_export_s = -1e9;
+  // The last export's outcome: a failed one (a full disk) is tried again every
+  // export_interval_s, and one still failed at the end makes the station's exit non-zero.
+  Status export_status;
 
   // "vehicle 'a': " in front of a fleet's log lines and errors; nothing for a lone vehicle.
   std::string Prefix() const { return name.empty() ? "" : "vehicle '" + name + "': "; }
@@ -114,9 +117,14 @@ Status TopsideApp::Run() {
   Status result;
   bool stopping = false;
   auto export_now = [&](Channel& c) {
-    if (Status s = c.station->Export(c.config.out_dir()); !s.ok()) {
-      spdlog::error("{}export: {}", c.Prefix(), s.message());
+    Status s = c.station->Export(c.config.out_dir());
+    if (!s.ok()) {
+      spdlog::error("{}export: {} (tried again in {} s)", c.Prefix(), s.message(),
+                    config_.export_interval_s());
+    } else if (!c.export_status.ok()) {
+      spdlog::info("{}export: written again after a failure", c.Prefix());
     }
+    c.export_status = s;
     c.last_export_s = clock.Now().count();
   };
   auto send_all = [&](Channel& c, Station::Outbox& out) {
@@ -283,7 +291,9 @@ Status TopsideApp::Run() {
         {[&](std::vector<uint8_t> payload) {
            Station::Outbox out;
            const uint64_t before = c.station->counters().partial_mosaics_received;
-           c.station->HandleMessage(payload, clock.Now().count(), &out);
+           if (!c.station->HandleMessage(payload, clock.Now().count(), &out).ok()) {
+             c.link->RefuseDelivery();  // Not stored: the vehicle sends it again.
+           }
            send_all(c, out);
            if (c.station->counters().partial_mosaics_received != before &&
                clock.Now().count() - c.last_export_s >= config_.export_interval_s()) {
@@ -318,6 +328,10 @@ Status TopsideApp::Run() {
         Station::Outbox out;
         c->station->Tick(clock.Now().count(), &out);
         send_all(*c, out);
+        if (!c->export_status.ok() &&
+            clock.Now().count() - c->last_export_s >= config_.export_interval_s()) {
+          export_now(*c);
+        }
       }
       check_complete();
       // A crash (kill -9) leaves the last of these: what a soak reads of a killed station.
@@ -346,6 +360,11 @@ Status TopsideApp::Run() {
   });
   io.run();
 
+  for (const auto& c : channels) {
+    if (!c->export_status.ok() && result.ok()) {
+      result = c->Named(c->export_status.WithContext("the last export failed"));
+    }
+  }
   if (Status s = write_stats(); !s.ok() && result.ok()) result = s;
   return result;
 }

@@ -434,7 +434,7 @@ Status ArqReceiver::OnPacket(Seconds now, std::span<const uint8_t> bytes) {
     auto outcome = reassembler_.Add(now, *data);
     switch (outcome.kind) {
       case Reassembler::Outcome::Kind::kCompleted:
-        Complete(now, data->message_id, std::move(outcome.message));
+        Complete(now, data->message_id, std::move(outcome.message), data->fragment_count);
         break;
       case Reassembler::Outcome::Kind::kDuplicate:
         ++stats_.fragments_duplicate;
@@ -465,8 +465,11 @@ void ArqReceiver::HandlePoll(Seconds now, uint32_t poll_id) {
   }
 }
 
-void ArqReceiver::Complete(Seconds now, uint64_t id, std::vector<uint8_t> message) {
-  delivered_.push_back(DeliveredMessage{.id = id, .at = now, .bytes = std::move(message)});
+void ArqReceiver::Complete(Seconds now, uint64_t id, std::vector<uint8_t> message,
+                           uint32_t fragment_count) {
+  delivered_.push_back(DeliveredMessage{
+      .id = id, .at = now, .bytes = std::move(message), .fragment_count = fragment_count});
+  forgotten_.erase(id);
   ++stats_.messages_delivered;
   delivered_order_.push_back(id);
   delivered_set_.insert(id);
@@ -527,7 +530,7 @@ void ArqReceiver::TryRepair(Seconds now, uint64_t id) {
           ++stats_.fragments_repaired;
         }
         if (outcome.kind == Reassembler::Outcome::Kind::kCompleted) {
-          Complete(now, id, std::move(outcome.message));  // Erases the repairs.
+          Complete(now, id, std::move(outcome.message), r.fragment_count);  // Erases the repairs.
           return;
         }
       }
@@ -554,6 +557,9 @@ std::optional<std::vector<uint8_t>> ArqReceiver::NextPacket(Seconds now) {
       e.complete = true;
     } else if (const auto* map = reassembler_.Received(id)) {
       e.received = *map;
+    } else if (auto f = forgotten_.find(id); f != forgotten_.end()) {
+      e.received.assign(f->second, false);  // None kept: the sender sends them all again.
+      forgotten_.erase(f);
     } else {
       continue;  // Expired since: nothing to report.
     }
@@ -578,5 +584,16 @@ std::optional<std::vector<uint8_t>> ArqReceiver::NextPacket(Seconds now) {
 }
 
 std::vector<DeliveredMessage> ArqReceiver::TakeDelivered() { return std::exchange(delivered_, {}); }
+
+void ArqReceiver::Forget(const DeliveredMessage& message) {
+  if (!delivered_set_.erase(message.id)) return;
+  if (auto it = std::find(delivered_order_.begin(), delivered_order_.end(), message.id);
+      it != delivered_order_.end()) {
+    delivered_order_.erase(it);
+  }
+  reassembler_.ForgetCompleted(message.id);
+  if (message.fragment_count > 0) forgotten_[message.id] = message.fragment_count;
+  Touch(message.id);
+}
 
 }  // namespace fls::link

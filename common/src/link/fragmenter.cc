@@ -147,6 +147,14 @@ Reassembler::Outcome Reassembler::Add(Seconds now, const DataPacket& f) {
   return Outcome{.kind = Outcome::Kind::kCompleted, .message = std::move(message), .reason = {}};
 }
 
+void Reassembler::ForgetCompleted(uint64_t id) {
+  if (completed_.erase(id) == 0) return;
+  if (auto it = std::find(completed_order_.begin(), completed_order_.end(), id);
+      it != completed_order_.end()) {
+    completed_order_.erase(it);
+  }
+}
+
 size_t Reassembler::Expire(Seconds now) {
   size_t dropped = 0;
   for (auto it = partials_.begin(); it != partials_.end();) {

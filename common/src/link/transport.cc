@@ -240,20 +240,29 @@ Status Transport::OnPacket(Seconds now, std::span<const uint8_t> bytes) {
   if (s.code() == Status::Code::kCorruption) ++stats_.packets_refused;
   if (ack) return s;
   for (DeliveredMessage& d : receiver_->TakeDelivered()) {
-    if (received_) {
-      Result<ReceivedIds::Verdict> v = received_->Accept(0, d.id);
-      if (!v.ok()) {
-        // Not recorded, so not acted on: deliver anyway rather than lose it, and say so.
-        ++stats_.journal_errors;
-      } else if (*v != ReceivedIds::Verdict::kNew) {
-        ++stats_.messages_duplicate;
-        continue;
-      }
+    // Recorded as received only once the application has kept it (Accepted).
+    if (received_ && received_->Check(0, d.id) != ReceivedIds::Verdict::kNew) {
+      ++stats_.messages_duplicate;
+      continue;
     }
     ++stats_.messages_delivered;
     delivered_.push_back(std::move(d));
   }
   return s;
+}
+
+void Transport::Accepted(const DeliveredMessage& message) {
+  if (!received_ || message.id == 0) return;
+  if (Result<ReceivedIds::Verdict> v = received_->Accept(0, message.id); !v.ok()) {
+    // The application has it; a restart may have it delivered again, which it drops by id.
+    ++stats_.journal_errors;
+    last_journal_error_ = v.status().message();
+  }
+}
+
+void Transport::Refused(const DeliveredMessage& message) {
+  ++stats_.messages_refused_by_receiver;
+  if (receiver_ && message.id != 0) receiver_->Forget(message);
 }
 
 std::optional<std::vector<uint8_t>> Transport::NextPacket(Seconds now) {
@@ -307,7 +316,21 @@ std::optional<Seconds> Transport::NextTimer(Seconds now) const {
   return t;
 }
 
-std::vector<DeliveredMessage> Transport::TakeDelivered() { return std::exchange(delivered_, {}); }
+std::vector<DeliveredMessage> Transport::TakeDelivered() {
+  std::vector<DeliveredMessage> out = std::exchange(delivered_, {});
+  for (const DeliveredMessage& d : out) Accepted(d);
+  return out;
+}
+
+void Transport::Deliver(const std::function<bool(DeliveredMessage&)>& keep) {
+  for (DeliveredMessage& d : std::exchange(delivered_, {})) {
+    if (keep(d)) {
+      Accepted(d);
+    } else {
+      Refused(d);
+    }
+  }
+}
 
 std::vector<TransportEvent> Transport::TakeEvents(Seconds now) {
   if (sender_ != nullptr) {

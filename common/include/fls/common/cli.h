@@ -6,6 +6,8 @@
 #include <optional>
 #include <string>
 
+#include "fls/common/status.h"
+
 namespace fls {
 
 inline constexpr int kExitOk = 0;
@@ -27,6 +29,13 @@ struct CliSpec {
 std::optional<int> ParseCommandLine(const CliSpec& spec,
                                     boost::program_options::options_description& options, int argc,
                                     char** argv, boost::program_options::variables_map* vm);
+
+// The exit code for a daemon's or tool's failure: a value it was given that is out of bounds
+// or inconsistent (InvalidArgument: a flag, a config, a cell size for the sonar) is bad usage
+// (2); everything else is a failure at run time (1).
+inline int ExitCodeOf(const Status& status) {
+  return status.code() == Status::Code::kInvalidArgument ? kExitUsage : kExitFailure;
+}
 
 // Prints "program: message" on stderr and returns `code`.
 int Fail(const std::string& program, const std::string& message, int code);

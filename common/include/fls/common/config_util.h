@@ -4,8 +4,10 @@
 
 #include <google/protobuf/message.h>
 
+#include <cstdint>
 #include <string>
 
+#include "fls/common/limits.h"
 #include "fls/common/status.h"
 
 namespace fls {
@@ -14,7 +16,12 @@ namespace fls {
 Status ParseTextConfig(const std::string& text, const std::string& source,
                        google::protobuf::Message* message);
 
-// Reads and parses the file at `path`.
+// The text of the config or command file at `path`: a regular file (a directory, a device such
+// as /dev/zero or a pipe is refused) of at most `max_bytes`. Errors name the file and why.
+Result<std::string> ReadConfigText(const std::string& path,
+                                   uint64_t max_bytes = limits::kMaxTextFileBytes);
+
+// Reads (as ReadConfigText) and parses the file at `path`.
 Status LoadTextConfig(const std::string& path, google::protobuf::Message* message);
 
 // Where the config file at `path` sets the field a validation error is about: `message` starts

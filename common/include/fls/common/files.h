@@ -11,6 +11,11 @@
 
 namespace fls {
 
+// OK if a file can be written at `path` (it is not a directory, its directory exists and is
+// writable), so an output named by a flag is refused at start rather than at exit. The
+// message names the path and what is wrong.
+Status CheckOutputFile(const std::string& path);
+
 // Writes `bytes` to `path` through a temporary file and a rename, so readers see the old
 // file or the new one, never a partial one.
 Status WriteFileAtomic(const std::string& path, std::span<const uint8_t> bytes);

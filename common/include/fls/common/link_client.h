@@ -70,6 +70,10 @@ class LinkClient {
   Status Send(std::vector<uint8_t> envelope);
   // Tells the modem where this end is (for a live range); sent again on every connection.
   void ReportPosition(double x_m, double y_m, double depth_m);
+  // From on_payload only: the message in hand could not be kept (its store failed). Over a
+  // modem it is then not acknowledged, and the far end sends it again; over whole frames there
+  // is no acknowledgement to hold back (counted all the same).
+  void RefuseDelivery() { refuse_delivery_ = true; }
   void Stop();
 
   bool connected() const { return connection_ && connection_->open(); }
@@ -111,6 +115,7 @@ class LinkClient {
   std::optional<wire::ModemPosition> position_;
   bool pumping_ = false;
   bool pump_again_ = false;
+  bool refuse_delivery_ = false;  // Set by RefuseDelivery() during on_payload.
   bool stopped_ = false;
   bool warned_ = false;
   uint64_t connection_serial_ = 0;

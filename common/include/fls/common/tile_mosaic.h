@@ -100,6 +100,14 @@ class TileMosaic {
 
   // Every tile that received data: in memory, spilled, or lost (see spill_status()).
   size_t tile_count() const { return tiles_.size(); }
+  // At most `max_tiles` tiles (0: no cap), so memory and spill files are bounded whatever the
+  // rasters' extent: cells that would need a new tile beyond the cap are dropped, and counted.
+  void set_max_tiles(size_t max_tiles) { max_tiles_ = max_tiles; }
+  size_t max_tiles() const { return max_tiles_; }
+  // Times a raster's part was dropped for a tile beyond the cap.
+  uint64_t tiles_refused() const { return tiles_refused_; }
+  // Bytes of one tile's data (sum and weight).
+  size_t tile_bytes() const { return TileBytes(); }
   // Bytes of tile data held in memory (spilled tiles are not counted).
   size_t memory_bytes() const;
   // Drops all data, removes the spill files written so far and resets spill_status(); spilling
@@ -191,10 +199,17 @@ class TileMosaic {
   // out of memory (see FindTile); nothing else about a tile changes in a const method.
   std::unordered_map<uint64_t, std::unique_ptr<Tile>> tiles_;
   CellBox bounds_;
+  size_t max_tiles_ = 0;
+  uint64_t tiles_refused_ = 0;
   // Null while spilling is off. Const methods update it through the pointer: it is the
   // cache's bookkeeping (see FindTile).
   std::unique_ptr<Spill> spill_;
 };
+
+// Removes the spill folders under `dir` (fls_tiles_<pid>_<n>) left by processes that no longer
+// run (killed before their destructors could), so a crash does not leave the disk filling up.
+// Returns how many it removed. EnableSpill calls it.
+size_t RemoveStaleSpillDirs(const std::string& dir);
 
 // Floor and ceiling division for signed grid indices.
 inline int64_t FloorDiv(int64_t a, int64_t b) {

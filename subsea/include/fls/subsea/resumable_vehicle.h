@@ -63,6 +63,8 @@ struct ResumeReport {
   size_t held_back = 0;         // Messages made again and not sent (the link had them).
   double wall_s = 0.0;          // The fast-forward's wall time.
   std::string note;             // The log's torn tail, if any.
+  // Why the log was given up during the mission (a full disk), "" while it is kept.
+  std::string log_cut;
 };
 
 class ResumableVehicle {
@@ -82,8 +84,9 @@ class ResumableVehicle {
   // The next ping, at next_ping_s(). `link_backlog_bytes`: the link's own measure of its queue,
   // which replaces the link budget's model of it when larger (Vehicle::SetLinkBacklog). Appends
   // the messages to hand to the link, then call Handed(). False when the planned pings are
-  // done. IoError when the log cannot record the step: nothing is appended then, and the
-  // vehicle must stop (a restart could not tell what it sent).
+  // done. When the log cannot record the step (a full disk) the mission goes on without it
+  // (GoOnWithoutLog); IoError only when it can neither record nor mark the log, and then
+  // nothing is appended and the vehicle must stop (a restart could not tell what it sent).
   Result<bool> Ping(std::optional<uint64_t> link_backlog_bytes, Outbox* out);
   // An Envelope from the link (Vehicle::HandleMessage), as Ping for the rest.
   Status HandleMessage(std::span<const uint8_t> bytes, double now_s, Outbox* out);
@@ -115,6 +118,10 @@ class ResumableVehicle {
   bool Make(const MissionStep& step, Outbox* out);
   // Records `step` with the digests of `made` (a ping without either is not recorded).
   Status Record(MissionStep step, const Outbox& made);
+  // The log could not be appended to (`why`): it is renamed mission.log.cut, so that no
+  // restart resumes from it, and the mission goes on without it. An error only if the rename
+  // fails too.
+  Status GoOnWithoutLog(const Status& why);
 
   std::unique_ptr<Vehicle> vehicle_;
   std::unique_ptr<MissionLog> log_;  // Null without a state directory.

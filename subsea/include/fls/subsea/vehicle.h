@@ -14,6 +14,7 @@
 
 #include "fls/common/frame_source.h"
 #include "fls/common/geo.h"
+#include "fls/common/log.h"
 #include "fls/common/partial_codec.h"
 #include "fls/common/status.h"
 #include "fls/common/tile_mosaic.h"
@@ -37,6 +38,8 @@ DetectorOptions DetectorOptionsFrom(const config::DetectorConfig& config);
 
 struct VehicleCounters {
   uint64_t frames_processed = 0;
+  uint64_t frames_refused = 0;        // Outside the bounds of fls/common/limits.h, or the cell's.
+  uint64_t frames_clipped = 0;        // Pings part of which fell beyond the mosaic's tile cap.
   uint64_t partial_mosaics_sent = 0;  // Detail ones included.
   uint64_t partial_bytes_sent = 0;    // Envelope bytes of partial mosaics.
   uint64_t messages_sent = 0;
@@ -233,6 +236,10 @@ class Vehicle {
   std::map<uint64_t, wire::CommandAck> acks_;  // Last ack per command id.
   std::vector<uint64_t> awaiting_next_ping_;   // Settings applied from the next ping.
   VehicleCounters counters_;
+  LogLimiter refused_log_{10.0};  // Refused pings, in mission time.
+  LogLimiter clipped_log_{10.0};
+  // OK if `frame` is within the bounds of fls/common/limits.h and the mosaic's cell suits it.
+  Status CheckPing(const SonarFrame& frame) const;
 };
 
 }  // namespace fls::subsea

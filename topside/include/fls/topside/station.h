@@ -3,17 +3,20 @@
 // directly. What it wants sent comes back as Envelope bytes.
 #pragma once
 
+#include <Eigen/Core>
 #include <cstdint>
 #include <deque>
 #include <map>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <optional>
+#include <set>
 #include <span>
 #include <string>
 #include <vector>
 
 #include "fls/common/append_log.h"
+#include "fls/common/log.h"
 #include "fls/common/status.h"
 #include "fls/proto/config.pb.h"
 #include "fls/proto/wire.pb.h"
@@ -33,6 +36,8 @@ struct StationCounters {
   uint64_t partial_mosaics_received = 0;  // Distinct partials blended.
   uint64_t partial_mosaics_duplicate = 0;
   uint64_t partial_mosaics_bad = 0;
+  // Distinct partials refused before decoding: outside the operating area, or too large.
+  uint64_t partial_mosaics_refused = 0;
   uint64_t detail_mosaics_received = 0;
   uint64_t partial_summaries_received = 0;  // Partials the vehicle summarised instead of sending.
   uint64_t statuses_received = 0;
@@ -40,7 +45,7 @@ struct StationCounters {
   uint64_t messages_bad = 0;
   uint64_t bytes_received = 0;
   uint64_t messages_restored = 0;  // Replayed from the received-messages log at start.
-  uint64_t log_errors = 0;         // Messages the log could not keep (a full disk, say).
+  uint64_t log_errors = 0;         // Messages the log could not keep (a full disk), not used.
 };
 
 class Station {
@@ -50,7 +55,10 @@ class Station {
   static Result<std::unique_ptr<Station>> Create(const config::TopsideConfig& config);
 
   // Handles one Envelope's bytes from the link; bad input is counted and logged, never thrown.
-  void HandleMessage(std::span<const uint8_t> bytes, double now_s, Outbox* out);
+  // With a log (OpenLog), a message is used only once the log holds it: IoError when it could
+  // not be appended (a full disk), and then nothing of it is used, so the caller must not
+  // acknowledge it (LinkClient::RefuseDelivery) and the vehicle sends it again.
+  Status HandleMessage(std::span<const uint8_t> bytes, double now_s, Outbox* out);
 
   // Keeps every message received from now on in the append-only log at `path` (created if
   // missing), after replaying what it already holds, so a restarted station has its global
@@ -120,6 +128,14 @@ class Station {
   void MaybeGoBackToFirstDetection(const wire::Detection& detection);
   bool replaying_ = false;
   void NoteTrack(const wire::Pose& pose);
+  // The operating area's centre (UTM of the global mosaic's zone) once the first partial is in.
+  std::optional<Eigen::Vector2d> area_centre_;
+  std::set<std::pair<uint32_t, uint64_t>> refused_partials_;  // (vehicle, partial id).
+  LogLimiter refused_log_{10.0};
+  LogLimiter log_error_log_{10.0};
+  // The operating area's centre this partial is checked against if it is within the bounds of
+  // fls/common/limits.h and the operating area; else why not, naming the partial.
+  Result<Eigen::Vector2d> CheckPartialPlace(const wire::PartialMosaic& partial) const;
   uint64_t next_message_id_ = 1;
 };
 

@@ -23,6 +23,7 @@
 #include <map>
 #include <optional>
 #include <span>
+#include <unordered_map>
 #include <unordered_set>
 #include <vector>
 
@@ -198,6 +199,7 @@ struct DeliveredMessage {
   uint64_t id = 0;
   Seconds at{0};
   std::vector<uint8_t> bytes;
+  uint32_t fragment_count = 0;  // 0 for a whole frame.
 };
 
 struct ArqReceiverStats {
@@ -227,6 +229,10 @@ class ArqReceiver {
 
   // Messages completed since the last call, each id once ever (within dedup_window).
   std::vector<DeliveredMessage> TakeDelivered();
+  // The application could not keep `message` (from TakeDelivered; its store failed): it is
+  // forgotten as if it never completed, and the next ACK says none of its fragments is here,
+  // so the sender sends it again.
+  void Forget(const DeliveredMessage& message);
 
   const ArqReceiverStats& stats() const { return stats_; }
   const Reassembler& reassembler() const { return reassembler_; }
@@ -236,7 +242,7 @@ class ArqReceiver {
   void HandlePoll(Seconds now, uint32_t poll_id);
   // Rebuilds what the repair packets held for `id` can; true if it completed the message.
   void TryRepair(Seconds now, uint64_t id);
-  void Complete(Seconds now, uint64_t id, std::vector<uint8_t> message);
+  void Complete(Seconds now, uint64_t id, std::vector<uint8_t> message, uint32_t fragment_count);
   bool WasDelivered(uint64_t id) const { return delivered_set_.contains(id); }
 
   ArqReceiverConfig config_;
@@ -250,6 +256,8 @@ class ArqReceiver {
   Seconds poll_at_{0};
   std::vector<DeliveredMessage> delivered_;
   std::map<uint64_t, std::vector<RepairPacket>> repairs_;  // By message, while it is partial.
+  // Forgotten messages not yet reported as missing, and their fragment counts.
+  std::unordered_map<uint64_t, uint32_t> forgotten_;
   ArqReceiverStats stats_;
 };
 

@@ -72,6 +72,10 @@ class Reassembler {
   // Drops partials idle for expiry_s or more by `now`; returns how many.
   size_t Expire(Seconds now);
 
+  // Forgets that message `id` completed, so that its fragments are taken again (the
+  // application could not keep it, and the sender sends it again).
+  void ForgetCompleted(uint64_t id);
+
   // Which fragments of partial message `id` are held; nullptr if none (unknown, complete or
   // expired). Valid until the next non-const call.
   const std::vector<bool>* Received(uint64_t id) const;

@@ -37,6 +37,7 @@
 #include <array>
 #include <cstddef>
 #include <cstdint>
+#include <functional>
 #include <map>
 #include <memory>
 #include <optional>
@@ -83,13 +84,14 @@ struct TransportEvent {
 };
 
 struct TransportStats {
-  uint64_t messages_queued = 0;     // Accepted by Send.
-  uint64_t messages_restored = 0;   // Replayed from the journal at Open.
-  uint64_t messages_confirmed = 0;  // The far end has them.
-  uint64_t messages_expired = 0;    // Their TTL ran out first.
-  uint64_t messages_framed = 0;     // Sent whole in frame mode.
-  uint64_t messages_delivered = 0;  // Incoming, handed to the application.
-  uint64_t messages_duplicate = 0;  // Incoming, already delivered before a restart.
+  uint64_t messages_queued = 0;               // Accepted by Send.
+  uint64_t messages_restored = 0;             // Replayed from the journal at Open.
+  uint64_t messages_confirmed = 0;            // The far end has them.
+  uint64_t messages_expired = 0;              // Their TTL ran out first.
+  uint64_t messages_framed = 0;               // Sent whole in frame mode.
+  uint64_t messages_delivered = 0;            // Incoming, handed to the application.
+  uint64_t messages_duplicate = 0;            // Incoming, already delivered before a restart.
+  uint64_t messages_refused_by_receiver = 0;  // Incoming, not kept by the application.
   uint64_t packets_out = 0;
   uint64_t packets_in = 0;
   uint64_t packets_refused = 0;  // Incoming packets that were not good (checksum, format, seal).
@@ -134,8 +136,14 @@ class Transport {
   std::optional<Seconds> NextTimer(Seconds now) const;
 
   // Incoming messages (the far end's id, when complete, bytes), each once across restarts, in
-  // completion order.
+  // completion order; each is recorded as received as it is handed out.
   std::vector<DeliveredMessage> TakeDelivered();
+  // As TakeDelivered, but each message's id is recorded as received only if `keep` returns true
+  // for it (the application stored it). One it returns false for (its store failed) is not
+  // acknowledged over a modem, and the far end sends it again; a whole frame (id 0) has no
+  // acknowledgement to hold back. Those are counted in messages_refused_by_receiver. Call it
+  // before NextPacket, so that no ACK for a message goes before its fate is known.
+  void Deliver(const std::function<bool(DeliveredMessage&)>& keep);
   // Confirmations and expiries since the last call.
   std::vector<TransportEvent> TakeEvents(Seconds now);
 
@@ -165,6 +173,8 @@ class Transport {
 
   explicit Transport(TransportOptions options);
   Status HandToArq(Seconds now, uint64_t id, const Pending& p);
+  void Accepted(const DeliveredMessage& message);
+  void Refused(const DeliveredMessage& message);
   void Finish(Seconds now, uint64_t id, TransportEvent::Kind kind);
   void ExpireWithoutArq(Seconds now);
   Seconds JournalTime(Seconds now) const { return now + Seconds(journal_offset_s_); }
