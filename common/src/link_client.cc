@@ -1,6 +1,7 @@
 #include "fls/common/link_client.h"
 
 #include <algorithm>
+#include <cmath>
 
 #include "fls/common/envelope.h"
 #include "fls/common/framing.h"
@@ -45,6 +46,23 @@ link::MessageClass ClassOfEnvelope(std::span<const uint8_t> bytes) {
 
 }  // namespace
 
+Status ValidateLinkEndpoint(const config::LinkEndpoint& link) {
+  if (link.tag_bytes() < link::kMinTagBytes || link.tag_bytes() > link::kMaxTagBytes) {
+    return Status::InvalidArgument("link.tag_bytes " + std::to_string(link.tag_bytes()) +
+                                   " is outside " + std::to_string(link::kMinTagBytes) + ".." +
+                                   std::to_string(link::kMaxTagBytes));
+  }
+  if (!(link.keepalive_s() >= 0.0) || !std::isfinite(link.keepalive_s())) {
+    return Status::InvalidArgument("link.keepalive_s must be >= 0 (0: none), got " +
+                                   std::to_string(link.keepalive_s()));
+  }
+  if (!(link.partial_mosaic_ttl_s() > 0.0) || !std::isfinite(link.partial_mosaic_ttl_s())) {
+    return Status::InvalidArgument("link.partial_mosaic_ttl_s must be > 0, got " +
+                                   std::to_string(link.partial_mosaic_ttl_s()));
+  }
+  return Status::Ok();
+}
+
 Result<LinkClient::Options> LinkClient::FromConfig(const config::LinkEndpoint& link,
                                                    const std::string& state_dir, link::Role role) {
   Options o;
@@ -56,11 +74,10 @@ Result<LinkClient::Options> LinkClient::FromConfig(const config::LinkEndpoint& l
   o.transport.fec_group = link.fec_group();
   o.transport.role = role;
   o.transport.tag_bytes = link.tag_bytes();
-  if (link.tag_bytes() < link::kMinTagBytes || link.tag_bytes() > link::kMaxTagBytes) {
-    return Status::InvalidArgument("link.tag_bytes " + std::to_string(link.tag_bytes()) +
-                                   " is outside " + std::to_string(link::kMinTagBytes) + ".." +
-                                   std::to_string(link::kMaxTagBytes));
-  }
+  o.keepalive_s = link.keepalive_s();
+  if (Status s = ValidateLinkEndpoint(link); !s.ok()) return s;
+  o.transport.policies[static_cast<size_t>(link::MessageClass::kPartialMosaic)].ttl_s =
+      link.partial_mosaic_ttl_s();
   if (!link.key_file().empty()) {
     if (state_dir.empty()) {
       return Status::InvalidArgument(
@@ -80,7 +97,8 @@ LinkClient::LinkClient(asio::io_context& io, const Clock& clock, Options options
       options_(std::move(options)),
       resolver_(io),
       timer_(io),
-      transport_timer_(io) {}
+      transport_timer_(io),
+      keepalive_timer_(io) {}
 
 LinkClient::~LinkClient() { Stop(); }
 
@@ -146,6 +164,7 @@ void LinkClient::Stop() {
   stopped_ = true;
   timer_.cancel();
   transport_timer_.cancel();
+  keepalive_timer_.cancel();
   resolver_.cancel();
   if (connection_) connection_->Close();
   connection_.reset();
@@ -169,7 +188,7 @@ void LinkClient::Connect() {
         if (ec) {
           spdlog::warn("link {}:{}: cannot resolve: {}", options_.host, options_.port,
                        ec.message());
-          ScheduleReconnect();
+          ScheduleReconnect(options_.reconnect_interval_s);
           return;
         }
         auto socket = std::make_shared<tcp::socket>(io_);
@@ -182,7 +201,7 @@ void LinkClient::Connect() {
                                cec.message(), options_.reconnect_interval_s);
                   warned_ = true;
                 }
-                ScheduleReconnect();
+                ScheduleReconnect(options_.reconnect_interval_s);
                 return;
               }
               warned_ = false;
@@ -215,12 +234,13 @@ void LinkClient::OnConnected(std::shared_ptr<FramedConnection> connection) {
                         mode_.clear();
                         grants_ = 0;
                         if (handlers_.on_disconnected) handlers_.on_disconnected(why);
-                        ScheduleReconnect();
+                        ScheduleReconnect(options_.reconnect_interval_s);
                       },
                       [this](uint8_t flags, std::vector<uint8_t> payload) {
                         OnFlagged(flags, std::move(payload));
                       }});
-  spdlog::info("link up: {}:{}", options_.host, options_.port);
+  // While the modem's hellos are refused, each retry is not news (RefuseHello logs them).
+  if (link_problem_.empty()) spdlog::info("link up: {}:{}", options_.host, options_.port);
   // A peer that does not speak first is a plain frame channel.
   timer_.expires_after(clock_.ToWall(Seconds(options_.hello_timeout_s)));
   timer_.async_wait([this, serial](boost::system::error_code ec) {
@@ -229,7 +249,7 @@ void LinkClient::OnConnected(std::shared_ptr<FramedConnection> connection) {
                  options_.port, options_.hello_timeout_s);
     wire::ModemHello frames;
     frames.set_mode("frames");
-    OnHello(frames);
+    OnHello(frames, /*from_modem=*/false);
   });
 }
 
@@ -270,32 +290,77 @@ void LinkClient::OnFlagged(uint8_t flags, std::vector<uint8_t> payload) {
   }
 }
 
-void LinkClient::OnHello(const wire::ModemHello& hello) {
+void LinkClient::OnHello(const wire::ModemHello& hello, bool from_modem) {
   timer_.cancel();
   const Seconds now = clock_.Now();
   if (hello.has_bitrate_bps() && hello.bitrate_bps() > 0) bitrate_bps_ = hello.bitrate_bps();
   if (hello.mode() == "packets") {
+    // The transport refuses packets too small for its ARQ and seal, or beyond any modem's,
+    // and is then as it was.
     if (Status s = transport_->SetModem(now, hello.packet_bytes()); !s.ok()) {
-      spdlog::error(
-          "link {}:{}: the modem's {}-byte packets are unusable ({}); sending whole "
-          "frames",
-          options_.host, options_.port, hello.packet_bytes(), s.message());
-      (void)transport_->SetModem(now, 0);
-      mode_ = "frames";
-    } else {
-      mode_ = "packets";
-      spdlog::info("link: modem {} with {}-byte packets at {} bps{}", hello.preset(),
-                   hello.packet_bytes(), hello.bitrate_bps(),
-                   hello.full_duplex() ? "" : ", half duplex");
+      return RefuseHello(hello, s);
     }
-  } else {
+    mode_ = "packets";
+    spdlog::info("link: modem {} with {}-byte packets at {} bps{}", hello.preset(),
+                 hello.packet_bytes(), hello.bitrate_bps(),
+                 hello.full_duplex() ? "" : ", half duplex");
+  } else if (hello.mode() == "frames") {
     (void)transport_->SetModem(now, 0);
     mode_ = "frames";
+  } else {
+    return RefuseHello(hello, Status::InvalidArgument("mode '" + hello.mode() +
+                                                      "' is neither packets nor frames"));
+  }
+  if (!link_problem_.empty()) {
+    spdlog::info("link {}:{}: a usable modem at last; the {} message(s) held go now", options_.host,
+                 options_.port, transport_->pending_messages());
+    link_problem_.clear();
   }
   last_mode_ = mode_;
+  // A peer that does not speak the modem protocol gets no keepalives.
+  if (from_modem) ScheduleKeepalive(connection_serial_, /*now=*/connected());
   if (position_) ReportPosition(position_->x_m(), position_->y_m(), position_->depth_m());
   if (handlers_.on_connected) handlers_.on_connected();
   Pump();
+}
+
+void LinkClient::RefuseHello(const wire::ModemHello& hello, const Status& why) {
+  ++hellos_refused_;
+  link_problem_ = "modem hello refused (" + std::to_string(hello.packet_bytes()) + "-byte packets" +
+                  (hello.preset().empty() ? "" : ", " + hello.preset()) + "): " + why.message();
+  uint64_t suppressed = 0;
+  if (hello_log_.Allow(clock_.Now().count(), &suppressed)) {
+    spdlog::error(
+        "link {}:{}: {}; nothing is sent through it and the {} message(s) queued wait for a "
+        "modem that can carry them (trying again every {} s; {} refused so far){}",
+        options_.host, options_.port, link_problem_, transport_->pending_messages(),
+        std::max(options_.reconnect_interval_s, options_.refused_retry_s), hellos_refused_,
+        SuppressedNote(suppressed));
+  }
+  mode_.clear();
+  last_mode_ = "refused";
+  grants_ = 0;
+  ++connection_serial_;  // The closed connection's handlers do nothing more.
+  if (connection_) connection_->Close();
+  ScheduleReconnect(std::max(options_.reconnect_interval_s, options_.refused_retry_s));
+}
+
+void LinkClient::ScheduleKeepalive(uint64_t serial, bool now) {
+  if (options_.keepalive_s <= 0.0 || stopped_) return;
+  if (now) {
+    // At once too: the modem keeps a connection against newcomers once it has carried a frame.
+    wire::ModemControl control;
+    control.set_keepalive(true);
+    SendControl(control);
+  }
+  keepalive_timer_.expires_after(clock_.ToWall(Seconds(options_.keepalive_s)));
+  keepalive_timer_.async_wait([this, serial](boost::system::error_code ec) {
+    if (ec || stopped_ || serial != connection_serial_ || !connected() || mode_.empty()) return;
+    wire::ModemControl control;
+    control.set_keepalive(true);
+    SendControl(control);
+    ScheduleKeepalive(serial, false);
+  });
 }
 
 void LinkClient::NoteRefused(const Status& why) {
@@ -341,9 +406,12 @@ void LinkClient::Pump() {
       if (handlers_.on_payload) handlers_.on_payload(std::move(message.bytes));
     }
     for (const link::TransportEvent& e : transport_->TakeEvents(now)) {
-      if (e.kind == link::TransportEvent::Kind::kExpired) {
-        spdlog::warn("link: message {} ({}, {} bytes) expired after {:.0f} s unconfirmed", e.id,
-                     link::MessageClassName(e.message_class), e.bytes, e.age_s);
+      uint64_t suppressed = 0;
+      if (e.kind == link::TransportEvent::Kind::kExpired &&
+          expiry_log_.Allow(now.count(), &suppressed)) {
+        spdlog::warn("link: message {} ({}, {} bytes) expired after {:.0f} s unconfirmed{}", e.id,
+                     link::MessageClassName(e.message_class), e.bytes, e.age_s,
+                     SuppressedNote(suppressed));
       }
       if (handlers_.on_event) handlers_.on_event(e);
     }
@@ -367,7 +435,10 @@ void LinkClient::Pump() {
 nlohmann::json LinkClientJson(const LinkClient& link) {
   nlohmann::json j{{"mode", link.last_mode()},
                    {"pending_messages", link.pending_messages()},
-                   {"backlog_bytes", link.backlog_bytes()}};
+                   {"backlog_bytes", link.backlog_bytes()},
+                   {"hellos_refused", link.hellos_refused()},
+                   {"problem", link.link_problem()},
+                   {"messages_undeliverable", link.messages_undeliverable()}};
   const link::Transport* t = link.transport();
   if (t == nullptr) return j;
   const link::TransportStats& s = t->stats();
@@ -420,9 +491,9 @@ nlohmann::json LinkClientJson(const LinkClient& link) {
   return j;
 }
 
-void LinkClient::ScheduleReconnect() {
+void LinkClient::ScheduleReconnect(double after_s) {
   if (stopped_) return;
-  timer_.expires_after(clock_.ToWall(Seconds(options_.reconnect_interval_s)));
+  timer_.expires_after(clock_.ToWall(Seconds(after_s)));
   timer_.async_wait([this](boost::system::error_code ec) {
     if (!ec) Connect();
   });

@@ -40,7 +40,15 @@ int main(int argc, char** argv) {
           "--bitrate-bps, --distance-m and --sound-speed-mps override the preset; --delay-ms does\n"
           "not apply. More impairments (Gilbert-Elliott bursts, range table, outages, reorder "
           "delay)\n"
-          "are fields of `impairments { ... }` in the config file. See docs/link.md."};
+          "are fields of `impairments { ... }` in the config file. See docs/link.md.\n"
+          "\n"
+          "Each port keeps its first connection once it has carried a well-formed frame (a\n"
+          "modem packet, a control message such as the daemons' keepalive, or a whole frame):\n"
+          "a second connection is refused and counted (*_connections_refused in --stats-json),\n"
+          "unless the kept one has closed or said nothing for --displace-after-idle-s. One that\n"
+          "has carried nothing yet is replaced by a newcomer. Repeated warnings (bad frames,\n"
+          "refused packets and connections) are logged at most once per --log-interval-s, with\n"
+          "the count of those left out."};
   po::options_description options("Options");
   // clang-format off
   options.add_options()
@@ -68,6 +76,8 @@ int main(int argc, char** argv) {
       ("inject", po::value<std::vector<std::string>>()->composing(), "with --modem: an attacker on the channel, repeatable: forged[:N] (N forged commands to the vehicle, default 100), replay[:N] (N captured packets sent again, default 100), corrupt[:P] (flips bits of a fraction P of the packets in flight and fixes their CRC, default 0.05); docs/security.md")
       ("inject-start-s", po::value<double>(), "mission time of the attacker's first transmission (default 20)")
       ("inject-every-s", po::value<double>(), "mission time between the attacker's transmissions (default 1; one forged and one replay each)")
+      ("displace-after-idle-s", po::value<double>(), "mission time a kept connection may be silent before a newcomer replaces it (default 30)")
+      ("log-interval-s", po::value<double>(), "mission time between two lines of the same repeated warning (default 10)")
       ("stats-json", po::value<std::string>(), "write statistics here at exit")
       ("live-stats", po::value<double>(), "a line of live statistics on stderr every this many "
        "wall seconds when it is a terminal (default 1; 0: none)")
@@ -124,6 +134,10 @@ int main(int argc, char** argv) {
   if (vm.count("reorder")) imp()->set_reorder_probability(vm["reorder"].as<double>());
   if (vm.count("reorder-delay-s")) imp()->set_reorder_delay_s(vm["reorder-delay-s"].as<double>());
   if (vm.count("seed")) config.set_seed(vm["seed"].as<uint64_t>());
+  if (vm.count("displace-after-idle-s")) {
+    config.set_displace_after_idle_s(vm["displace-after-idle-s"].as<double>());
+  }
+  if (vm.count("log-interval-s")) config.set_log_interval_s(vm["log-interval-s"].as<double>());
   if (vm.count("live-distance")) config.set_live_distance(true);
   if (vm.count("inject")) {
     for (const std::string& spec_text : vm["inject"].as<std::vector<std::string>>()) {

@@ -21,7 +21,12 @@ struct Relay::Side {
       : name(std::move(side_name)),
         acceptor(io),
         timer(io),
-        inbound(c.bitrate_bps(), OneWayDelay(c), c.max_queued_frames(), kFrameHeaderBytes) {}
+        inbound(c.bitrate_bps(), OneWayDelay(c), c.max_queued_frames(), kFrameHeaderBytes),
+        connection_log(c.log_interval_s()),
+        refused_log(c.log_interval_s()),
+        frame_log(c.log_interval_s()),
+        packet_log(c.log_interval_s()),
+        queue_log(c.log_interval_s()) {}
   std::string name;
   tcp::acceptor acceptor;
   asio::steady_timer timer;
@@ -35,6 +40,18 @@ struct Relay::Side {
   uint32_t granted = 0;  // Packet slots granted to the daemon and not used yet.
   std::optional<wire::ModemPosition> position;
   uint64_t packets_refused = 0;  // Modem packets it sent that the modem could not take.
+  // The current connection has carried a well-formed frame (a modem packet, a control message
+  // or a whole frame): it is kept against newcomers while it is not silent (docs/link.md).
+  bool proven = false;
+  Seconds last_heard{0.0};            // Its last well-formed frame (or its accept), mission time.
+  uint64_t connections_refused = 0;   // Newcomers refused: the kept connection was alive.
+  uint64_t connections_replaced = 0;  // Connections a newcomer replaced (unproven or silent).
+  // Rate limits of this side's repeated log lines.
+  LogLimiter connection_log;  // Connected / disconnected / replaced.
+  LogLimiter refused_log;     // Newcomers refused.
+  LogLimiter frame_log;       // Bad frames, unreadable control messages, unknown flags.
+  LogLimiter packet_log;      // Modem packets refused.
+  LogLimiter queue_log;       // Transmit queue full.
 };
 
 Status ValidateConfig(const config::LinkSimConfig& c) {
@@ -58,6 +75,14 @@ Status ValidateConfig(const config::LinkSimConfig& c) {
   if (c.max_frame_bytes() < 64) return Status::InvalidArgument("max_frame_bytes must be >= 64");
   if (c.max_queued_frames() < 1) return Status::InvalidArgument("max_queued_frames must be >= 1");
   if (!(c.warp() > 0.0)) return Status::InvalidArgument("warp must be > 0");
+  if (!(c.displace_after_idle_s() > 0.0)) {
+    return Status::InvalidArgument("displace_after_idle_s must be > 0, got " +
+                                   std::to_string(c.displace_after_idle_s()));
+  }
+  if (!(c.log_interval_s() >= 0.0) || !std::isfinite(c.log_interval_s())) {
+    return Status::InvalidArgument("log_interval_s must be >= 0, got " +
+                                   std::to_string(c.log_interval_s()));
+  }
   if (c.modem().empty()) {
     if (UsesModemFields(c) || c.live_distance() || AttackRequested(c)) {
       return Status::InvalidArgument(
@@ -148,23 +173,60 @@ void Relay::Accept(Side& side) {
       }
       return;
     }
-    if (side.connection) {
-      spdlog::warn("{} side: a new connection replaces {}", side.name, side.connection->peer());
+    const Seconds now = clock_.Now();
+    uint64_t suppressed = 0;
+    if (side.connection && side.connection->open()) {
+      const double silent_s = (now - side.last_heard).count();
+      if (side.proven && silent_s < config_.displace_after_idle_s()) {
+        // The daemon holding this port has carried traffic and is alive: keep it.
+        ++side.connections_refused;
+        boost::system::error_code ignored;
+        const auto from = socket.remote_endpoint(ignored);
+        socket.close(ignored);
+        if (side.refused_log.Allow(now.count(), &suppressed)) {
+          spdlog::warn(
+              "{} side: refused a connection from {}:{}: {} holds this port (it has carried "
+              "traffic, last {:.1f} s ago); {} refused so far{}",
+              side.name, from.address().to_string(), from.port(), side.connection->peer(), silent_s,
+              side.connections_refused, SuppressedNote(suppressed));
+        }
+        Accept(side);
+        return;
+      }
+      ++side.connections_replaced;
+      if (side.connection_log.Allow(now.count(), &suppressed)) {
+        spdlog::warn("{} side: a new connection replaces {} ({}){}", side.name,
+                     side.connection->peer(),
+                     side.proven ? "silent for " + std::to_string(silent_s) + " s"
+                                 : "it has carried nothing yet",
+                     SuppressedNote(suppressed));
+      }
       side.connection->Close();
     }
     side.connection = FramedConnection::Create(std::move(socket), config_.max_frame_bytes());
+    side.proven = false;
+    side.last_heard = now;
     ++side.connections;
-    spdlog::info("{} side: connected from {}", side.name, side.connection->peer());
+    if (side.connection_log.Allow(now.count(), &suppressed)) {
+      spdlog::info("{} side: connected from {}{}", side.name, side.connection->peer(),
+                   SuppressedNote(suppressed));
+    }
     auto* conn = side.connection.get();
     side.granted = 0;
     side.connection->Start(
         {[this, &side](std::vector<uint8_t> payload) { OnPayload(side, std::move(payload)); },
          [this, &side](const std::string& what) {
            ++StatsTowards(*side.peer).frames_bad;
-           spdlog::warn("{} side: refused a frame: {}", side.name, what);
+           uint64_t n = 0;
+           if (side.frame_log.Allow(clock_.Now().count(), &n)) {
+             spdlog::warn("{} side: refused a frame: {}{}", side.name, what, SuppressedNote(n));
+           }
          },
-         [&side, conn](const std::string& why) {
-           spdlog::info("{} side: disconnected: {}", side.name, why);
+         [this, &side, conn](const std::string& why) {
+           uint64_t n = 0;
+           if (side.connection_log.Allow(clock_.Now().count(), &n)) {
+             spdlog::info("{} side: disconnected: {}{}", side.name, why, SuppressedNote(n));
+           }
            if (side.connection.get() == conn) {
              side.connection.reset();
              side.granted = 0;
@@ -219,17 +281,31 @@ void Relay::MaybeGrant(Side& side) {
                         kFrameModemControl);
 }
 
+void Relay::Heard(Side& from) {
+  from.proven = true;
+  from.last_heard = clock_.Now();
+}
+
+void Relay::WarnBadFrame(Side& from, const std::string& what) {
+  ++StatsTowards(*from.peer).frames_bad;
+  uint64_t n = 0;
+  if (from.frame_log.Allow(clock_.Now().count(), &n)) {
+    spdlog::warn("{} side: {}: refused{}", from.name, what, SuppressedNote(n));
+  }
+}
+
 void Relay::OnFlagged(Side& from, uint8_t flags, std::vector<uint8_t> payload) {
   if (flags == kFrameModemPacket) {
-    if (!modem_) {
-      ++StatsTowards(*from.peer).frames_bad;
-      spdlog::warn("{} side: a modem packet on a frame channel (no --modem): refused", from.name);
-      return;
-    }
+    if (!modem_) return WarnBadFrame(from, "a modem packet on a frame channel (no --modem)");
+    Heard(from);
     from.granted = from.granted > 0 ? from.granted - 1 : 0;
     if (Status s = modem_->OfferPacket(clock_.Now(), from.end, std::move(payload)); !s.ok()) {
       ++from.packets_refused;
-      spdlog::warn("{} side: modem packet refused: {}", from.name, s.message());
+      uint64_t n = 0;
+      if (from.packet_log.Allow(clock_.Now().count(), &n)) {
+        spdlog::warn("{} side: modem packet refused: {}{}", from.name, s.message(),
+                     SuppressedNote(n));
+      }
     }
     ScheduleModem();
     MaybeGrant(from);
@@ -238,11 +314,10 @@ void Relay::OnFlagged(Side& from, uint8_t flags, std::vector<uint8_t> payload) {
   if (flags == kFrameModemControl) {
     wire::ModemControl control;
     if (!control.ParseFromArray(payload.data(), static_cast<int>(payload.size()))) {
-      ++StatsTowards(*from.peer).frames_bad;
-      spdlog::warn("{} side: an unreadable modem control message ({} bytes)", from.name,
-                   payload.size());
-      return;
+      return WarnBadFrame(from, "an unreadable modem control message (" +
+                                    std::to_string(payload.size()) + " bytes)");
     }
+    Heard(from);
     if (control.has_position()) {
       const auto& p = control.position();
       if (std::isfinite(p.x_m()) && std::isfinite(p.y_m()) && std::isfinite(p.depth_m())) {
@@ -252,8 +327,7 @@ void Relay::OnFlagged(Side& from, uint8_t flags, std::vector<uint8_t> payload) {
     }
     return;
   }
-  ++StatsTowards(*from.peer).frames_bad;
-  spdlog::warn("{} side: a frame with unknown flags {}: refused", from.name, flags);
+  WarnBadFrame(from, "a frame with unknown flags " + std::to_string(flags));
 }
 
 void Relay::UpdateDistance() {
@@ -274,18 +348,24 @@ ChannelStats& Relay::StatsTowards(Side& to) {
 
 void Relay::OnPayload(Side& from, std::vector<uint8_t> payload) {
   Side& to = *from.peer;
+  Heard(from);
+  uint64_t n = 0;
   if (modem_) {
     if (!modem_->OfferFrame(clock_.Now(), from.end, payload)) {
-      spdlog::warn("{} -> {}: modem transmit queue full ({} packets), frame dropped", from.name,
-                   to.name, config_.max_queued_frames());
+      if (from.queue_log.Allow(clock_.Now().count(), &n)) {
+        spdlog::warn("{} -> {}: modem transmit queue full ({} packets), frame dropped{}", from.name,
+                     to.name, config_.max_queued_frames(), SuppressedNote(n));
+      }
       return;
     }
     ScheduleModem();
     return;
   }
   if (!to.inbound.Offer(clock_.Now(), std::move(payload))) {
-    spdlog::warn("{} -> {}: transmit queue full ({} frames), frame dropped", from.name, to.name,
-                 config_.max_queued_frames());
+    if (from.queue_log.Allow(clock_.Now().count(), &n)) {
+      spdlog::warn("{} -> {}: transmit queue full ({} frames), frame dropped{}", from.name, to.name,
+                   config_.max_queued_frames(), SuppressedNote(n));
+    }
     return;
   }
   ScheduleDelivery(to);
@@ -373,6 +453,17 @@ void Relay::OnAttackTimer() {
   ScheduleAttack();
 }
 
+uint64_t Relay::LogLinesSuppressed() const {
+  uint64_t n = 0;
+  for (const Side* side : {subsea_.get(), topside_.get()}) {
+    for (const LogLimiter* l : {&side->connection_log, &side->refused_log, &side->frame_log,
+                                &side->packet_log, &side->queue_log}) {
+      n += l->suppressed_total();
+    }
+  }
+  return n;
+}
+
 nlohmann::json Relay::StatsJson() const {
   const Seconds now = clock_.Now();
   auto direction = [this, now](const Side& to) {
@@ -396,6 +487,11 @@ nlohmann::json Relay::StatsJson() const {
       {"topside_to_subsea", direction(*subsea_)},
       {"subsea_connections", subsea_->connections},
       {"topside_connections", topside_->connections},
+      {"subsea_connections_refused", subsea_->connections_refused},
+      {"topside_connections_refused", topside_->connections_refused},
+      {"subsea_connections_replaced", subsea_->connections_replaced},
+      {"topside_connections_replaced", topside_->connections_replaced},
+      {"log_lines_suppressed", LogLinesSuppressed()},
   };
   if (modem_) {
     const ModemConfig& m = modem_->modem();

@@ -323,6 +323,58 @@ TEST(Transport, RefusesWhatItCannotCarryAndNamesTheStateFileItCannotUse) {
   EXPECT_NE(bad.status().message().find("not_a_dir"), std::string::npos) << bad.status().message();
 }
 
+TEST(Transport, RefusesAModemWhosePacketsCannotCarryTheTagAndNamesBothSizes) {
+  // The 80 bps FSK modem's 32-byte packets: the 8-byte tag fits, the full 16-byte one does not.
+  TransportOptions full = Sealed(End::kSubsea);
+  full.tag_bytes = 16;
+  auto t = Transport::Open(full, Seconds(0)).value();
+  ASSERT_TRUE(t->Send(Seconds(0), MessageClass::kPartialMosaic, Bytes(500, 3)).ok());
+  EXPECT_GT(t->min_packet_bytes(), 32u);
+  const Status s = t->SetModem(Seconds(0), 32);
+  ASSERT_EQ(s.code(), Status::Code::kInvalidArgument);
+  EXPECT_NE(s.message().find("32-byte"), std::string::npos) << s.message();
+  EXPECT_NE(s.message().find("16-byte tags"), std::string::npos) << s.message();
+  EXPECT_NE(s.message().find(std::to_string(t->min_packet_bytes())), std::string::npos)
+      << s.message();
+  // Nothing was built on it, and the message still waits: nothing handed out, nothing lost.
+  EXPECT_FALSE(t->has_modem());
+  EXPECT_EQ(t->pending_messages(), 1u);
+  EXPECT_TRUE(t->TakeEvents(Seconds(1)).empty());
+
+  TransportOptions short_tag = Sealed(End::kSubsea);
+  short_tag.tag_bytes = 8;
+  auto t8 = Transport::Open(short_tag, Seconds(0)).value();
+  EXPECT_LE(t8->min_packet_bytes(), 32u);
+  EXPECT_TRUE(t8->SetModem(Seconds(0), 32).ok());
+}
+
+TEST(Transport, RefusesAForgedHellosPacketSizesAndKeepsTheModemItHad) {
+  auto t = Transport::Open(Options(), Seconds(0)).value();
+  ASSERT_TRUE(t->SetModem(Seconds(0), 2048).ok());
+  for (size_t forged : {size_t{1}, size_t{8}, kMaxModemPacketBytes + 1, size_t{4294967295u}}) {
+    const Status s = t->SetModem(Seconds(0), forged);
+    EXPECT_EQ(s.code(), Status::Code::kInvalidArgument) << forged;
+    EXPECT_NE(s.message().find(std::to_string(forged) + "-byte"), std::string::npos) << s.message();
+    EXPECT_EQ(t->packet_bytes(), 2048u) << "a refused hello changed the modem";
+  }
+  EXPECT_TRUE(t->SetModem(Seconds(0), kMaxModemPacketBytes).ok());
+}
+
+TEST(Transport, AnExpiryCarriesTheMessageGivenUp) {
+  auto t = Transport::Open(Options(), Seconds(0)).value();
+  const std::vector<uint8_t> partial = Bytes(300, 9);
+  auto id = t->Send(Seconds(0), MessageClass::kPartialMosaic, partial, 10.0);
+  ASSERT_TRUE(id.ok());
+  ASSERT_TRUE(t->Send(Seconds(0), MessageClass::kStatus, Bytes(20, 1), 100.0).ok());
+  // No modem ever came: the TTL runs out all the same, and the event says what it was.
+  const std::vector<TransportEvent> events = t->TakeEvents(Seconds(11));
+  ASSERT_EQ(events.size(), 1u);
+  EXPECT_EQ(events[0].kind, TransportEvent::Kind::kExpired);
+  EXPECT_EQ(events[0].id, *id);
+  EXPECT_EQ(events[0].message, partial);
+  EXPECT_EQ(t->stats().messages_expired, 1u);
+}
+
 // ---------------------------------------------------------------------------------------------
 // The ARQ sender's order and repair rules that the transport relies on.
 

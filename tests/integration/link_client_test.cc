@@ -6,6 +6,7 @@
 #include <gtest/gtest.h>
 
 #include <chrono>
+#include <functional>
 #include <map>
 #include <memory>
 #include <random>
@@ -14,6 +15,8 @@
 #include "fls/common/asio.h"
 #include "fls/common/clock.h"
 #include "fls/common/envelope.h"
+#include "fls/common/framed_connection.h"
+#include "fls/common/framing.h"
 #include "fls/common/log.h"
 #include "fls/demo/child_process.h"
 #include "fls/testing/test_support.h"
@@ -153,6 +156,120 @@ TEST_F(LinkClientOverLinkSim, ACommandOvertakesAMosaicAlreadyInTransfer) {
   ASSERT_TRUE(RunUntil([&] { return at_subsea.contains(2); }, 60));
   EXPECT_FALSE(at_subsea.contains(1));  // ~50 packets: still on its way.
   ASSERT_TRUE(RunUntil([&] { return at_subsea.contains(1); }, 120));
+}
+
+// A stand-in for the modem: whatever listens on the daemon's link port, here announcing the
+// packets the test chooses (a forged or mismatched hello), in-process on loopback.
+class FakeModem {
+ public:
+  explicit FakeModem(boost::asio::io_context& io)
+      : acceptor_(io, {boost::asio::ip::make_address("127.0.0.1"), 0}) {
+    Accept();
+  }
+  unsigned port() const { return acceptor_.local_endpoint().port(); }
+  // The hello each new connection gets: "packets" of `packet_bytes`.
+  void Announce(uint32_t packet_bytes) { packet_bytes_ = packet_bytes; }
+  int connections = 0;
+  int closed_by_client = 0;
+  int frames_from_client = 0;  // Anything but control messages: whole frames or packets.
+
+ private:
+  void Accept() {
+    acceptor_.async_accept([this](boost::system::error_code ec, boost::asio::ip::tcp::socket s) {
+      if (ec) return;
+      ++connections;
+      auto c = FramedConnection::Create(std::move(s), 1 << 20);
+      c->Start({[this](std::vector<uint8_t>) { ++frames_from_client; }, nullptr,
+                [this](const std::string&) { ++closed_by_client; },
+                [this](uint8_t flags, std::vector<uint8_t>) {
+                  if (flags != kFrameModemControl) ++frames_from_client;
+                }});
+      wire::ModemControl control;
+      control.mutable_hello()->set_mode("packets");
+      control.mutable_hello()->set_packet_bytes(packet_bytes_);
+      control.mutable_hello()->set_preset("forged");
+      control.set_grant_packets(4);
+      const std::string bytes = control.SerializeAsString();
+      c->Send(std::span(reinterpret_cast<const uint8_t*>(bytes.data()), bytes.size()),
+              kFrameModemControl);
+      connections_.push_back(c);
+      Accept();
+    });
+  }
+  boost::asio::ip::tcp::acceptor acceptor_;
+  uint32_t packet_bytes_ = 2048;
+  std::vector<std::shared_ptr<FramedConnection>> connections_;
+};
+
+class LinkClientAgainstAFakeModem : public ::testing::Test {
+ protected:
+  LinkClient::Options OptionsFor(const FakeModem& modem, bool sealed) {
+    LinkClient::Options o;
+    o.port = modem.port();
+    o.reconnect_interval_s = 0.05;
+    o.refused_retry_s = 0.05;
+    if (sealed) {
+      o.transport.key = link::GenerateKey();  // Its counters in memory only: enough here.
+      o.transport.tag_bytes = 16;
+    }
+    return o;
+  }
+  void RunUntil(const std::function<bool()>& done) {
+    for (int i = 0; i < 2000 && !done(); ++i) {
+      io_.run_for(std::chrono::milliseconds(5));
+      io_.restart();
+    }
+  }
+  boost::asio::io_context io_;
+  WarpedClock clock_{1.0};
+};
+
+TEST_F(LinkClientAgainstAFakeModem, AForgedHelloOfOneBytePacketsIsRefusedCountedAndNothingIsSent) {
+  FakeModem modem(io_);
+  modem.Announce(1);
+  LinkClient client(io_, clock_, OptionsFor(modem, /*sealed=*/false));
+  int connected = 0;
+  ASSERT_TRUE(client.Start({nullptr, nullptr, [&] { ++connected; }, nullptr}).ok());
+  ASSERT_TRUE(client.Send(Mosaic(1, 400)).ok());
+  // Refused, the connection dropped and tried again: each hello refused in turn.
+  RunUntil([&] { return client.hellos_refused() >= 2; });
+  EXPECT_GE(client.hellos_refused(), 2u);
+  EXPECT_GE(modem.connections, 2);
+  EXPECT_EQ(connected, 0) << "a refused hello counts as a link up";
+  EXPECT_EQ(modem.frames_from_client, 0) << "something was sent through the forged modem";
+  EXPECT_NE(client.link_problem().find("1-byte"), std::string::npos) << client.link_problem();
+  EXPECT_EQ(client.pending_messages(), 1u);
+  EXPECT_EQ(client.messages_undeliverable(), 1u);
+  const nlohmann::json j = LinkClientJson(client);
+  EXPECT_EQ(j["mode"], "refused");
+  EXPECT_EQ(j["messages_framed"], 0);
+  EXPECT_EQ(j["messages_undeliverable"], 1);
+  EXPECT_GE(j["hellos_refused"].get<int>(), 2);
+  // A real modem at last: the problem clears and the message goes as packets.
+  modem.Announce(2048);
+  RunUntil([&] { return connected > 0 && modem.frames_from_client > 0; });
+  EXPECT_EQ(client.mode(), "packets");
+  EXPECT_EQ(client.link_problem(), "");
+  EXPECT_GT(modem.frames_from_client, 0);
+  EXPECT_EQ(LinkClientJson(client)["messages_framed"], 0);
+  client.Stop();
+}
+
+TEST_F(LinkClientAgainstAFakeModem, ThirtyTwoBytePacketsWithTheFullTagAreRefusedNamingBoth) {
+  // fls-link-sim --modem fsk-80bps announces 32-byte packets; the default tag is 16 bytes.
+  FakeModem modem(io_);
+  modem.Announce(32);
+  LinkClient client(io_, clock_, OptionsFor(modem, /*sealed=*/true));
+  ASSERT_TRUE(client.Start({}).ok());
+  for (uint64_t id = 1; id <= 3; ++id) ASSERT_TRUE(client.Send(Mosaic(id, 200)).ok());
+  RunUntil([&] { return client.hellos_refused() >= 1; });
+  ASSERT_GE(client.hellos_refused(), 1u);
+  EXPECT_NE(client.link_problem().find("32-byte"), std::string::npos) << client.link_problem();
+  EXPECT_NE(client.link_problem().find("16-byte tags"), std::string::npos) << client.link_problem();
+  EXPECT_EQ(client.messages_undeliverable(), 3u);
+  EXPECT_EQ(modem.frames_from_client, 0);
+  EXPECT_EQ(LinkClientJson(client)["messages_framed"], 0);
+  client.Stop();
 }
 
 }  // namespace

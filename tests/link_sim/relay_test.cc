@@ -2,10 +2,15 @@
 #include "fls/link_sim/relay.h"
 
 #include <gtest/gtest.h>
+#include <spdlog/sinks/ostream_sink.h>
+
+#include <sstream>
 
 #include "fls/common/asio.h"
 #include "fls/common/clock.h"
 #include "fls/common/framed_connection.h"
+#include "fls/common/framing.h"
+#include "fls/common/log.h"
 #include "fls/link_sim/link_sim_app.h"
 #include "fls/testing/test_support.h"
 
@@ -110,6 +115,165 @@ TEST_F(RelayTest, APortInUseIsAnErrorNamingIt) {
   ASSERT_FALSE(s.ok());
   EXPECT_NE(s.message().find(std::to_string(first.subsea_port())), std::string::npos)
       << s.message();
+}
+
+// The relay's log lines while it lives, for counting them.
+class LogCapture {
+ public:
+  LogCapture() : previous_(spdlog::default_logger()) {
+    auto sink = std::make_shared<spdlog::sinks::ostream_sink_st>(out_);
+    spdlog::set_default_logger(std::make_shared<spdlog::logger>("capture", sink));
+  }
+  ~LogCapture() { spdlog::set_default_logger(previous_); }
+  LogCapture(const LogCapture&) = delete;
+  LogCapture& operator=(const LogCapture&) = delete;
+  std::string text() const { return out_.str(); }
+  size_t Count(const std::string& what) const {
+    const std::string t = out_.str();
+    size_t n = 0;
+    for (size_t at = t.find(what); at != std::string::npos; at = t.find(what, at + 1)) ++n;
+    return n;
+  }
+
+ private:
+  std::ostringstream out_;
+  std::shared_ptr<spdlog::logger> previous_;
+};
+
+// The relay with a clock the test moves: connections' ages and the log's rate limit are
+// mission time, so a test steps over the idle timeout instead of waiting for it.
+class RelayConnectionsTest : public RelayTest {
+ protected:
+  void RunUntilManual(const std::function<bool()>& done) {
+    for (int i = 0; i < 2000 && !done(); ++i) {
+      manual_.Advance(Seconds(1e-3));  // Frame delivery on the fast link needs microseconds.
+      io_.run_for(std::chrono::milliseconds(2));
+      io_.restart();
+    }
+  }
+  static void SendText(FramedConnection& c, const std::string& text) {
+    c.Send(std::span(reinterpret_cast<const uint8_t*>(text.data()), text.size()));
+  }
+  ManualClock manual_;
+};
+
+TEST_F(RelayConnectionsTest, KeepsAConnectionThatCarriedTrafficAndRefusesANewcomer) {
+  Relay relay(io_, manual_, FastLink());
+  ASSERT_OK(relay.Start());
+  std::vector<std::string> at_subsea, at_topside, at_intruder;
+  auto topside = Connect(relay.topside_port(), &at_topside);
+  auto subsea = Connect(relay.subsea_port(), &at_subsea);
+  RunUntilManual([&] { return relay.StatsJson()["subsea_connections"] == 1; });
+  SendText(*subsea, "first");
+  RunUntilManual([&] { return at_topside.size() == 1; });
+  auto intruder = Connect(relay.subsea_port(), &at_intruder);
+  RunUntilManual([&] { return relay.StatsJson()["subsea_connections_refused"] == 1; });
+  RunUntilManual([&] { return !intruder->open(); });
+  EXPECT_FALSE(intruder->open()) << "the newcomer was not closed";
+  // The daemon still holds the port, both ways.
+  SendText(*subsea, "second");
+  SendText(*topside, "down");
+  RunUntilManual([&] { return at_topside.size() == 2 && at_subsea.size() == 1; });
+  ASSERT_EQ(at_topside.size(), 2u);
+  EXPECT_EQ(at_topside[1], "second");
+  ASSERT_EQ(at_subsea.size(), 1u);
+  const auto stats = relay.StatsJson();
+  EXPECT_EQ(stats["subsea_connections"], 1);
+  EXPECT_EQ(stats["subsea_connections_replaced"], 0);
+}
+
+TEST_F(RelayConnectionsTest, ANewcomerReplacesAConnectionThatCarriedNothing) {
+  Relay relay(io_, manual_, FastLink());
+  ASSERT_OK(relay.Start());
+  std::vector<std::string> at_old, at_new, at_topside;
+  auto topside = Connect(relay.topside_port(), &at_topside);
+  auto silent = Connect(relay.subsea_port(), &at_old);
+  RunUntilManual([&] { return relay.StatsJson()["subsea_connections"] == 1; });
+  auto daemon = Connect(relay.subsea_port(), &at_new);
+  RunUntilManual([&] { return relay.StatsJson()["subsea_connections"] == 2; });
+  SendText(*daemon, "restarted");
+  RunUntilManual([&] { return at_topside.size() == 1; });
+  ASSERT_EQ(at_topside.size(), 1u);
+  EXPECT_EQ(at_topside[0], "restarted");
+  EXPECT_EQ(relay.StatsJson()["subsea_connections_replaced"], 1);
+  EXPECT_EQ(relay.StatsJson()["subsea_connections_refused"], 0);
+}
+
+TEST_F(RelayConnectionsTest, ANewcomerReplacesAConnectionSilentPastTheIdleTimeout) {
+  config::LinkSimConfig c = FastLink();
+  c.set_displace_after_idle_s(30.0);
+  Relay relay(io_, manual_, c);
+  ASSERT_OK(relay.Start());
+  std::vector<std::string> at_old, at_new, at_topside;
+  auto topside = Connect(relay.topside_port(), &at_topside);
+  auto hung = Connect(relay.subsea_port(), &at_old);
+  RunUntilManual([&] { return relay.StatsJson()["subsea_connections"] == 1; });
+  SendText(*hung, "then silence");
+  RunUntilManual([&] { return at_topside.size() == 1; });
+  // Within the timeout a newcomer is refused...
+  manual_.Advance(Seconds(29.0));
+  auto early = Connect(relay.subsea_port(), &at_new);
+  RunUntilManual([&] { return relay.StatsJson()["subsea_connections_refused"] == 1; });
+  // ...past it, the silent one is taken for dead and replaced.
+  manual_.Advance(Seconds(2.0));
+  auto daemon = Connect(relay.subsea_port(), &at_new);
+  RunUntilManual([&] { return relay.StatsJson()["subsea_connections_replaced"] == 1; });
+  EXPECT_EQ(relay.StatsJson()["subsea_connections_replaced"], 1);
+  SendText(*daemon, "back");
+  RunUntilManual([&] { return at_topside.size() == 2; });
+  ASSERT_EQ(at_topside.size(), 2u);
+  EXPECT_EQ(at_topside[1], "back");
+}
+
+TEST_F(RelayConnectionsTest, BadFramesAreCountedEachButLoggedAtMostOncePerInterval) {
+  LogCapture log;
+  config::LinkSimConfig c = FastLink();
+  c.set_log_interval_s(10.0);
+  Relay relay(io_, manual_, c);
+  ASSERT_OK(relay.Start());
+  tcp::socket raw(io_);
+  raw.connect(
+      {asio::ip::make_address("127.0.0.1"), static_cast<unsigned short>(relay.subsea_port())});
+  // Frames whose payload fails its checksum: each one refused, then the next one read.
+  std::vector<uint8_t> bad = EncodeFrame(std::vector<uint8_t>(40, 0x11));
+  bad.back() ^= 0x01;
+  std::vector<uint8_t> bytes;
+  constexpr int kBad = 500;
+  for (int i = 0; i < kBad; ++i) bytes.insert(bytes.end(), bad.begin(), bad.end());
+  asio::write(raw, asio::buffer(bytes));
+  auto bad_frames = [&] { return relay.StatsJson()["subsea_to_topside"]["frames_bad"].get<int>(); };
+  // The clock stands still meanwhile, so all of them fall in one interval.
+  for (int i = 0; i < 2000 && bad_frames() < kBad; ++i) {
+    io_.run_for(std::chrono::milliseconds(2));
+    io_.restart();
+  }
+  ASSERT_EQ(bad_frames(), kBad);
+  EXPECT_EQ(log.Count("refused a frame"), 1u) << log.text();
+  // The next interval's first one says how many were not logged.
+  manual_.Advance(Seconds(10.0));
+  asio::write(raw, asio::buffer(bad));
+  for (int i = 0; i < 2000 && bad_frames() < kBad + 1; ++i) {
+    io_.run_for(std::chrono::milliseconds(2));
+    io_.restart();
+  }
+  EXPECT_EQ(log.Count("refused a frame"), 2u) << log.text();
+  EXPECT_NE(log.text().find("(499 more like it not logged)"), std::string::npos) << log.text();
+  EXPECT_EQ(relay.StatsJson()["log_lines_suppressed"], kBad - 1);
+}
+
+TEST(LogLimiter, LogsTheFirstThenOnePerIntervalWithTheCountSuppressed) {
+  LogLimiter limiter(10.0);
+  uint64_t suppressed = 99;
+  EXPECT_TRUE(limiter.Allow(0.0, &suppressed));
+  EXPECT_EQ(suppressed, 0u);
+  EXPECT_FALSE(limiter.Allow(1.0, &suppressed));
+  EXPECT_FALSE(limiter.Allow(9.9, &suppressed));
+  EXPECT_TRUE(limiter.Allow(10.0, &suppressed));
+  EXPECT_EQ(suppressed, 2u);
+  EXPECT_TRUE(limiter.Allow(100.0, &suppressed));
+  EXPECT_EQ(suppressed, 0u);
+  EXPECT_EQ(limiter.events(), 5u);
+  EXPECT_EQ(limiter.suppressed_total(), 2u);
 }
 
 TEST(LinkSimConfig, ValidationNamesTheField) {

@@ -171,6 +171,38 @@ Status Transport::HandToArq(Seconds now, uint64_t id, const Pending& p) {
                        PolicyOf(options_, p.message_class).value);
 }
 
+ArqSenderConfig Transport::SenderConfigFor(size_t arq_bytes) const {
+  return ArqSenderConfig{.packet_bytes = arq_bytes,
+                         .batch_packets = options_.batch_packets,
+                         .initial_rto_s = 30.0,
+                         .min_rto_s = 4.0,
+                         .max_rto_s = 600.0,
+                         .clock_granularity_s = 0.1,
+                         .max_backoff = 4.0,
+                         .max_messages = options_.max_messages,
+                         .fec_group = options_.fec_group,
+                         .fec_min_rank = kRankPartialMosaic};
+}
+
+ArqReceiverConfig Transport::ReceiverConfigFor(size_t arq_bytes) const {
+  return ArqReceiverConfig{.packet_bytes = arq_bytes,
+                           .ack_delay_s = options_.ack_delay_s,
+                           .dedup_window = options_.received_ids_window,
+                           .reassembly = ReassemblerConfig{}};
+}
+
+size_t Transport::min_packet_bytes() const {
+  const size_t overhead = sealer_ ? sealer_->overhead_bytes() : 0;
+  // The ARQ's own floor is a few tens of bytes (one ACK entry, one fragment header).
+  for (size_t arq_bytes = 1; arq_bytes < 1024; ++arq_bytes) {
+    if (ValidateArqSenderConfig(SenderConfigFor(arq_bytes)).ok() &&
+        ValidateArqReceiverConfig(ReceiverConfigFor(arq_bytes)).ok()) {
+      return arq_bytes + overhead;
+    }
+  }
+  return 1024 + overhead;
+}
+
 Status Transport::SetModem(Seconds now, size_t packet_bytes) {
   if (packet_bytes == 0) {  // Frame mode.
     sender_.reset();
@@ -181,26 +213,23 @@ Status Transport::SetModem(Seconds now, size_t packet_bytes) {
   }
   if (sender_ != nullptr && packet_bytes == packet_bytes_) return Status::Ok();
   const size_t overhead = sealer_ ? sealer_->overhead_bytes() : 0;
-  if (packet_bytes <= overhead) {
+  const std::string tag =
+      sealer_ ? " with " + std::to_string(sealer_->tag_bytes()) + "-byte tags (link.tag_bytes)"
+              : " (plaintext)";
+  if (packet_bytes > kMaxModemPacketBytes) {
     return Status::InvalidArgument("transport: " + std::to_string(packet_bytes) +
-                                   "-byte packets leave nothing after the seal's " +
-                                   std::to_string(overhead) + " bytes");
+                                   "-byte modem packets are beyond any modem's (at most " +
+                                   std::to_string(kMaxModemPacketBytes) + ")");
+  }
+  const size_t smallest = min_packet_bytes();
+  if (packet_bytes < smallest) {
+    return Status::InvalidArgument("transport: " + std::to_string(packet_bytes) +
+                                   "-byte modem packets are too small for the ARQ" + tag +
+                                   ": it needs at least " + std::to_string(smallest) + " bytes");
   }
   const size_t arq_bytes = packet_bytes - overhead;
-  const ArqSenderConfig sc{.packet_bytes = arq_bytes,
-                           .batch_packets = options_.batch_packets,
-                           .initial_rto_s = 30.0,
-                           .min_rto_s = 4.0,
-                           .max_rto_s = 600.0,
-                           .clock_granularity_s = 0.1,
-                           .max_backoff = 4.0,
-                           .max_messages = options_.max_messages,
-                           .fec_group = options_.fec_group,
-                           .fec_min_rank = kRankPartialMosaic};
-  const ArqReceiverConfig rc{.packet_bytes = arq_bytes,
-                             .ack_delay_s = options_.ack_delay_s,
-                             .dedup_window = options_.received_ids_window,
-                             .reassembly = ReassemblerConfig{}};
+  const ArqSenderConfig sc = SenderConfigFor(arq_bytes);
+  const ArqReceiverConfig rc = ReceiverConfigFor(arq_bytes);
   if (Status s = ValidateArqSenderConfig(sc); !s.ok()) return s;
   if (Status s = ValidateArqReceiverConfig(rc); !s.ok()) return s;
   sender_ = std::make_unique<ArqSender>(sc);
@@ -365,7 +394,9 @@ void Transport::Finish(Seconds now, uint64_t id, TransportEvent::Kind kind) {
                                    .id = id,
                                    .message_class = p.message_class,
                                    .bytes = p.bytes.size(),
-                                   .age_s = (now - p.queued_at).count()});
+                                   .age_s = (now - p.queued_at).count(),
+                                   .message = {}});
+  if (kind == TransportEvent::Kind::kExpired) events_.back().message = p.bytes;
   if (journal_) {
     const Status s = kind == TransportEvent::Kind::kConfirmed
                          ? journal_->RecordDone(JournalTime(now), id)

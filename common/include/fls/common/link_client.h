@@ -9,6 +9,13 @@
 //   "frames"   a channel that loses nothing: each message goes whole, best first.
 // A peer that says nothing within hello_timeout_s is taken as "frames". Messages sent while the
 // link is down, or before the hello, wait in the transport (on disk with a state directory).
+// A "packets" hello whose packets cannot carry the transport (too small for the ARQ with this
+// end's tag, or beyond kMaxModemPacketBytes: a mismatched modem or a forged hello) is refused:
+// the connection is closed and tried again after refused_retry_s, nothing is sent through it, and
+// the messages wait (their TTLs run, and an expiry is an event like any other). The refusal is
+// logged (rate-limited), counted (hellos_refused) and said in link_problem() until a hello is
+// taken. Whole frames are never sent over a modem: cut into packets without the ARQ, one lost
+// packet would lose the frame, and nothing would tell.
 #pragma once
 
 #include <cstdint>
@@ -23,6 +30,7 @@
 #include "fls/common/clock.h"
 #include "fls/common/framed_connection.h"
 #include "fls/common/link/transport.h"
+#include "fls/common/log.h"
 #include "fls/common/status.h"
 #include "fls/proto/config.pb.h"
 #include "fls/proto/wire.pb.h"
@@ -40,6 +48,9 @@ class LinkClient {
     double reconnect_interval_s = 1.0;  // Mission time.
     size_t max_payload_bytes = 4u << 20;
     double hello_timeout_s = 5.0;  // Mission time.
+    double keepalive_s = 10.0;     // Mission time between keepalives to the modem; 0: none.
+    // Mission time before connecting again after a refused hello (at least reconnect_interval_s).
+    double refused_retry_s = 10.0;
     link::TransportOptions transport;
   };
   struct Handlers {
@@ -81,19 +92,29 @@ class LinkClient {
   size_t backlog_bytes() const;
   size_t pending_messages() const;
   const link::Transport* transport() const { return transport_.get(); }
+  // Modem hellos refused so far, and why the last one was ("" once a hello has been taken).
+  uint64_t hellos_refused() const { return hellos_refused_; }
+  const std::string& link_problem() const { return link_problem_; }
+  // The messages held back by link_problem() (0 when there is none).
+  size_t messages_undeliverable() const { return link_problem_.empty() ? 0 : pending_messages(); }
   std::optional<double> modem_bitrate_bps() const { return bitrate_bps_; }
   const Options& options() const { return options_; }
 
  private:
   void Connect();
-  void ScheduleReconnect();
+  void ScheduleReconnect(double after_s);
   void OnConnected(std::shared_ptr<FramedConnection> connection);
   void OnFlagged(uint8_t flags, std::vector<uint8_t> payload);
-  void OnHello(const wire::ModemHello& hello);
+  // `from_modem`: the peer sent it (false: none came within hello_timeout_s).
+  void OnHello(const wire::ModemHello& hello, bool from_modem = true);
   void Pump();  // Delivers, reports events, fills granted slots, rearms the timer.
   void SendControl(const wire::ModemControl& control);
   // Logs refused packets: the first at once, then at most a line per 10 s with the counts.
   void NoteRefused(const Status& why);
+  // A hello whose modem cannot carry the transport: logged, counted, the connection closed.
+  void RefuseHello(const wire::ModemHello& hello, const Status& why);
+  // A keepalive every keepalive_s while connection `serial` lasts (and one at once if `now`).
+  void ScheduleKeepalive(uint64_t serial, bool now);
 
   boost::asio::io_context& io_;
   const Clock& clock_;
@@ -117,12 +138,21 @@ class LinkClient {
   double last_refused_log_s_ = -1e300;
   double last_journal_log_s_ = -1e300;
   uint64_t refused_since_log_ = 0;
+  boost::asio::steady_timer keepalive_timer_;
+  uint64_t hellos_refused_ = 0;
+  std::string link_problem_;
+  LogLimiter hello_log_{60.0};
+  LogLimiter expiry_log_{10.0};  // Expiries; the application says which partials were lost.
 };
 
+// Checks a daemon's `link` block before start (tag_bytes, keepalive_s, partial_mosaic_ttl_s);
+// the message names the field. The daemons exit 2 on it, like any config error.
+Status ValidateLinkEndpoint(const config::LinkEndpoint& link);
+
 // The client's link figures for a daemon's --stats-json: "mode", "pending_messages",
-// "backlog_bytes", the transport's and ARQ's counters (docs/link.md), and "security": whether
-// the link is sealed, the key's fingerprint, and what was sealed, opened and refused
-// (docs/security.md).
+// "backlog_bytes", "hellos_refused", "problem", "messages_undeliverable", the transport's and ARQ's
+// counters (docs/link.md), and "security": whether the link is sealed, the key's fingerprint, and
+// what was sealed, opened and refused (docs/security.md).
 nlohmann::json LinkClientJson(const LinkClient& link);
 
 }  // namespace fls

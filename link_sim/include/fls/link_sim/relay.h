@@ -2,6 +2,9 @@
 // frames from each side and delivers them to the other through a ChannelDirection, on real
 // timers scaled by the injected clock's warp. With `modem` set in the config, frames cross a
 // shared modem medium as packets instead (ModemLink; docs/link.md).
+// Each port keeps its first connection once it has carried a well-formed frame, against any
+// newcomer, until it closes or stays silent for displace_after_idle_s (docs/link.md,
+// "Connections"); repeated warnings are rate-limited (log_interval_s).
 #pragma once
 
 #include <memory>
@@ -40,7 +43,8 @@ class Relay {
   unsigned subsea_port() const;
   unsigned topside_port() const;
 
-  // Per-direction statistics, as written by --stats-json; with a modem, each direction also
+  // Per-direction statistics, as written by --stats-json (with the connections each port
+  // refused and replaced, and the log lines suppressed); with a modem, each direction also
   // has a "medium" object (packets, utilisation, queueing delay, latency percentiles).
   nlohmann::json StatsJson() const;
 
@@ -57,6 +61,11 @@ class Relay {
   void SendHello(Side& side);
   void MaybeGrant(Side& side);
   void OnFlagged(Side& from, uint8_t flags, std::vector<uint8_t> payload);
+  // A well-formed frame from `from`'s connection: it has proven itself and is alive.
+  void Heard(Side& from);
+  // A frame refused at the input: counted, logged rate-limited.
+  void WarnBadFrame(Side& from, const std::string& what);
+  uint64_t LogLinesSuppressed() const;
   void UpdateDistance();
   // The statistics of the frames that travel towards `to`.
   ChannelStats& StatsTowards(Side& to);

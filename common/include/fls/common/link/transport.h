@@ -57,6 +57,10 @@ namespace fls::link {
 // The ARQ rank of a message class (kRankCommand .. kRankDetailMosaic).
 int ArqRank(MessageClass message_class);
 
+// The largest modem packet a hello may announce. Real acoustic modems carry at most a few kB
+// a packet; anything larger is a forged or broken hello, refused before an ARQ is built on it.
+inline constexpr size_t kMaxModemPacketBytes = 65536;
+
 struct TransportOptions {
   std::string state_dir;  // "": nothing on disk. Else outgoing.journal and received.ids in it.
   JournalOptions journal;
@@ -80,6 +84,8 @@ struct TransportEvent {
   MessageClass message_class = MessageClass::kStatus;
   size_t bytes = 0;
   double age_s = 0.0;  // From Send (or from before a restart) to this event.
+  // kExpired only: the message given up, so that the application can say what it was.
+  std::vector<uint8_t> message;
 };
 
 struct TransportStats {
@@ -117,8 +123,11 @@ class Transport {
 
   // The modem's packet size, from its hello. The first call (or a new size) builds the ARQ and
   // hands it every pending message; the same size again keeps the ARQ and its progress.
-  // InvalidArgument if the packets are too small for the transport.
+  // InvalidArgument if the packets are too small for the transport (under min_packet_bytes())
+  // or larger than kMaxModemPacketBytes; the transport is then as it was.
   Status SetModem(Seconds now, size_t packet_bytes);
+  // The smallest modem packet that carries the ARQ with this end's seal (its tag and counter).
+  size_t min_packet_bytes() const;
   bool has_modem() const { return sender_ != nullptr; }
   size_t packet_bytes() const { return packet_bytes_; }
 
@@ -164,6 +173,8 @@ class Transport {
   };
 
   explicit Transport(TransportOptions options);
+  ArqSenderConfig SenderConfigFor(size_t arq_bytes) const;
+  ArqReceiverConfig ReceiverConfigFor(size_t arq_bytes) const;
   Status HandToArq(Seconds now, uint64_t id, const Pending& p);
   void Finish(Seconds now, uint64_t id, TransportEvent::Kind kind);
   void ExpireWithoutArq(Seconds now);
