@@ -1,6 +1,8 @@
 #include "fls/subsea/subsea_app.h"
 
 #include <csignal>
+#include <deque>
+#include <span>
 
 #include "fls/common/asio.h"
 #include "fls/common/clock.h"
@@ -25,6 +27,48 @@ nlohmann::json SpillJson(const TileMosaic& m) {
           {"lost_tiles", s.lost_tiles},      {"tile_writes", s.tile_writes},
           {"tile_reloads", s.tile_reloads},  {"write_failures", s.write_failures},
           {"writes_paused", s.writes_paused}};
+}
+
+// What the vehicle's link could not deliver, told to the station in every status so that it
+// does not wait for it (wire.VehicleStatus).
+struct GivenUp {
+  static constexpr size_t kMaxIds = 256;  // The latest ids; older ones were told many times.
+  std::deque<uint64_t> partial_ids;
+  uint64_t partials = 0;
+
+  // A partial mosaic's envelope the link gave up (or never took): its id is told.
+  void Note(std::span<const uint8_t> envelope, const std::string& why) {
+    wire::Envelope e;
+    wire::PartialMosaic p;
+    if (!e.ParseFromArray(envelope.data(), static_cast<int>(envelope.size())) ||
+        e.kind() != wire::KIND_PARTIAL_MOSAIC || !p.ParseFromString(e.payload())) {
+      return;
+    }
+    ++partials;
+    partial_ids.push_back(p.id());
+    if (partial_ids.size() > kMaxIds) partial_ids.pop_front();
+    spdlog::warn("partial mosaic {} given up ({}): the station is told it is lost", p.id(), why);
+  }
+};
+
+// Adds what the link could not deliver to a VehicleStatus envelope made by the vehicle. It is
+// added here, after the mission log recorded the status, because a restart's replay could not
+// make it again (statuses are never sent again from the log, so the digests do not matter).
+void AddLinkReport(const GivenUp& given_up, const LinkClient& link, std::vector<uint8_t>* bytes) {
+  wire::Envelope e;
+  wire::VehicleStatus st;
+  if (!e.ParseFromArray(bytes->data(), static_cast<int>(bytes->size())) ||
+      e.kind() != wire::KIND_VEHICLE_STATUS || !st.ParseFromString(e.payload())) {
+    return;
+  }
+  for (uint64_t id : given_up.partial_ids) st.add_partials_given_up(id);
+  st.set_partial_mosaics_given_up(given_up.partials);
+  st.set_link_problem(link.link_problem());
+  st.set_link_hellos_refused(link.hellos_refused());
+  st.set_messages_undeliverable(link.messages_undeliverable());
+  e.set_payload(st.SerializeAsString());
+  const std::string out = e.SerializeAsString();
+  bytes->assign(out.begin(), out.end());
 }
 
 }  // namespace
@@ -60,14 +104,17 @@ Status SubseaApp::Run() {
   WarpedClock clock(config_.warp());
   LinkClient link(io, clock, std::move(link_options).value());
   uint64_t send_errors = 0;
+  GivenUp given_up;
   // Mission time continues across a restart from where the mission log ended; the process's
   // clock (the link's) starts at 0.
   const double resumed_at_s = resumable.mission_time_s();
   auto mission_now = [&] { return Seconds(resumed_at_s) + clock.Now(); };
   auto send = [&](std::vector<uint8_t> bytes) {
+    const std::vector<uint8_t> copy = bytes;
     if (Status s = link.Send(std::move(bytes)); !s.ok()) {
       ++send_errors;
       spdlog::error("link: a message was not queued: {}", s.message());
+      given_up.Note(copy, "the link did not take it: " + s.message());
     }
   };
   auto send_all = [&](Vehicle::Outbox& out) {
@@ -95,6 +142,7 @@ Status SubseaApp::Run() {
         !s.ok()) {
       return fail(s);
     }
+    for (auto& bytes : out) AddLinkReport(given_up, link, &bytes);
     send_all(out);
   };
   if (config_.state_dir().empty()) {
@@ -111,7 +159,14 @@ Status SubseaApp::Run() {
          hand(out);
        },
        [](const std::string& what) { spdlog::warn("link: bad frame: {}", what); },
-       [&] { send_status(); }, [](const std::string& why) { spdlog::warn("link down: {}", why); }});
+       [&] { send_status(); }, [](const std::string& why) { spdlog::warn("link down: {}", why); },
+       [&](const link::TransportEvent& e) {
+         if (e.kind != link::TransportEvent::Kind::kExpired) return;
+         const uint64_t before = given_up.partials;
+         given_up.Note(e.message, "unconfirmed after " + std::to_string(e.age_s) + " s");
+         // Told at once, not at the next periodic status.
+         if (given_up.partials != before) send_status();
+       }});
   if (!started.ok()) return started;
   // A restart after the last step was recorded and before all of it was with the link.
   Vehicle::Outbox unsent = resumable.TakeUnsent();
@@ -156,6 +211,7 @@ Status SubseaApp::Run() {
     return nlohmann::json({{"vehicle_id", config_.vehicle_id()},
                            {"link", LinkClientJson(link)},
                            {"link_send_errors", send_errors},
+                           {"partial_mosaics_given_up", given_up.partials},
                            {"frames_processed", c.frames_processed},
                            {"partial_mosaics_sent", c.partial_mosaics_sent},
                            {"partial_bytes_sent", c.partial_bytes_sent},

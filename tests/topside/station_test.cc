@@ -140,6 +140,49 @@ TEST(Station, IsCompleteOnlyWhenEveryPartialIsInAndEveryCommandAnswered) {
   EXPECT_EQ(s.counters().partial_mosaics_duplicate, 1u);
 }
 
+TEST(Station, APartialTheVehicleGaveUpIsMarkedLostAndCountsAsAccountedFor) {
+  auto created = Station::Create(Config(test::TempDir("station_lost")));
+  ASSERT_OK(created);
+  Station& s = *created.value();
+  Station::Outbox out;
+  s.HandleMessage(FromVehicle(wire::KIND_PARTIAL_MOSAIC, Partial(1)), 1, &out);
+  wire::VehicleStatus done = Status(wire::MISSION_COMPLETE, 3);
+  s.HandleMessage(FromVehicle(wire::KIND_VEHICLE_STATUS, done), 2, &out);
+  EXPECT_FALSE(s.Complete());  // Partials 2 and 3 are neither in nor given up.
+  // The vehicle's link gave up 2 and 3; 1 (already in) is listed too and is not lost.
+  for (uint64_t id : {1, 2, 3}) done.add_partials_given_up(id);
+  done.set_partial_mosaics_given_up(3);
+  s.HandleMessage(FromVehicle(wire::KIND_VEHICLE_STATUS, done), 3, &out);
+  EXPECT_TRUE(s.Complete());
+  EXPECT_EQ(s.partials_lost(), (std::set<uint64_t>{2, 3}));
+  EXPECT_EQ(s.StatsJson()["partial_mosaics_lost"], 2);
+  EXPECT_EQ(s.StatsJson()["vehicle"]["partial_mosaics_given_up"], 3);
+  // Said again in the next status: still counted once each.
+  s.HandleMessage(FromVehicle(wire::KIND_VEHICLE_STATUS, done), 4, &out);
+  EXPECT_EQ(s.partials_lost().size(), 2u);
+  // One that arrives after all (its ACK was what got lost) is in, not lost.
+  s.HandleMessage(FromVehicle(wire::KIND_PARTIAL_MOSAIC, Partial(3)), 5, &out);
+  EXPECT_EQ(s.partials_lost(), (std::set<uint64_t>{2}));
+  EXPECT_EQ(s.counters().partial_mosaics_received, 2u);
+  EXPECT_TRUE(s.Complete());
+}
+
+TEST(Station, AVehiclesLinkProblemIsShownInTheStats) {
+  auto created = Station::Create(Config(test::TempDir("station_link_problem")));
+  ASSERT_OK(created);
+  Station& s = *created.value();
+  Station::Outbox out;
+  wire::VehicleStatus st = Status(wire::MISSION_SURVEYING, 0);
+  st.set_link_problem("modem hello refused (1-byte packets, forged): too small");
+  st.set_link_hellos_refused(4);
+  st.set_messages_undeliverable(7);
+  s.HandleMessage(FromVehicle(wire::KIND_VEHICLE_STATUS, st), 1, &out);
+  const nlohmann::json v = s.StatsJson()["vehicle"];
+  EXPECT_EQ(v["link_problem"], st.link_problem());
+  EXPECT_EQ(v["link_hellos_refused"], 4);
+  EXPECT_EQ(v["messages_undeliverable"], 7);
+}
+
 TEST(Station, GarbageFromTheLinkIsCountedNotFatal) {
   auto created = Station::Create(Config(test::TempDir("station")));
   ASSERT_OK(created);

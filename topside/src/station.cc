@@ -153,6 +153,8 @@ void Station::HandleMessage(std::span<const uint8_t> bytes, double now_s, Outbox
         ++counters_.partial_mosaics_duplicate;
       } else {
         ++counters_.partial_mosaics_received;
+        partials_in_.insert(pm.id());
+        partials_lost_.erase(pm.id());  // Given up by the vehicle after it had arrived.
         if (pm.detail()) ++counters_.detail_mosaics_received;
         for (const wire::Detection& d : pm.detections()) {
           detections_.emplace(d.id(), d);
@@ -194,6 +196,7 @@ void Station::HandleMessage(std::span<const uint8_t> bytes, double now_s, Outbox
                      env->source_id(), st.frames_processed(), st.partial_mosaics_sent());
       }
       NoteTrack(st.pose());
+      NoteGivenUp(st);
       last_status_ = st;
       break;
     }
@@ -233,8 +236,21 @@ void Station::Tick(double now_s, Outbox* out) {
 
 bool Station::Complete() const {
   return last_status_ && last_status_->mission_state() == wire::MISSION_COMPLETE &&
-         counters_.partial_mosaics_received >= last_status_->partial_mosaics_sent() &&
+         counters_.partial_mosaics_received + partials_lost_.size() >=
+             last_status_->partial_mosaics_sent() &&
          commands_.AllAnswered();
+}
+
+void Station::NoteGivenUp(const wire::VehicleStatus& status) {
+  for (uint64_t id : status.partials_given_up()) {
+    if (partials_in_.count(id) > 0 || !partials_lost_.insert(id).second) continue;
+    spdlog::warn("partial mosaic {} lost: the vehicle's link gave it up", id);
+  }
+  if (!status.link_problem().empty() &&
+      (!last_status_ || last_status_->link_problem() != status.link_problem())) {
+    spdlog::warn("vehicle link: {} ({} message(s) held)", status.link_problem(),
+                 status.messages_undeliverable());
+  }
 }
 
 Status Station::OpenLog(const std::string& path) {
@@ -395,6 +411,8 @@ nlohmann::json Station::StatsJson() const {
       {"partial_mosaics_received", counters_.partial_mosaics_received},
       {"partial_mosaics_duplicate", counters_.partial_mosaics_duplicate},
       {"partial_mosaics_bad", counters_.partial_mosaics_bad},
+      {"partial_mosaics_lost", partials_lost_.size()},
+      {"partials_lost", partials_lost_},
       {"detail_mosaics_received", counters_.detail_mosaics_received},
       {"partial_summaries_received", counters_.partial_summaries_received},
       {"detections_topside", detections_.size()},
@@ -418,6 +436,10 @@ nlohmann::json Station::StatsJson() const {
     j["vehicle"] = {{"mission_complete", last_status_->mission_state() == wire::MISSION_COMPLETE},
                     {"frames_processed", last_status_->frames_processed()},
                     {"partial_mosaics_sent", last_status_->partial_mosaics_sent()},
+                    {"partial_mosaics_given_up", last_status_->partial_mosaics_given_up()},
+                    {"link_problem", last_status_->link_problem()},
+                    {"link_hellos_refused", last_status_->link_hellos_refused()},
+                    {"messages_undeliverable", last_status_->messages_undeliverable()},
                     {"lat_deg", last_status_->pose().lat_deg()},
                     {"lon_deg", last_status_->pose().lon_deg()}};
   }

@@ -9,6 +9,7 @@
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <optional>
+#include <set>
 #include <span>
 #include <string>
 #include <vector>
@@ -69,9 +70,11 @@ class Station {
   // Sends due commands (first sends once a vehicle has been heard, resends when unanswered).
   void Tick(double now_s, Outbox* out);
 
-  // The vehicle said its mission is complete, every partial mosaic it sent is in, and every
-  // command has an answer.
+  // The vehicle said its mission is complete, every partial mosaic it sent is in or lost (its
+  // link gave it up: VehicleStatus.partials_given_up), and every command has an answer.
   bool Complete() const;
+  // The partial mosaics the vehicle's link gave up and that never arrived, by id.
+  const std::set<uint64_t>& partials_lost() const { return partials_lost_; }
 
   // Writes into `dir` the GIS exports (docs/gis.md): detections.geojson and track.geojson,
   // and once a partial is in, global_mosaic.png + .pgw, global_mosaic.tif (GeoTIFF, the UTM
@@ -100,6 +103,8 @@ class Station {
 
  private:
   explicit Station(const config::TopsideConfig& config);
+  // A status's given-up partials that are not in are marked lost (once each).
+  void NoteGivenUp(const wire::VehicleStatus& status);
 
   config::TopsideConfig config_;
   GlobalMosaic mosaic_;
@@ -109,7 +114,9 @@ class Station {
   StationCounters counters_;
   std::optional<uint32_t> vehicle_id_;  // The vehicle heard first; commands go to it.
   std::optional<wire::VehicleStatus> last_status_;
-  std::vector<wire::Pose> track_;  // By timestamp.
+  std::set<uint64_t> partials_in_;    // Ids of the partial mosaics blended.
+  std::set<uint64_t> partials_lost_;  // Given up by the vehicle's link, and not in.
+  std::vector<wire::Pose> track_;     // By timestamp.
   std::unique_ptr<AppendLog> log_;
   std::unique_ptr<AppendLog> command_log_;
   std::optional<wire::Pose> first_pose_;
