@@ -6,6 +6,7 @@
 
 #include "fls/common/cli.h"
 #include "fls/common/config_util.h"
+#include "fls/common/link_client.h"
 #include "fls/common/log.h"
 #include "fls/subsea/offline.h"
 #include "fls/subsea/subsea_app.h"
@@ -71,7 +72,7 @@ int main(int argc, char** argv) {
       ("stats-every", po::value<double>(), "also write --stats-json every this many seconds of mission time (default: only at exit)")
       ("truth-json", po::value<std::string>(), "write the simulator's ground truth here at exit")
       ("key-file", po::value<std::string>(), "the vehicle's pre-shared link key (64 hex digits, mode 0600; fls-key generate FILE): every packet authenticated and encrypted, forged and replayed ones dropped; needs --state-dir (docs/security.md)")
-      ("tag-bytes", po::value<unsigned>(), "bytes of the authentication tag per packet, 8..16 (default 16; both ends the same; docs/security.md)")
+      ("tag-bytes", po::value<unsigned>(), "bytes of the authentication tag per packet, 8..16 (default 16; both ends the same). A modem whose packets are too small for it (fsk-80bps with 16) is refused, its messages held and reported undeliverable: use 8 there (docs/security.md)")
       ("state-dir", po::value<std::string>(), "keep the link's outgoing queue and received ids here, so a restart loses nothing queued (default: memory only)")
       ("log-level", po::value<std::string>()->default_value("info"), "trace|debug|info|warn|error|off");
   // clang-format on
@@ -141,6 +142,9 @@ int main(int argc, char** argv) {
             ? fls::WhereConfigSets(vm["config"].as<std::string>(), config, s.message())
             : "";
     return fls::Fail(spec.program, "config: " + s.message() + where, fls::kExitUsage);
+  }
+  if (auto s = fls::ValidateLinkEndpoint(config.link()); !s.ok()) {
+    return fls::Fail(spec.program, "config: " + s.message(), fls::kExitUsage);
   }
   if (vm.count("print-config")) {
     std::cout << fls::ConfigToText(config);

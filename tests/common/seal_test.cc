@@ -264,8 +264,10 @@ TEST(SealStateFile, ATornSlotFallsBackToTheOtherAndNoValidSlotRefusesToStart) {
   {
     auto f = SealStateFile::Open(path, true).value();
     EXPECT_EQ(f->initial().send_reserved, 1u);
-    ASSERT_TRUE(f->Write(SealState{.send_reserved = 1025, .recv_highest = 5, .recv_seen = {}}).ok());
-    ASSERT_TRUE(f->Write(SealState{.send_reserved = 2049, .recv_highest = 9, .recv_seen = {}}).ok());
+    ASSERT_TRUE(
+        f->Write(SealState{.send_reserved = 1025, .recv_highest = 5, .recv_seen = {}}).ok());
+    ASSERT_TRUE(
+        f->Write(SealState{.send_reserved = 2049, .recv_highest = 9, .recv_seen = {}}).ok());
   }
   EXPECT_EQ(SealStateFile::Open(path, true).value()->initial().send_reserved, 2049u);
   // Tear the newer slot (sequence 2 is in slot 0): the older one is used.
@@ -324,6 +326,39 @@ TEST(KeyFile, AKeyOthersCouldReadIsRefusedNamingTheFileAndTheFix) {
   ASSERT_FALSE(not_key.ok());
   EXPECT_NE(not_key.status().message().find("64 hex digits"), std::string::npos);
   EXPECT_EQ(not_key.status().message().find("not a key"), std::string::npos);  // Not echoed.
+}
+
+TEST(KeyFile, RefusesAllZeroRepeatedAndShortPatternKeysWithoutEchoingThem) {
+  auto parse = [](const std::string& text) {
+    return ParseKey(std::span(reinterpret_cast<const uint8_t*>(text.data()), text.size()));
+  };
+  std::string pattern;
+  for (int i = 0; i < 8; ++i) pattern += "deadbeef";
+  for (const std::string& weak :
+       {std::string(64, '0'), std::string(64, 'f'), std::string(64, '7') + "\n", pattern}) {
+    const Result<LinkKey> key = parse(weak);
+    ASSERT_FALSE(key.ok()) << weak;
+    EXPECT_EQ(key.status().code(), Status::Code::kInvalidArgument);
+    EXPECT_NE(key.status().message().find("fls-key generate"), std::string::npos)
+        << key.status().message();
+    EXPECT_EQ(key.status().message().find(weak.substr(0, 16)), std::string::npos)
+        << "the key is echoed";
+  }
+  EXPECT_FALSE(CheckKeyStrength(LinkKey{}).ok());
+  // A key from the OS's random source passes (and so does every key fls-key makes).
+  for (int i = 0; i < 100; ++i) EXPECT_TRUE(CheckKeyStrength(GenerateKey()).ok());
+}
+
+TEST(KeyFile, AnAllZeroKeyFileIsRefusedByTheDaemonsReader) {
+  const std::string dir = test::TempDir("seal_zero_key");
+  const std::string path = dir + "/zero.key";
+  { std::ofstream(path) << std::string(64, '0') << "\n"; }
+  ASSERT_EQ(::chmod(path.c_str(), 0600), 0);
+  const Result<LinkKey> key = ReadKeyFile(path);
+  ASSERT_FALSE(key.ok());
+  EXPECT_NE(key.status().message().find(path), std::string::npos) << key.status().message();
+  EXPECT_NE(key.status().message().find("not a secret"), std::string::npos)
+      << key.status().message();
 }
 
 TEST(KeyFile, ParsesHexWithATrailingNewlineAndFingerprintsWithoutTheKey) {

@@ -3,6 +3,7 @@
 
 #include "fls/common/cli.h"
 #include "fls/common/config_util.h"
+#include "fls/common/link_client.h"
 #include "fls/common/log.h"
 #include "fls/topside/fleet.h"
 #include "fls/topside/station.h"
@@ -51,7 +52,7 @@ int main(int argc, char** argv) {
       ("stats-every", po::value<double>(), "also write --stats-json every this many seconds of mission time (default: only at exit)")
       ("vehicle", po::value<std::vector<std::string>>(), "NAME=HOST:PORT[,key=FILE]: one vehicle of a fleet, each through its own link (its fls-link-sim's topside port) and key; repeatable. Each keeps its mosaic and exports in OUT/NAME and its state in STATE/NAME; the console shows one at a time (docs/console.md \"Several vehicles\"). Without it: the one vehicle on --link")
       ("key-file", po::value<std::string>(), "the vehicle's pre-shared link key (64 hex digits, mode 0600; fls-key generate FILE): every packet authenticated and encrypted, forged and replayed ones dropped; its counters and replay window live in the state directory (docs/security.md)")
-      ("tag-bytes", po::value<unsigned>(), "bytes of the authentication tag per packet, 8..16 (default 16; both ends the same; docs/security.md)")
+      ("tag-bytes", po::value<unsigned>(), "bytes of the authentication tag per packet, 8..16 (default 16; both ends the same). A modem whose packets are too small for it (fsk-80bps with 16) is refused, its messages held and reported undeliverable: use 8 there (docs/security.md)")
       ("state-dir", po::value<std::string>(), "keep the station's state here: the messages received (a restart keeps the global mosaic), the link's outgoing queue and received ids (default OUT/state)")
       ("log-level", po::value<std::string>()->default_value("info"), "trace|debug|info|warn|error|off");
   // clang-format on
@@ -118,6 +119,9 @@ int main(int argc, char** argv) {
             ? fls::WhereConfigSets(vm["config"].as<std::string>(), config, s.message())
             : "";
     return fls::Fail(spec.program, "config: " + s.message() + where, fls::kExitUsage);
+  }
+  if (auto s = fls::ValidateLinkEndpoint(config.link()); !s.ok()) {
+    return fls::Fail(spec.program, "config: " + s.message(), fls::kExitUsage);
   }
   // Commands and the fleet are checked before start too: a typo is bad usage, not a failure
   // at sea.

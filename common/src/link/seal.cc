@@ -94,7 +94,25 @@ Result<LinkKey> ParseKey(std::span<const uint8_t> text) {
     }
     key[i / 2] = static_cast<uint8_t>(key[i / 2] | (v << (i % 2 == 0 ? 4 : 0)));
   }
+  if (Status s = CheckKeyStrength(key); !s.ok()) return s;
   return key;
+}
+
+Status CheckKeyStrength(const LinkKey& key) {
+  std::array<bool, 256> seen{};
+  size_t distinct = 0;
+  for (uint8_t b : key) {
+    if (!seen[b]) ++distinct;
+    seen[b] = true;
+  }
+  if (distinct < kMinKeyDistinctBytes) {
+    return Status::InvalidArgument(
+        "the key is not a secret: its " + std::to_string(kKeyBytes) + " bytes take only " +
+        std::to_string(distinct) +
+        " distinct value(s) (all zeros, one byte repeated, or a short "
+        "pattern), where a random key takes about 30; make a key with fls-key generate");
+  }
+  return Status::Ok();
 }
 
 std::string FormatKey(const LinkKey& key) {

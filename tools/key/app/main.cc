@@ -17,7 +17,8 @@ int main(int argc, char** argv) {
       "  generate FILE  writes a new random 256-bit key to FILE as 64 hex digits, with mode 0600\n"
       "                 (private to this user); refuses to overwrite an existing file.\n"
       "  check FILE     reads FILE as the daemons do (refused if group or others may read or\n"
-      "                 write it, or if it is not a key) and prints its fingerprint.\n"
+      "                 write it, if it is not a key, or if it is no secret: fewer than 8\n"
+      "                 distinct byte values, as an all-zero key) and prints its fingerprint.\n"
       "Both print the key's fingerprint (16 hex digits of its BLAKE2b hash; not the key), which\n"
       "the daemons log at start, so the two ends can be checked to hold the same key.\n"
       "Give the same file to the vehicle's fls-subsea and to fls-topside (--key-file FILE)."};

@@ -62,8 +62,13 @@ inline constexpr size_t kSealStateBytes = 64;  // One encoded SealState record.
 using LinkKey = std::array<uint8_t, kKeyBytes>;
 
 // A key file's text: 64 hex digits, then optional whitespace. InvalidArgument otherwise
-// (the message says what was found, never the key).
+// (the message says what was found, never the key), and for a weak key (CheckKeyStrength).
 Result<LinkKey> ParseKey(std::span<const uint8_t> text);
+// Fewer distinct byte values than this in a key is no random key (32 random bytes take fewer
+// than 8 values with probability below 1e-35): all zeros, a repeated byte, a short pattern.
+inline constexpr size_t kMinKeyDistinctBytes = 8;
+// InvalidArgument, saying how many distinct values it has (not the key), for a weak key.
+Status CheckKeyStrength(const LinkKey& key);
 std::string FormatKey(const LinkKey& key);  // 64 lower-case hex digits and a newline.
 LinkKey GenerateKey();                      // From the OS's random source (libsodium).
 // A short public name of a key (16 hex digits of its BLAKE2b hash), for logs and statistics.
