@@ -71,6 +71,8 @@ fls_test(subsea_restart_test SOURCES integration/subsea_restart_test.cc DEPS fls
 add_dependencies(subsea_restart_test fls-link-sim fls-topside fls-subsea)
 fls_test(bad_conditions_test SOURCES integration/bad_conditions_test.cc DEPS fls_common fls_demo)
 add_dependencies(bad_conditions_test fls-link-sim fls-topside fls-subsea)
+fls_test(link_integrity_test SOURCES integration/link_integrity_test.cc DEPS fls_common fls_demo)
+add_dependencies(link_integrity_test fls-link-sim fls-topside fls-subsea fls-key)
 # The longest tests first under ctest -j (cmake/TestCosts.cmake says why).
 set_property(DIRECTORY APPEND PROPERTY TEST_INCLUDE_FILES
              ${PROJECT_SOURCE_DIR}/cmake/TestCosts.cmake)
