@@ -492,6 +492,8 @@ nlohmann::json Relay::StatsJson() const {
       {"subsea_connections_replaced", subsea_->connections_replaced},
       {"topside_connections_replaced", topside_->connections_replaced},
       {"log_lines_suppressed", LogLinesSuppressed()},
+      {"subsea_connected", subsea_->connection != nullptr && subsea_->connection->open()},
+      {"topside_connected", topside_->connection != nullptr && topside_->connection->open()},
   };
   if (modem_) {
     const ModemConfig& m = modem_->modem();

@@ -396,7 +396,10 @@ TEST_F(ModemRelayTest, TotalLossDeliversNothingAndTheRelayKeepsRunning) {
   for (int i = 0; i < 3; ++i) Send(*subsea, "mosaic " + std::to_string(i));
   RunUntil([&] { return lost() == 3; });
   EXPECT_EQ(lost(), 3);
-  // Still relaying: a new vehicle connection is accepted and its frames are carried (and lost).
+  // Still relaying: the vehicle restarted (its connection closed) is accepted again and its
+  // frames are carried (and lost).
+  subsea->Close();
+  RunUntil([&] { return relay.StatsJson()["subsea_connected"] == false; });
   std::vector<std::string> at_subsea2;
   auto subsea2 = Connect(relay.subsea_port(), &at_subsea2);
   RunUntil([&] { return relay.StatsJson()["subsea_connections"] == 2; });
