@@ -293,7 +293,6 @@ void LinkClient::OnFlagged(uint8_t flags, std::vector<uint8_t> payload) {
 void LinkClient::OnHello(const wire::ModemHello& hello, bool from_modem) {
   timer_.cancel();
   const Seconds now = clock_.Now();
-  if (hello.has_bitrate_bps() && hello.bitrate_bps() > 0) bitrate_bps_ = hello.bitrate_bps();
   if (hello.mode() == "packets") {
     // The transport refuses packets too small for its ARQ and seal, or beyond any modem's,
     // and is then as it was.
@@ -310,6 +309,10 @@ void LinkClient::OnHello(const wire::ModemHello& hello, bool from_modem) {
   } else {
     return RefuseHello(hello, Status::InvalidArgument("mode '" + hello.mode() +
                                                       "' is neither packets nor frames"));
+  }
+  // Only a hello taken sets the bit rate (the link budget reads it).
+  if (hello.has_bitrate_bps() && hello.bitrate_bps() > 0 && std::isfinite(hello.bitrate_bps())) {
+    bitrate_bps_ = hello.bitrate_bps();
   }
   if (!link_problem_.empty()) {
     spdlog::info("link {}:{}: a usable modem at last; the {} message(s) held go now", options_.host,

@@ -188,6 +188,7 @@ class FakeModem {
       control.mutable_hello()->set_mode("packets");
       control.mutable_hello()->set_packet_bytes(packet_bytes_);
       control.mutable_hello()->set_preset("forged");
+      control.mutable_hello()->set_bitrate_bps(1e12);
       control.set_grant_packets(4);
       const std::string bytes = control.SerializeAsString();
       c->Send(std::span(reinterpret_cast<const uint8_t*>(bytes.data()), bytes.size()),
@@ -240,6 +241,7 @@ TEST_F(LinkClientAgainstAFakeModem, AForgedHelloOfOneBytePacketsIsRefusedCounted
   EXPECT_NE(client.link_problem().find("1-byte"), std::string::npos) << client.link_problem();
   EXPECT_EQ(client.pending_messages(), 1u);
   EXPECT_EQ(client.messages_undeliverable(), 1u);
+  EXPECT_FALSE(client.modem_bitrate_bps().has_value()) << "a refused hello set the bit rate";
   const nlohmann::json j = LinkClientJson(client);
   EXPECT_EQ(j["mode"], "refused");
   EXPECT_EQ(j["messages_framed"], 0);

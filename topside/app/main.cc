@@ -40,7 +40,7 @@ int main(int argc, char** argv) {
       ("command", po::value<std::vector<std::string>>(), "a command to send, text format (repeatable)")
       ("commands-file", po::value<std::string>(), "a file of commands (fls.wire.CommandScript, text format)")
       ("cell-m", po::value<double>(), "global mosaic cell in metres (default: the first partial's)")
-      ("exit-when-complete", "exit once the vehicle reports its mission complete, every partial is in and every command answered")
+      ("exit-when-complete", "exit once the vehicle reports its mission complete, every partial is in (or lost: the vehicle says its link gave it up) and every command answered")
       ("max-runtime-s", po::value<double>(), "give up after this much mission time (exit 1)")
       ("warp", po::value<double>(), "run mission time this many times faster than the wall clock")
       ("stats-json", po::value<std::string>(), "write counters and command states here at exit")
