@@ -23,6 +23,7 @@ struct Relay::Side {
         timer(io),
         inbound(c.bitrate_bps(), OneWayDelay(c), c.max_queued_frames(), kFrameHeaderBytes),
         connection_log(c.log_interval_s()),
+        disconnect_log(c.log_interval_s()),
         refused_log(c.log_interval_s()),
         frame_log(c.log_interval_s()),
         packet_log(c.log_interval_s()),
@@ -47,7 +48,8 @@ struct Relay::Side {
   uint64_t connections_refused = 0;   // Newcomers refused: the kept connection was alive.
   uint64_t connections_replaced = 0;  // Connections a newcomer replaced (unproven or silent).
   // Rate limits of this side's repeated log lines.
-  LogLimiter connection_log;  // Connected / disconnected / replaced.
+  LogLimiter connection_log;  // Connected / replaced.
+  LogLimiter disconnect_log;  // Disconnected.
   LogLimiter refused_log;     // Newcomers refused.
   LogLimiter frame_log;       // Bad frames, unreadable control messages, unknown flags.
   LogLimiter packet_log;      // Modem packets refused.
@@ -224,7 +226,7 @@ void Relay::Accept(Side& side) {
          },
          [this, &side, conn](const std::string& why) {
            uint64_t n = 0;
-           if (side.connection_log.Allow(clock_.Now().count(), &n)) {
+           if (side.disconnect_log.Allow(clock_.Now().count(), &n)) {
              spdlog::info("{} side: disconnected: {}{}", side.name, why, SuppressedNote(n));
            }
            if (side.connection.get() == conn) {
@@ -456,8 +458,8 @@ void Relay::OnAttackTimer() {
 uint64_t Relay::LogLinesSuppressed() const {
   uint64_t n = 0;
   for (const Side* side : {subsea_.get(), topside_.get()}) {
-    for (const LogLimiter* l : {&side->connection_log, &side->refused_log, &side->frame_log,
-                                &side->packet_log, &side->queue_log}) {
+    for (const LogLimiter* l : {&side->connection_log, &side->disconnect_log, &side->refused_log,
+                                &side->frame_log, &side->packet_log, &side->queue_log}) {
       n += l->suppressed_total();
     }
   }
