@@ -386,9 +386,8 @@ bool Vehicle::Ping(double now_s, Outbox* out) {
   if (Status s = CheckPing(*frame); !s.ok()) {
     ++counters_.frames_refused;
     if (uint64_t held = 0; refused_log_.Allow(now_s, &held)) {
-      spdlog::warn("{}: refused ({} frames refused so far{})", s.message(),
-                   counters_.frames_refused,
-                   held > 0 ? ", " + std::to_string(held) + " not logged" : "");
+      spdlog::warn("{}: refused ({} frames refused so far){}", s.message(),
+                   counters_.frames_refused, SuppressedNote(held));
     }
     if (sim_ && sim_->done()) FinishMission(now_s, out);
     return true;
@@ -432,10 +431,9 @@ bool Vehicle::Ping(double now_s, Outbox* out) {
     if (uint64_t held = 0; clipped_log_.Allow(now_s, &held)) {
       spdlog::error(
           "ping {}: the mosaic is full ({} tiles, mosaic.max_mosaic_mb {}; a partial at most {} "
-          "tiles): its cells beyond are dropped ({} pings clipped so far{})",
+          "tiles): its cells beyond are dropped ({} pings clipped so far){}",
           frame->ping_id, mosaic_.tile_count(), config_.mosaic().max_mosaic_mb(),
-          partial_.max_tiles(), counters_.frames_clipped,
-          held > 0 ? ", " + std::to_string(held) + " not logged" : "");
+          partial_.max_tiles(), counters_.frames_clipped, SuppressedNote(held));
     }
   }
   last_frame_ = frame->ping_id;
