@@ -46,8 +46,8 @@ fls_test(subsea_test
 fls_test(atr_test SOURCES subsea/atr_test.cc DEPS fls_subsea)
 fls_test(mission_executor_test SOURCES subsea/mission_executor_test.cc DEPS fls_subsea)
 fls_test(topside_test THREADED
-  SOURCES topside/command_tracker_test.cc topside/console_test.cc topside/global_mosaic_test.cc
-          topside/fleet_test.cc topside/station_test.cc
+  SOURCES topside/command_tracker_test.cc topside/console_test.cc topside/console_access_test.cc
+          topside/global_mosaic_test.cc topside/fleet_test.cc topside/station_test.cc
   DEPS fls_topside)
 fls_test(frame_source_test SOURCES common/frame_source_test.cc DEPS fls_common)
 fls_test(sim_test
@@ -71,6 +71,8 @@ fls_test(subsea_restart_test SOURCES integration/subsea_restart_test.cc DEPS fls
 add_dependencies(subsea_restart_test fls-link-sim fls-topside fls-subsea)
 fls_test(bad_conditions_test SOURCES integration/bad_conditions_test.cc DEPS fls_common fls_demo)
 add_dependencies(bad_conditions_test fls-link-sim fls-topside fls-subsea)
+fls_test(console_process_test SOURCES integration/console_process_test.cc DEPS fls_common fls_demo)
+add_dependencies(console_process_test fls-topside)
 # The longest tests first under ctest -j (cmake/TestCosts.cmake says why).
 set_property(DIRECTORY APPEND PROPERTY TEST_INCLUDE_FILES
              ${PROJECT_SOURCE_DIR}/cmake/TestCosts.cmake)

@@ -34,9 +34,16 @@ add_custom_command(
   COMMENT "Embedding the operator console's files"
   VERBATIM)
 
+# Who may use the console (the secret, Host, Origin), from a request's bytes: apart, so that
+# the console_request fuzz target builds with the quick ones.
+fls_library(fls_console_access
+  SOURCES src/console_access.cc
+  PUBLIC_DEPS fls_codecs Boost::headers nlohmann_json::nlohmann_json
+  PRIVATE_DEPS PkgConfig::sodium)
+
 fls_library(fls_topside
   SOURCES src/command_tracker.cc src/console.cc src/console_server.cc src/global_mosaic.cc
           src/fleet.cc src/station.cc src/topside_app.cc ${console_assets_cc}
-  PUBLIC_DEPS fls_common fls_proto
+  PUBLIC_DEPS fls_common fls_proto fls_console_access
   PRIVATE_DEPS opencv_imgproc opencv_imgcodecs)
 fls_executable(fls-topside SOURCES app/main.cc DEPS fls_topside)

@@ -7,7 +7,8 @@ add_custom_target(fls_fuzz)
 add_custom_target(fls_fuzz_all)
 add_dependencies(fls_fuzz_all fls_fuzz)
 
-# fls_fuzz_target(NAME [QUICK] DEPS ...): QUICK ones need only fls_codecs, so build in a minute.
+# fls_fuzz_target(NAME [QUICK] DEPS ...): QUICK ones need only fls_codecs (and the console's
+# small fls_console_access), so build in a minute.
 function(fls_fuzz_target name)
   cmake_parse_arguments(ARG "QUICK" "" "DEPS" ${ARGN})
   set(source ${CMAKE_CURRENT_SOURCE_DIR}/${name}_fuzz.cc)
@@ -41,6 +42,7 @@ fls_fuzz_target(recording_reader QUICK DEPS fls_codecs)
 fls_fuzz_target(oculus_reader QUICK DEPS fls_codecs)
 fls_fuzz_target(command_decoder QUICK DEPS fls_codecs)
 fls_fuzz_target(seal_open QUICK DEPS fls_codecs)
+fls_fuzz_target(console_request QUICK DEPS fls_console_access)
 fls_fuzz_target(console_input DEPS fls_topside)
 fls_fuzz_target(vehicle_command DEPS fls_subsea)
 

@@ -310,6 +310,50 @@ void ConsoleSeeds(Writer& w) {
   w.Write(t, "set_tilt", command(R"({"kind":"set_tilt","tilt_deg":15})"));
 }
 
+// The console_request target's secret (console_request_fuzz.cc), so that seeds reach past it.
+constexpr const char* kConsoleFuzzSecret =
+    "0123456789abcdef0123456789abcdef0123456789abcdef0123456789abcdef";
+
+void ConsoleRequestSeeds(Writer& w) {
+  const std::string t = "console_request";
+  const std::string auth = std::string("Authorization: Bearer ") + kConsoleFuzzSecret + "\r\n";
+  const std::string cookie = std::string("Cookie: fls_console_8080=") + kConsoleFuzzSecret + "\r\n";
+  auto http = [](const std::string& text, bool lan = false) {
+    return std::string(1, lan ? '\x02' : '\0') + text;
+  };
+  auto ws = [](const std::string& json) { return std::string(1, '\x01') + json; };
+  w.Write(t, "get_state",
+          http("GET /api/state HTTP/1.1\r\nHost: 127.0.0.1:8080\r\n" + auth + "\r\n"));
+  w.Write(t, "get_page_cookie",
+          http("GET /?vehicle=auv-1 HTTP/1.1\r\nHost: localhost:8080\r\n" + cookie + "\r\n"));
+  w.Write(t, "login",
+          http(std::string("GET /login?token=") + kConsoleFuzzSecret +
+               "&vehicle=auv-2 HTTP/1.1\r\nHost: 127.0.0.1:8080\r\n\r\n"));
+  const std::string command = R"({"kind":"set_tilt","tilt_deg":11})";
+  w.Write(
+      t, "post_command",
+      http("POST /api/commands HTTP/1.1\r\nHost: 192.168.1.20:8080\r\nOrigin: "
+           "http://192.168.1.20:8080\r\nContent-Type: application/json\r\n" +
+               cookie + "Content-Length: " + std::to_string(command.size()) + "\r\n\r\n" + command,
+           true));
+  w.Write(t, "post_cross_origin_text",
+          http("POST /api/commands HTTP/1.1\r\nHost: 127.0.0.1:8080\r\nOrigin: "
+               "http://evil.example\r\nContent-Type: text/plain\r\nContent-Length: " +
+               std::to_string(command.size()) + "\r\n\r\n" + command));
+  w.Write(t, "upgrade",
+          http("GET /ws HTTP/1.1\r\nHost: 127.0.0.1:8080\r\nConnection: Upgrade\r\nUpgrade: "
+               "websocket\r\nSec-WebSocket-Version: 13\r\nSec-WebSocket-Key: "
+               "dGhlIHNhbXBsZSBub25jZQ==\r\nOrigin: http://127.0.0.1:8080\r\n" +
+               cookie + "\r\n"));
+  w.Write(t, "rebinding",
+          http("GET /api/state HTTP/1.1\r\nHost: attacker.example\r\n" + auth + "\r\n"));
+  w.Write(t, "ws_command",
+          ws(R"({"op":"command","request_id":3,"vehicle":"auv-1",)"
+             R"("command":{"kind":"set_range","range_m":30}})"));
+  w.Write(t, "ws_select", ws(R"({"op":"select","vehicle":"auv-2"})"));
+  w.Write(t, "ws_state", ws(R"({"op":"state"})"));
+}
+
 void VehicleSeeds(Writer& w) {
   const std::string t = "vehicle_command";
   const std::vector<wire::Command> commands = Commands(1);
@@ -385,6 +429,7 @@ int main(int argc, char** argv) {
   fls::OculusSeeds(w);
   fls::CommandSeeds(w);
   fls::ConsoleSeeds(w);
+  fls::ConsoleRequestSeeds(w);
   fls::VehicleSeeds(w);
   fls::SealSeeds(w);
   fs::remove_all(scratch, ec);

@@ -288,9 +288,11 @@ class ConsoleServerTest : public ::testing::Test {
               if (!vehicle.empty()) t[0] = static_cast<unsigned char>(vehicle[0]);
               return t;
             },
-            vehicles_});
+            vehicles_},
+        ConsoleServerOptions{kSecret, max_http_, max_websockets_});
     ASSERT_OK(server_->Listen("127.0.0.1", 0));
     port_ = server_->port();
+    host_ = "127.0.0.1:" + std::to_string(port_);
     thread_ = std::thread([this] {
       auto guard = asio::make_work_guard(io_);
       io_.run();
@@ -301,20 +303,40 @@ class ConsoleServerTest : public ::testing::Test {
     io_.stop();
     thread_.join();
   }
-  http::response<http::string_body> Request(http::verb verb, const std::string& target,
-                                            const std::string& body = "") {
+  // A request as a script sends it: the console's Host, the secret as a bearer token, a
+  // body as JSON.
+  http::request<http::string_body> Authorized(http::verb verb, const std::string& target,
+                                              const std::string& body = "") const {
+    http::request<http::string_body> req{verb, target, 11};
+    req.set(http::field::host, host_);
+    req.set(http::field::authorization, "Bearer " + std::string(kSecret));
+    if (verb == http::verb::post) req.set(http::field::content_type, "application/json");
+    req.body() = body;
+    req.prepare_payload();
+    return req;
+  }
+  http::response<http::string_body> Send(http::request<http::string_body> req) {
     asio::io_context io;
     beast::tcp_stream stream(io);
     stream.connect(tcp::endpoint(asio::ip::make_address("127.0.0.1"), port_));
-    http::request<http::string_body> req{verb, target, 11};
-    req.set(http::field::host, "localhost");
-    req.body() = body;
     req.prepare_payload();
     http::write(stream, req);
     beast::flat_buffer buffer;
     http::response<http::string_body> res;
     http::read(stream, buffer, res);
     return res;
+  }
+  http::response<http::string_body> Request(http::verb verb, const std::string& target,
+                                            const std::string& body = "") {
+    return Send(Authorized(verb, target, body));
+  }
+  // Opens a page's WebSocket with the secret (as a script; a browser sends its cookie).
+  void Handshake(websocket::stream<tcp::socket>& ws, const std::string& target = "/ws") {
+    ws.next_layer().connect(tcp::endpoint(asio::ip::make_address("127.0.0.1"), port_));
+    ws.set_option(websocket::stream_base::decorator([](websocket::request_type& req) {
+      req.set(http::field::authorization, "Bearer " + std::string(kSecret));
+    }));
+    ws.handshake(host_, target);
   }
   // Runs `f` on the server's thread and waits for it.
   template <typename F>
@@ -330,7 +352,12 @@ class ConsoleServerTest : public ::testing::Test {
   asio::io_context io_;
   std::optional<ConsoleServer> server_;
   std::thread thread_;
+  static constexpr const char* kSecret =
+      "00112233445566778899aabbccddeeff00112233445566778899aabbccddeeff";
+  size_t max_http_ = 256;
+  size_t max_websockets_ = 64;
   uint16_t port_ = 0;
+  std::string host_;
   int states_ = 0;
   uint64_t commands_ = 0;
   std::map<std::string, std::vector<double>> commands_by_vehicle_;  // range_m sent, by vehicle.
@@ -372,8 +399,7 @@ TEST_F(ConsoleServerTest, ServesThePageLeafletTilesStateAndCommandsOverHttp) {
 TEST_F(ConsoleServerTest, AWebSocketGetsTheStateAnswersItsCommandsAndHearsBroadcasts) {
   asio::io_context io;
   websocket::stream<tcp::socket> ws(io);
-  ws.next_layer().connect(tcp::endpoint(asio::ip::make_address("127.0.0.1"), port_));
-  ws.handshake("localhost", "/ws");
+  Handshake(ws);
   beast::flat_buffer buffer;
   auto next = [&] {
     buffer.consume(buffer.size());
@@ -413,8 +439,7 @@ TEST_F(ConsoleServerTest, PagesOpeningDuringBroadcastsGetOnlyWellFormedFrames) {
   for (int i = 0; i < 30; ++i) {
     asio::io_context io;
     websocket::stream<tcp::socket> ws(io);
-    ws.next_layer().connect(tcp::endpoint(asio::ip::make_address("127.0.0.1"), port_));
-    ws.handshake("localhost", "/ws");
+    Handshake(ws);
     beast::flat_buffer buffer;
     for (int n = 0; n < 3; ++n) {
       beast::error_code ec;
@@ -435,8 +460,7 @@ TEST_F(ConsoleServerTest, PagesOpeningDuringBroadcastsGetOnlyWellFormedFrames) {
 TEST_F(ConsoleServerTest, APageThatDoesNotReadGetsOnlyTheNewestStateAndMemoryStaysBounded) {
   asio::io_context io;
   websocket::stream<tcp::socket> ws(io);
-  ws.next_layer().connect(tcp::endpoint(asio::ip::make_address("127.0.0.1"), port_));
-  ws.handshake("localhost", "/ws");
+  Handshake(ws);
   OnServer([&] { pad_.assign(200000, 'x'); });
   // 300 states of 200 kB (60 MB) to a page that reads none of them: the socket's buffers fill,
   // then each new state replaces the one waiting.
@@ -496,8 +520,19 @@ TEST_F(FleetConsoleServerTest, EachRequestGetsTheVehicleItNamesAndAnUnknownOneIs
                     R"({"kind": "set_range", "range_m": 31})")
                 .result(),
             http::status::not_found);
+  // A command that names its vehicle goes to it; one that names another than its address is
+  // refused.
+  EXPECT_EQ(Request(http::verb::post, "/api/commands",
+                    R"({"kind": "set_range", "range_m": 32, "vehicle": "bravo"})")
+                .result(),
+            http::status::ok);
+  auto mismatch = Request(http::verb::post, "/api/commands?vehicle=alpha",
+                          R"({"kind": "set_range", "range_m": 33, "vehicle": "bravo"})");
+  EXPECT_EQ(mismatch.result(), http::status::bad_request);
+  EXPECT_EQ(json::parse(mismatch.body())["error"],
+            "the command names vehicle 'bravo', not 'alpha' it was sent to");
   OnServer([&] {
-    EXPECT_EQ(commands_by_vehicle_["bravo"], std::vector<double>{30});
+    EXPECT_EQ(commands_by_vehicle_["bravo"], (std::vector<double>{30, 32}));
     EXPECT_TRUE(commands_by_vehicle_["alpha"].empty());
     EXPECT_EQ(commands_by_vehicle_.count("charlie"), 0u);
   });
@@ -507,8 +542,7 @@ TEST_F(FleetConsoleServerTest, APageFollowsOneVehicleAndItsCommandsGoToTheOneThe
   asio::io_context io;
   auto open = [&](const std::string& target) {
     auto ws = std::make_unique<websocket::stream<tcp::socket>>(io);
-    ws->next_layer().connect(tcp::endpoint(asio::ip::make_address("127.0.0.1"), port_));
-    ws->handshake("localhost", target);
+    Handshake(*ws, target);
     ws->text(true);
     return ws;
   };
@@ -560,13 +594,319 @@ TEST_F(FleetConsoleServerTest, APageFollowsOneVehicleAndItsCommandsGoToTheOneThe
 
 TEST(ConsoleServer, APortInUseIsAnErrorNamingIt) {
   asio::io_context io;
-  ConsoleServer a(io, {}), b(io, {});
+  ConsoleServer a(io, {}, {}), b(io, {}, {});
   ASSERT_OK(a.Listen("127.0.0.1", 0));
   const Status s = b.Listen("127.0.0.1", a.port());
   ASSERT_FALSE(s.ok());
   EXPECT_NE(s.message().find("127.0.0.1:" + std::to_string(a.port())), std::string::npos)
       << s.message();
   EXPECT_FALSE(b.Listen("not-an-address", 0).ok());
+}
+
+// The console's door (docs/security.md "The operator console"): the secret on every request,
+// only its own Host and Origin, commands only as JSON, WebSocket keys that are keys.
+TEST_F(ConsoleServerTest, ARequestWithoutTheSecretOrWithAWrongOneIs401AndReachesNothing) {
+  auto bare = [&](http::verb verb, const std::string& target, const std::string& body = "") {
+    auto req = Authorized(verb, target, body);
+    req.erase(http::field::authorization);
+    return req;
+  };
+  for (const char* target : {"/", "/api/state", "/tiles/3/1/2.png", "/console.js", "/nothing"}) {
+    auto res = Send(bare(http::verb::get, target));
+    EXPECT_EQ(res.result(), http::status::unauthorized) << target;
+    EXPECT_NE(res.body().find("console_login_url"), std::string::npos) << res.body();
+  }
+  auto wrong = bare(http::verb::post, "/api/commands", R"({"kind": "set_range", "range_m": 30})");
+  wrong.set(http::field::authorization, "Bearer " + std::string(64, 'a'));
+  EXPECT_EQ(Send(wrong).result(), http::status::unauthorized);
+  auto short_token = bare(http::verb::get, "/api/state");
+  short_token.set(http::field::authorization, std::string("Bearer ") + (kSecret + 1));
+  EXPECT_EQ(Send(short_token).result(), http::status::unauthorized);
+  auto wrong_cookie = bare(http::verb::get, "/api/state");
+  wrong_cookie.set(http::field::cookie,
+                   "fls_console_" + std::to_string(port_) + "=" + std::string(64, '0'));
+  EXPECT_EQ(Send(wrong_cookie).result(), http::status::unauthorized);
+  // Another console's cookie (another port of this host) is not this one's.
+  auto other_port = bare(http::verb::get, "/api/state");
+  other_port.set(http::field::cookie, "fls_console_1=" + std::string(kSecret));
+  EXPECT_EQ(Send(other_port).result(), http::status::unauthorized);
+  EXPECT_EQ(Send(bare(http::verb::get, "/login?token=" + std::string(64, 'a'))).result(),
+            http::status::unauthorized);
+  EXPECT_EQ(Send(bare(http::verb::get, "/login")).result(), http::status::unauthorized);
+  OnServer([&] {
+    EXPECT_EQ(commands_, 0u);
+    EXPECT_EQ(states_, 0);
+    EXPECT_EQ(server_->stats().refused_unauthenticated, 11u);
+  });
+}
+
+TEST_F(ConsoleServerTest, TheLoginUrlSetsACookieThatThenOpensThePageAndTheState) {
+  auto login = Authorized(http::verb::get, "/login?token=" + std::string(kSecret));
+  login.erase(http::field::authorization);
+  auto res = Send(login);
+  EXPECT_EQ(res.result(), http::status::see_other);
+  EXPECT_EQ(res[http::field::location], "/");
+  const std::string cookie(res[http::field::set_cookie]);
+  const std::string pair = "fls_console_" + std::to_string(port_) + "=" + kSecret;
+  EXPECT_EQ(cookie.rfind(pair + ";", 0), 0u) << cookie;
+  EXPECT_NE(cookie.find("HttpOnly"), std::string::npos) << cookie;
+  EXPECT_NE(cookie.find("SameSite=Strict"), std::string::npos) << cookie;
+  EXPECT_NE(cookie.find("Path=/"), std::string::npos) << cookie;
+
+  // As the browser then asks, with the cookie among others of the host.
+  auto with_cookie = [&](const std::string& target) {
+    auto req = Authorized(http::verb::get, target);
+    req.erase(http::field::authorization);
+    req.set(http::field::cookie, "theme=dark; " + pair + "; other=1");
+    return Send(req);
+  };
+  auto page = with_cookie("/");
+  EXPECT_EQ(page.result(), http::status::ok);
+  EXPECT_NE(page.body().find("/leaflet/leaflet.js"), std::string::npos);
+  auto state = with_cookie("/api/state");
+  EXPECT_EQ(state.result(), http::status::ok);
+  EXPECT_EQ(json::parse(state.body())["type"], "state");
+
+  // The page's WebSocket with the cookie and the page's own Origin.
+  asio::io_context io;
+  websocket::stream<tcp::socket> ws(io);
+  ws.next_layer().connect(tcp::endpoint(asio::ip::make_address("127.0.0.1"), port_));
+  ws.set_option(websocket::stream_base::decorator([&](websocket::request_type& req) {
+    req.set(http::field::cookie, pair);
+    req.set(http::field::origin, "http://" + host_);
+  }));
+  ws.handshake(host_, "/ws");
+  beast::flat_buffer buffer;
+  ws.read(buffer);
+  EXPECT_EQ(json::parse(beast::buffers_to_string(buffer.data()))["type"], "state");
+  ws.close(websocket::close_code::normal);
+
+  // A login for one vehicle's page goes to that page; a name that is not one goes to "/".
+  login.target("/login?token=" + std::string(kSecret) + "&vehicle=auv-2");
+  EXPECT_EQ(Send(login)[http::field::location], "/?vehicle=auv-2");
+  login.target("/login?vehicle=//evil.example&token=" + std::string(kSecret));
+  EXPECT_EQ(Send(login)[http::field::location], "/");
+}
+
+TEST_F(ConsoleServerTest, ACrossOriginCommandIsRefused403AndTheVehicleGetsNothing) {
+  const std::string body = R"({"kind": "set_range", "range_m": 11})";
+  for (const char* origin : {"http://evil.example", "null", "https://127.0.0.1",
+                             "http://127.0.0.1:1", "http://localhost.evil.example"}) {
+    auto req = Authorized(http::verb::post, "/api/commands", body);
+    req.set(http::field::origin, origin);
+    EXPECT_EQ(Send(req).result(), http::status::forbidden) << origin;
+  }
+  OnServer([&] { EXPECT_EQ(commands_, 0u); });
+  // The page's own Origin, by either of its loopback names.
+  for (const std::string& origin :
+       {"http://" + host_, "http://localhost:" + std::to_string(port_)}) {
+    auto req = Authorized(http::verb::post, "/api/commands", body);
+    req.set(http::field::origin, origin);
+    EXPECT_EQ(Send(req).result(), http::status::ok) << origin;
+  }
+  OnServer([&] { EXPECT_EQ(commands_, 2u); });
+}
+
+TEST_F(ConsoleServerTest, ACommandThatIsNotSentAsJsonIsRefused415) {
+  for (const char* type : {"text/plain", "application/x-www-form-urlencoded", "multipart/form-data",
+                           "", "application/jsonp"}) {
+    auto req =
+        Authorized(http::verb::post, "/api/commands", R"({"kind": "set_range", "range_m": 1})");
+    req.set(http::field::content_type, type);
+    EXPECT_EQ(Send(req).result(), http::status::unsupported_media_type) << type;
+  }
+  OnServer([&] { EXPECT_EQ(commands_, 0u); });
+  auto charset =
+      Authorized(http::verb::post, "/api/commands", R"({"kind": "set_range", "range_m": 1})");
+  charset.set(http::field::content_type, "Application/JSON; charset=utf-8");
+  EXPECT_EQ(Send(charset).result(), http::status::ok);
+}
+
+TEST_F(ConsoleServerTest, AWebSocketUpgradeFromAnotherSiteWithoutTheSecretOrWithABadKeyIsRefused) {
+  auto upgrade = [&](const std::string& key) {
+    auto req = Authorized(http::verb::get, "/ws");
+    req.set(http::field::connection, "Upgrade");
+    req.set(http::field::upgrade, "websocket");
+    req.set(http::field::sec_websocket_version, "13");
+    req.set(http::field::sec_websocket_key, key);
+    return req;
+  };
+  const std::string key = "dGhlIHNhbXBsZSBub25jZQ==";
+  auto foreign = upgrade(key);
+  foreign.set(http::field::origin, "http://evil.example");
+  EXPECT_EQ(Send(foreign).result(), http::status::forbidden);
+  auto anonymous = upgrade(key);
+  anonymous.erase(http::field::authorization);
+  EXPECT_EQ(Send(anonymous).result(), http::status::unauthorized);
+  for (const char* bad : {"", "   ", "abc", "dGhlIHNhbXBsZSBub25jZQ", "!!!!!!!!!!!!!!!!!!!!!!=="}) {
+    EXPECT_EQ(Send(upgrade(bad)).result(), http::status::bad_request) << "'" << bad << "'";
+  }
+  auto no_key = upgrade(key);
+  no_key.erase(http::field::sec_websocket_key);
+  EXPECT_EQ(Send(no_key).result(), http::status::bad_request);
+  OnServer([&] {
+    EXPECT_EQ(server_->websocket_clients(), 0u);
+    EXPECT_EQ(server_->stats().websocket_sessions, 0u);
+  });
+}
+
+TEST_F(ConsoleServerTest, ARequestNamingAnotherHostIsRefusedSoThatDnsRebindingReadsNothing) {
+  for (const char* host :
+       {"attacker.example", "attacker.example:80", "127.0.0.1", "", "127.0.0.1:1", "localhost"}) {
+    auto req = Authorized(http::verb::get, "/api/state");
+    req.set(http::field::host, host);
+    auto res = Send(req);
+    EXPECT_EQ(res.result(), http::status::misdirected_request) << "'" << host << "'";
+    EXPECT_EQ(res.body().find("\"state\""), std::string::npos);
+  }
+  auto no_host = Authorized(http::verb::get, "/api/state");
+  no_host.erase(http::field::host);
+  EXPECT_EQ(Send(no_host).result(), http::status::misdirected_request);
+  OnServer([&] { EXPECT_EQ(states_, 0); });
+  for (const std::string& host :
+       {host_, "localhost:" + std::to_string(port_), "LOCALHOST:" + std::to_string(port_),
+        "[::1]:" + std::to_string(port_)}) {
+    auto req = Authorized(http::verb::get, "/api/state");
+    req.set(http::field::host, host);
+    EXPECT_EQ(Send(req).result(), http::status::ok) << host;
+  }
+}
+
+TEST_F(ConsoleServerTest, AOneVehicleStationRefusesACommandForAnotherVehicle) {
+  EXPECT_EQ(Request(http::verb::post, "/api/commands?vehicle=ghost",
+                    R"({"kind": "set_range", "range_m": 30})")
+                .result(),
+            http::status::not_found);
+  EXPECT_EQ(Request(http::verb::post, "/api/commands",
+                    R"({"kind": "set_range", "range_m": 30, "vehicle": "ghost"})")
+                .result(),
+            http::status::not_found);
+  EXPECT_EQ(Request(http::verb::post, "/api/commands",
+                    R"({"kind": "set_range", "range_m": 30, "vehicle": 7})")
+                .result(),
+            http::status::bad_request);
+  asio::io_context io;
+  websocket::stream<tcp::socket> ws(io);
+  Handshake(ws);
+  beast::flat_buffer buffer;
+  auto next = [&] {
+    buffer.consume(buffer.size());
+    ws.read(buffer);
+    return json::parse(beast::buffers_to_string(buffer.data()));
+  };
+  EXPECT_EQ(next()["type"], "state");
+  ws.text(true);
+  ws.write(asio::buffer(std::string(R"({"op": "command", "request_id": 1, "vehicle": "ghost",)"
+                                    R"( "command": {"kind": "set_range", "range_m": 9}})")));
+  json answer = next();
+  EXPECT_EQ(answer["ok"], false);
+  EXPECT_EQ(answer["error"], "no vehicle 'ghost' at this station");
+  ws.write(asio::buffer(std::string(R"({"op": "command", "request_id": 2,)"
+                                    R"( "command": {"kind": "set_range", "range_m": 9,)"
+                                    R"( "vehicle": "ghost"}})")));
+  EXPECT_EQ(next()["ok"], false);
+  ws.write(asio::buffer(std::string(R"({"op": "command", "request_id": 3, "vehicle": 5,)"
+                                    R"( "command": {"kind": "set_range", "range_m": 9}})")));
+  EXPECT_EQ(next()["type"], "error");
+  OnServer([&] { EXPECT_EQ(commands_, 0u); });
+  ws.close(websocket::close_code::normal);
+}
+
+// Small caps, to overflow them: 4 HTTP connections, 2 pages.
+class CappedConsoleServerTest : public ConsoleServerTest {
+ protected:
+  CappedConsoleServerTest() {
+    max_http_ = 4;
+    max_websockets_ = 2;
+  }
+};
+
+TEST_F(CappedConsoleServerTest,
+       IdleConnectionsBeyondTheCapCloseOldestFirstAndAFreshClientIsServed) {
+  asio::io_context io;
+  std::vector<std::unique_ptr<tcp::socket>> idle;
+  for (int i = 0; i < 12; ++i) {
+    idle.push_back(std::make_unique<tcp::socket>(io));
+    idle.back()->connect(tcp::endpoint(asio::ip::make_address("127.0.0.1"), port_));
+  }
+  // The first ones are closed for the newer: a read ends (EOF or reset), it does not block.
+  for (int i = 0; i < 4; ++i) {
+    char byte;
+    beast::error_code ec;
+    idle[i]->read_some(asio::buffer(&byte, 1), ec);
+    EXPECT_TRUE(ec) << "idle connection " << i << " is still open";
+  }
+  auto res = Request(http::verb::get, "/api/state");
+  EXPECT_EQ(res.result(), http::status::ok);
+  OnServer([&] {
+    EXPECT_LE(server_->http_connections(), 4u);
+    EXPECT_GE(server_->stats().http_closed_idle, 9u);  // 13 came, at most 4 stay.
+  });
+}
+
+TEST_F(CappedConsoleServerTest, PagesBeyondTheCapCloseTheOneIdleLongestAndANewPageOpens) {
+  asio::io_context io;
+  beast::flat_buffer buffer;
+  std::vector<std::unique_ptr<websocket::stream<tcp::socket>>> pages;
+  for (int i = 0; i < 4; ++i) {
+    pages.push_back(std::make_unique<websocket::stream<tcp::socket>>(io));
+    Handshake(*pages.back());
+    buffer.consume(buffer.size());
+    pages.back()->read(buffer);  // Its first state: the page is open.
+    // Page 1 stays active: it asks for a state after each new page, so page 0 is older.
+    if (i >= 1) {
+      pages[1]->text(true);
+      pages[1]->write(asio::buffer(std::string(R"({"op": "state"})")));
+      buffer.consume(buffer.size());
+      pages[1]->read(buffer);
+    }
+  }
+  // Four opened, two fit: 0 (idle longest) went for 2, then 2 for 3; page 1 stayed.
+  for (int i : {0, 2}) {
+    beast::error_code ec;
+    for (int n = 0; n < 5 && !ec; ++n) pages[i]->read(buffer, ec);  // Past states queued.
+    EXPECT_TRUE(ec) << "page " << i << " is still open";
+  }
+  OnServer([&] {
+    EXPECT_EQ(server_->websocket_clients(), 2u);
+    EXPECT_EQ(server_->stats().websockets_closed_idle, 2u);
+    server_->Broadcast();
+  });
+  for (int i : {1, 3}) {
+    buffer.consume(buffer.size());
+    beast::error_code ec;
+    pages[i]->read(buffer, ec);
+    EXPECT_FALSE(ec) << "page " << i << ": " << ec.message();
+  }
+}
+
+TEST(AcceptBackoff, PausesFrom100MsDoublingTo1SAndStartsAgainAfterASuccess) {
+  AcceptBackoff b;
+  using std::chrono::milliseconds;
+  EXPECT_EQ(b.Next(), milliseconds(100));
+  EXPECT_EQ(b.Next(), milliseconds(200));
+  EXPECT_EQ(b.Next(), milliseconds(400));
+  EXPECT_EQ(b.Next(), milliseconds(800));
+  EXPECT_EQ(b.Next(), milliseconds(1000));
+  EXPECT_EQ(b.Next(), milliseconds(1000));
+  b.Reset();
+  EXPECT_EQ(b.Next(), milliseconds(100));
+}
+
+TEST(LogLimiter, LogsTheFirstThenOnePerPeriodWithTheCountOfTheOthers) {
+  LogLimiter limiter(std::chrono::seconds(10));
+  const auto t0 = std::chrono::steady_clock::time_point() + std::chrono::hours(1);
+  uint64_t skipped = 99;
+  EXPECT_TRUE(limiter.ShouldLog(t0, &skipped));
+  EXPECT_EQ(skipped, 0u);
+  int logged = 0;
+  for (int i = 1; i <= 1000; ++i) {  // 1,000 events in 9.99 s.
+    logged += limiter.ShouldLog(t0 + std::chrono::milliseconds(10 * i - 1), &skipped);
+  }
+  EXPECT_EQ(logged, 0);
+  EXPECT_TRUE(limiter.ShouldLog(t0 + std::chrono::seconds(10), &skipped));
+  EXPECT_EQ(skipped, 1000u);
+  EXPECT_FALSE(limiter.ShouldLog(t0 + std::chrono::seconds(11), &skipped));
 }
 
 }  // namespace

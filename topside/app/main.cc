@@ -28,7 +28,10 @@ int main(int argc, char** argv) {
       "With --serve PORT it serves the operator console (a web page: the mosaic on a map, the\n"
       "vehicle, detections, link status; click to send GO BACK, drag a DETAIL box, set range or\n"
       "tilt). Everything it needs is inside the binary: it works with no internet "
-      "(docs/console.md)."};
+      "(docs/console.md).\n"
+      "The console needs the station's secret (made at first start in STATE/console.secret,\n"
+      "mode 0600; delete it for a new one): open the console_login_url=http://.../login?token=...\n"
+      "printed on stdout, or send 'Authorization: Bearer SECRET'."};
   po::options_description options("Options");
   // clang-format off
   options.add_options()
@@ -44,7 +47,10 @@ int main(int argc, char** argv) {
       ("warp", po::value<double>(), "run mission time this many times faster than the wall clock")
       ("stats-json", po::value<std::string>(), "write counters and command states here at exit")
       ("serve", po::value<unsigned>(), "serve the operator console on this port (0: any free one; the URL is printed as console_url=...)")
-      ("serve-address", po::value<std::string>(), "address the console listens on (default 127.0.0.1; 0.0.0.0 for the vessel's network)")
+      ("console-bind", po::value<std::string>(), "ADDR: the address the console listens on (default 127.0.0.1, this machine only; 0.0.0.0 for the ship's network). Wherever it listens, every request needs the station's secret: open the console_login_url printed on stdout (docs/security.md \"The operator console\")")
+      ("serve-address", po::value<std::string>(), "the same as --console-bind")
+      ("console-max-http", po::value<unsigned>(), "the console's HTTP connections at most (default 256); one more closes the one idle longest")
+      ("console-max-websockets", po::value<unsigned>(), "the console's open pages (WebSockets) at most (default 64); one more closes the one idle longest")
       ("serve-after-complete", "with --exit-when-complete: keep the console up after the mission, until SIGINT or SIGTERM")
       ("go-back-first-detection", po::value<double>(), "scripted operator: GO BACK to the first detection that arrives, with this second-look radius in metres")
       ("memory-budget-mb", po::value<double>(), "global mosaic tiles kept in memory, MB, all vehicles together (a vehicle's detail layer gets its share again); the rest wait on disk in STATE/spill (default 0: no limit)")
@@ -91,7 +97,18 @@ int main(int argc, char** argv) {
       return fls::Fail(spec.program, "--serve: port must be 0..65535", fls::kExitUsage);
     config.set_serve_port(port);
   }
+  if (vm.count("serve-address") && vm.count("console-bind")) {
+    return fls::Fail(spec.program, "--console-bind and --serve-address are the same flag: give one",
+                     fls::kExitUsage);
+  }
   if (vm.count("serve-address")) config.set_serve_address(vm["serve-address"].as<std::string>());
+  if (vm.count("console-bind")) config.set_serve_address(vm["console-bind"].as<std::string>());
+  if (vm.count("console-max-http")) {
+    config.set_console_max_http_connections(vm["console-max-http"].as<unsigned>());
+  }
+  if (vm.count("console-max-websockets")) {
+    config.set_console_max_websockets(vm["console-max-websockets"].as<unsigned>());
+  }
   if (vm.count("go-back-first-detection")) {
     config.set_go_back_first_detection_radius_m(vm["go-back-first-detection"].as<double>());
   }

@@ -51,6 +51,12 @@ Status ValidateConfig(const config::TopsideConfig& c) {
   if (!(c.console_push_interval_s() >= 0.05 && c.console_push_interval_s() <= 60)) {
     return bad("console_push_interval_s must be in [0.05, 60]");
   }
+  if (c.console_max_http_connections() < 4 || c.console_max_http_connections() > 100000) {
+    return bad("console_max_http_connections must be in [4, 100000]");
+  }
+  if (c.console_max_websockets() < 1 || c.console_max_websockets() > 10000) {
+    return bad("console_max_websockets must be in [1, 10000]");
+  }
   if (Blend b; !ParseBlend(c.blend(), &b)) {
     return bad("blend '" + c.blend() + "' is not mean, average or new_only");
   }

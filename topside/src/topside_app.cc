@@ -13,6 +13,7 @@
 #include "fls/common/link_client.h"
 #include "fls/common/log.h"
 #include "fls/topside/console.h"
+#include "fls/topside/console_access.h"
 #include "fls/topside/console_server.h"
 #include "fls/topside/fleet.h"
 #include "fls/topside/station.h"
@@ -191,17 +192,34 @@ Status TopsideApp::Run() {
     if (is_fleet) {
       for (const auto& c : channels) handlers.vehicles.push_back(c->name);
     }
-    console.emplace(io, std::move(handlers));
+    // The console's secret lives with the station's state (a fleet's: the station's own
+    // folder, not a vehicle's), so that a restart keeps the operator's login.
+    const std::string state_dir =
+        config_.state_dir().empty() ? config_.out_dir() + "/state" : config_.state_dir();
+    if (Status s = EnsureDirectory(state_dir); !s.ok()) return s;
+    auto secret = LoadOrCreateConsoleSecret(state_dir + "/console.secret");
+    if (!secret.ok()) return secret.status();
+    ConsoleServerOptions options;
+    options.secret = *secret;
+    options.max_http_connections = config_.console_max_http_connections();
+    options.max_websockets = config_.console_max_websockets();
+    console.emplace(io, std::move(handlers), std::move(options));
     if (Status s =
             console->Listen(config_.serve_address(), static_cast<uint16_t>(config_.serve_port()));
         !s.ok()) {
       return s;
     }
     console_port = console->port();
-    const std::string host =
-        config_.serve_address() == "0.0.0.0" ? "127.0.0.1" : config_.serve_address();
-    std::cout << "fls-topside: console_url=http://" << host << ":" << console->port() << "/"
-              << std::endl;
+    // A wildcard address is reached on loopback from this machine.
+    const std::string& bound = config_.serve_address();
+    const std::string host = bound == "0.0.0.0"                     ? "127.0.0.1"
+                             : bound == "::"                        ? "[::1]"
+                             : bound.find(':') != std::string::npos ? "[" + bound + "]"
+                                                                    : bound;
+    const std::string base = "http://" + host + ":" + std::to_string(console->port());
+    // The login line first: who waits for console_url= finds both.
+    std::cout << "fls-topside: console_login_url=" << base << "/login?token=" << *secret << "\n"
+              << "fls-topside: console_url=" << base << "/" << std::endl;
     spdlog::info("operator console on http://{}:{}/", config_.serve_address(), console->port());
   }
   std::function<void()> push = [&] {
@@ -238,7 +256,13 @@ Status TopsideApp::Run() {
                           {"states_replaced", cs.states_replaced},
                           {"commands_accepted", cs.commands_accepted},
                           {"commands_refused", cs.commands_refused},
-                          {"bad_requests", cs.bad_requests}};
+                          {"bad_requests", cs.bad_requests},
+                          {"refused_unauthenticated", cs.refused_unauthenticated},
+                          {"refused_foreign", cs.refused_foreign},
+                          {"http_connections", console->http_connections()},
+                          {"http_closed_idle", cs.http_closed_idle},
+                          {"websockets_closed_idle", cs.websockets_closed_idle},
+                          {"accept_errors", cs.accept_errors}};
     }
     return stats;
   };

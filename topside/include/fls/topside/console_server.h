@@ -14,21 +14,30 @@
 //                                     answered {"type": "command_result", "request_id", "ok",
 //                                     "id" | "error"}, and {"op": "state"} for a state now,
 //                                     {"op": "select", "vehicle"} to follow another vehicle.
+//   GET  /login?token=SECRET          sets the cookie that lets a browser in, then 303 to /
 // A station with several vehicles (fleet.h) serves each one's state, tiles and commands: add
 // ?vehicle=NAME to any of these (none: the first vehicle); a page's WebSocket follows one
-// vehicle at a time. An unknown vehicle is answered 404 (HTTP) or an error (WebSocket).
+// vehicle at a time. An unknown vehicle is answered 404 (HTTP) or an error (WebSocket), by a
+// one-vehicle station too.
+// Every request passes ConsoleGate first (console_access.h: the secret, Host, Origin, the
+// Content-Type of commands). At most max_http_connections HTTP connections and
+// max_websockets pages are open; one more closes the one idle longest. Accept errors (out of
+// file descriptors) pause accepting, 100 ms doubling to 1 s, logged once per 10 s.
 #pragma once
 
+#include <chrono>
 #include <cstdint>
 #include <functional>
 #include <memory>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include "fls/common/asio.h"
 #include "fls/common/status.h"
 #include "fls/topside/console.h"
+#include "fls/topside/console_access.h"
 
 namespace fls::topside {
 
@@ -41,6 +50,50 @@ struct ConsoleServerStats {
   uint64_t commands_accepted = 0;
   uint64_t commands_refused = 0;
   uint64_t bad_requests = 0;
+  uint64_t refused_unauthenticated = 0;  // 401: no secret, or a wrong one.
+  uint64_t refused_foreign = 0;          // 421 or 403: another Host or Origin.
+  uint64_t http_closed_idle = 0;         // Closed for a newer one over the cap.
+  uint64_t websockets_closed_idle = 0;   // Likewise.
+  uint64_t accept_errors = 0;            // E.g. EMFILE; each pauses accepting.
+};
+
+// The pause before accepting again after an accept error that closing an idle connection
+// cannot fix (EMFILE with none idle, ENFILE, ENOBUFS...): 100 ms, doubling to 1 s while the
+// errors go on; a good accept resets it. Without it the acceptor, still readable, fails again
+// at once, for ever.
+class AcceptBackoff {
+ public:
+  static constexpr std::chrono::milliseconds kFirst{100};
+  static constexpr std::chrono::milliseconds kMax{1000};
+  std::chrono::milliseconds Next();  // After an error.
+  void Reset() { pause_ = std::chrono::milliseconds(0); }
+
+ private:
+  std::chrono::milliseconds pause_{0};
+};
+
+// At most one log line per `every` for a repeated event: the first, then the next once
+// `every` has passed, with how many were not logged in between. The caller gives the time.
+class LogLimiter {
+ public:
+  explicit LogLimiter(std::chrono::steady_clock::duration every) : every_(every) {}
+  // True when the event at `now` is to be logged; then *skipped is the count of those not
+  // logged since the last one that was.
+  bool ShouldLog(std::chrono::steady_clock::time_point now, uint64_t* skipped);
+
+ private:
+  std::chrono::steady_clock::duration every_;
+  std::optional<std::chrono::steady_clock::time_point> last_;
+  uint64_t skipped_ = 0;
+};
+
+struct ConsoleServerOptions {
+  std::string secret;  // LoadOrCreateConsoleSecret's 64 hex digits.
+  // Caps (config.proto: console_max_http_connections, console_max_websockets). Listen lowers
+  // the HTTP cap, saying so, when the two with the station's own files would not fit under
+  // the open-file limit (RLIMIT_NOFILE).
+  size_t max_http_connections = 256;
+  size_t max_websockets = 64;
 };
 
 class ConsoleServer {
@@ -56,10 +109,7 @@ class ConsoleServer {
     std::function<std::vector<unsigned char>(const std::string& vehicle, TileKey)> tile_png;
     std::vector<std::string> vehicles;
   };
-  // At most this many WebSocket pages at once; more are answered 503.
-  static constexpr size_t kMaxWebSockets = 64;
-
-  ConsoleServer(boost::asio::io_context& io, Handlers handlers);
+  ConsoleServer(boost::asio::io_context& io, Handlers handlers, ConsoleServerOptions options);
   ~ConsoleServer();
   ConsoleServer(const ConsoleServer&) = delete;
   ConsoleServer& operator=(const ConsoleServer&) = delete;
@@ -73,6 +123,7 @@ class ConsoleServer {
   // Stops accepting and closes every connection.
   void Stop();
   size_t websocket_clients() const;
+  size_t http_connections() const;  // Open, not yet upgraded.
   const ConsoleServerStats& stats() const;
 
   struct Core;  // Shared with the sessions (defined in console_server.cc).
