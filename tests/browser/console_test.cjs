@@ -28,8 +28,10 @@ function startDemo(dir) {
   const url = new Promise((resolve, reject) => {
     demo.stdout.on('data', (d) => {
       text += d;
+      // The login URL (it sets the console's cookie, then goes on to the page) and the page's.
+      const login = /console_login_url=(\S+)/.exec(text);
       const m = /console_url=(\S+)/.exec(text);
-      if (m) resolve(m[1]);
+      if (login && m) resolve({ login: login[1], page: m[1] });
     });
     demo.on('exit', (code) => reject(new Error('fls-demo exited with ' + code + ' before serving: ' + text)));
     setTimeout(() => reject(new Error('no console_url within 30 s: ' + text)), 30000);
@@ -41,7 +43,7 @@ function startDemo(dir) {
 async function main() {
   const dir = path.join(out, 'mission');
   const { demo, url, output } = startDemo(dir);
-  const base = await url;
+  const { login, page: base } = await url;
   console.log('console at ' + base);
   const browser = await chromium.launch({
     executablePath: chromiumPath,
@@ -53,7 +55,11 @@ async function main() {
     page.on('pageerror', (e) => errors.push(String(e)));
     page.on('console', (m) => { if (m.type() === 'error') errors.push(m.text()); });
     page.on('response', (r) => { if (r.status() >= 400) errors.push('HTTP ' + r.status() + ' ' + r.url()); });
-    await page.goto(base);
+    // Without the secret the console answers nothing but how to log in.
+    const refused = await page.request.get(base + 'api/state');
+    check(refused.status() === 401, 'without logging in /api/state is refused (' + refused.status() + ')');
+    await page.goto(login);
+    check(page.url() === base, 'the login URL goes on to the page (' + page.url() + ')');
     await page.waitForSelector('#socket-state.good', { timeout: 15000 });
     check(true, 'the page loads and its WebSocket is live');
 

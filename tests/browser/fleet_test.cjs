@@ -66,11 +66,14 @@ async function main() {
     topsideArgs.push('--vehicle', v.name + '=127.0.0.1:' + v.topsidePort + ',key=' + v.key);
   }
   const topside = start('topside', topsideArgs, logs);
-  const base = await waitFor(() => {
-    const m = /console_url=(\S+)/.exec(readLog(logs, 'topside', '.out'));
+  // The login URL: it sets the console's cookie and goes on to the page (of the vehicle named
+  // by &vehicle=). Each page below has a browser context, so a cookie, of its own.
+  const login = await waitFor(() => {
+    const m = /console_login_url=(\S+)/.exec(readLog(logs, 'topside', '.out'));
     if (topside.exitCode !== null) throw new Error('fls-topside exited: ' + readLog(logs, 'topside', '.log'));
     return m && m[1];
   }, 'the console url', 30000);
+  const base = /console_url=(\S+)/.exec(readLog(logs, 'topside', '.out'))[1];
   console.log('console at ' + base);
   vehicles.forEach((v, i) => {
     v.subsea = start(v.name + '.subsea', ['fls-subsea', '--link', '127.0.0.1:' + v.subseaPort,
@@ -100,7 +103,7 @@ async function main() {
       await page.goto(url);
       return page;
     };
-    const page = await open(base);
+    const page = await open(login);
     await page.waitForSelector('#socket-state.good', { timeout: 15000 });
     await page.waitForSelector('#vehicle-select:not([hidden])', { timeout: 15000 });
     const options = await page.$$eval('#vehicle-select option', (os) => os.map((o) => o.value));
@@ -139,7 +142,7 @@ async function main() {
       'the fleet mission to end', 300000);
     const pages = [page];
     await page.selectOption('#vehicle-select', 'auv-1');
-    for (let i = 1; i < 20; i++) pages.push(await open(base + '?vehicle=' + vehicles[i % 2].name));
+    for (let i = 1; i < 20; i++) pages.push(await open(login + '&vehicle=' + vehicles[i % 2].name));
     for (const p of pages) await p.waitForSelector('#socket-state.good', { timeout: 30000 });
     let right = 0, tiled = 0;
     for (let i = 0; i < pages.length; i++) {

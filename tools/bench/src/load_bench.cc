@@ -95,9 +95,12 @@ struct ClientFigures {
 // its vehicle; tiles over a keep-alive HTTP connection when the mosaic changes.
 class ConsoleClient : public std::enable_shared_from_this<ConsoleClient> {
  public:
-  ConsoleClient(asio::io_context& io, tcp::endpoint server, std::string vehicle, bool slow,
-                std::optional<double> command_range_m)
+  // `token`: the console's secret, which the page gets as a cookie from the login URL.
+  ConsoleClient(asio::io_context& io, tcp::endpoint server, std::string token, std::string vehicle,
+                bool slow, std::optional<double> command_range_m)
       : server_(server),
+        host_(server.address().to_string() + ":" + std::to_string(server.port())),
+        token_(std::move(token)),
         vehicle_(std::move(vehicle)),
         slow_(slow),
         command_range_m_(command_range_m),
@@ -106,8 +109,10 @@ class ConsoleClient : public std::enable_shared_from_this<ConsoleClient> {
         slow_timer_(io) {}
 
   void Start() {
-    pending_gets_ = {"/", "/console.js", "/console.css", "/leaflet/leaflet.js",
-                     "/leaflet/leaflet.css"};
+    // As a browser opens the login URL: its answer sets the cookie, then the page loads.
+    pending_gets_ = {
+        "/login?token=" + token_, "/", "/console.js", "/console.css", "/leaflet/leaflet.js",
+        "/leaflet/leaflet.css"};
     page_phase_ = true;
     http_.async_connect(server_, [self = shared_from_this()](beast::error_code ec) {
       if (ec) return self->Fail("connect: " + ec.message());
@@ -141,7 +146,8 @@ class ConsoleClient : public std::enable_shared_from_this<ConsoleClient> {
     }
     getting_ = true;
     request_ = {http::verb::get, pending_gets_.front(), 11};
-    request_.set(http::field::host, "127.0.0.1");
+    request_.set(http::field::host, host_);
+    if (!cookie_.empty()) request_.set(http::field::cookie, cookie_);
     request_.keep_alive(true);
     http::async_write(http_, request_, [self = shared_from_this()](beast::error_code ec, size_t) {
       if (ec) return self->Reconnect("http write: " + ec.message());
@@ -169,7 +175,12 @@ class ConsoleClient : public std::enable_shared_from_this<ConsoleClient> {
     if (ec) return Reconnect("http read: " + ec.message());
     const std::string target = pending_gets_.front();
     pending_gets_.pop_front();
-    const bool ok = response_.result() == http::status::ok;
+    bool ok = response_.result() == http::status::ok;
+    if (target.rfind("/login?", 0) == 0) {
+      const std::string set_cookie(response_[http::field::set_cookie]);
+      cookie_ = set_cookie.substr(0, set_cookie.find(';'));
+      ok = response_.result() == http::status::see_other && !cookie_.empty();
+    }
     if (page_phase_) {
       ++(ok ? f_.page_files : f_.page_failures);
     } else {
@@ -193,7 +204,13 @@ class ConsoleClient : public std::enable_shared_from_this<ConsoleClient> {
     beast::get_lowest_layer(ws_).async_connect(
         server_, [self = shared_from_this()](beast::error_code ec) {
           if (ec) return self->Fail("ws connect: " + ec.message());
-          self->ws_.async_handshake("127.0.0.1", "/ws?vehicle=" + self->vehicle_,
+          // A browser's upgrade: the cookie and the page's Origin.
+          self->ws_.set_option(websocket::stream_base::decorator(
+              [cookie = self->cookie_, host = self->host_](websocket::request_type& req) {
+                req.set(http::field::cookie, cookie);
+                req.set(http::field::origin, "http://" + host);
+              }));
+          self->ws_.async_handshake(self->host_, "/ws?vehicle=" + self->vehicle_,
                                     [self](beast::error_code ec) {
                                       if (ec) return self->Fail("ws handshake: " + ec.message());
                                       self->Read();
@@ -282,6 +299,9 @@ class ConsoleClient : public std::enable_shared_from_this<ConsoleClient> {
   }
 
   tcp::endpoint server_;
+  std::string host_;  // "127.0.0.1:PORT", as a browser names the console.
+  std::string token_;
+  std::string cookie_;  // "fls_console_PORT=SECRET", from the login.
   std::string vehicle_;
   bool slow_;
   std::optional<double> command_range_m_;
@@ -366,11 +386,12 @@ Result<json> RunLoadBench(const LoadOptions& o) {
   auto topside = ChildProcess::Start(o.bin_dir + "/fls-topside", topside_args, logs + "topside.out",
                                      logs + "topside.log");
   if (!topside.ok()) return topside.status();
-  auto url = demo::ReadConsoleUrl(logs + "topside.out", *topside);
-  if (!url.ok()) return url.status();
+  auto console_address = demo::ReadConsole(logs + "topside.out", *topside);
+  if (!console_address.ok()) return console_address.status();
+  const std::string& url = console_address->url;
   std::smatch m;
-  if (!std::regex_search(*url, m, std::regex(":([0-9]+)/"))) {
-    return Status::Unavailable("console url " + *url);
+  if (!std::regex_search(url, m, std::regex(":([0-9]+)/"))) {
+    return Status::Unavailable("console url " + url);
   }
   const tcp::endpoint console(asio::ip::make_address("127.0.0.1"),
                               static_cast<uint16_t>(std::stoi(m[1].str())));
@@ -428,8 +449,8 @@ Result<json> RunLoadBench(const LoadOptions& o) {
     // The first page of each vehicle sends it one command (a range it already has).
     std::optional<double> command;
     if (static_cast<size_t>(i) < fleet.size()) command = 40.0;
-    clients.push_back(
-        std::make_shared<ConsoleClient>(io, console, fleet[vehicle].name, slow, command));
+    clients.push_back(std::make_shared<ConsoleClient>(io, console, console_address->token,
+                                                      fleet[vehicle].name, slow, command));
   }
   for (auto& c : clients) c->Start();
   auto work_guard = asio::make_work_guard(io);
@@ -548,7 +569,7 @@ Result<json> RunLoadBench(const LoadOptions& o) {
     tiles += f.tiles;
     tile_failures += f.tile_failures;
     reconnects += f.reconnects;
-    page_failures += f.page_failures + (f.page_files == 5 ? 0 : 1);
+    page_failures += f.page_failures + (f.page_files == 6 ? 0 : 1);  // The login and 5 files.
     if (!f.error.empty()) {
       ++client_errors;
       if (errors.size() < 5) errors.push_back("client " + std::to_string(i + 1) + ": " + f.error);

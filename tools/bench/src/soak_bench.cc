@@ -59,8 +59,9 @@ using SteadyClock = std::chrono::steady_clock;
 constexpr uint64_t kForgedCommandIdBase = uint64_t{0xF0} << 56;  // fls-link-sim's attacker.
 constexpr double kStatsEveryS = 5.0;                             // Mission time.
 
-// POST a console command (JSON) to fls-topside's console at `url` ("http://HOST:PORT/").
-Status PostCommand(const std::string& url, const std::string& body) {
+// POST a console command (JSON) to fls-topside's console, with its secret.
+Status PostCommand(const demo::ConsoleAddress& console, const std::string& body) {
+  const std::string& url = console.url;
   std::smatch m;
   if (!std::regex_search(url, m, std::regex("http://([^:/]+):([0-9]+)"))) {
     return Status::InvalidArgument("console url " + url);
@@ -71,7 +72,8 @@ Status PostCommand(const std::string& url, const std::string& body) {
     boost::asio::ip::tcp::socket socket(io);
     boost::asio::connect(socket, resolver.resolve(m[1].str(), m[2].str()));
     const std::string request =
-        "POST /api/commands HTTP/1.1\r\nHost: " + m[1].str() +
+        "POST /api/commands HTTP/1.1\r\nHost: " + m[1].str() + ":" + m[2].str() +
+        "\r\nAuthorization: Bearer " + console.token +
         "\r\nContent-Type: application/json\r\nContent-Length: " + std::to_string(body.size()) +
         "\r\nConnection: close\r\n\r\n" + body;
     boost::asio::write(socket, boost::asio::buffer(request));
@@ -189,7 +191,7 @@ Result<Mission> RunMission(const SoakOptions& o, bool faulted, const std::string
   };
   auto topside = start_topside();
   if (!topside.ok()) return topside.status();
-  auto url = demo::ReadConsoleUrl(logs + "topside1.out", *topside);
+  auto url = demo::ReadConsole(logs + "topside1.out", *topside);
   if (!url.ok()) return url.status();
   auto subsea = start_subsea();
   if (!subsea.ok()) return subsea.status();

@@ -42,7 +42,7 @@ int main(int argc, char** argv) {
       ("partial-every", po::value<unsigned>(), "fls-subsea publishes a partial mosaic every N pings (default: mcm 30, others 10)")
       ("send-threshold", po::value<unsigned>(), "fls-subsea sends a partial mosaic whole when its ATR counts at least N objects, else a summary (default 1; 0: every partial whole)")
       ("vehicles", po::value<unsigned>(), "a fleet of N vehicles (1..8, default 1), each its own fls-subsea, fls-link-sim and key, into one fls-topside; outputs per vehicle in OUT/auv-N/")
-      ("serve", po::value<unsigned>(), "serve the operator console on this port (0: any free one; printed as console_url=...)")
+      ("serve", po::value<unsigned>(), "serve the operator console on this port (0: any free one); open the console_login_url=... it prints (it sets the console's cookie), then console_url=...")
       ("config", po::value<std::string>(), "config file, protobuf text format (fls.config.DemoConfig)")
       ("print-config", "print the effective config and exit");
   // clang-format on
@@ -83,8 +83,10 @@ int main(int argc, char** argv) {
     return fls::kExitOk;
   }
   fls::demo::MissionHooks hooks;
-  hooks.on_console_url = [](const std::string& url) {
-    std::cout << "fls-demo: console_url=" << url << std::endl;
+  hooks.on_console = [](const fls::demo::ConsoleAddress& console) {
+    // Open the login URL: it sets the console's cookie and goes on to the page.
+    std::cout << "fls-demo: console_login_url=" << console.login_url << "\n"
+              << "fls-demo: console_url=" << console.url << std::endl;
   };
   hooks.on_mission_done = [&](const fls::demo::MissionOutcome& o) {
     std::cout << "fls-demo: mission " << (o.success ? "complete" : "finished: " + o.why)

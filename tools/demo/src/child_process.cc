@@ -137,10 +137,14 @@ Status ReadLinkSimPorts(const std::string& path, ChildProcess& link, unsigned* s
   return Status::Ok();
 }
 
-Result<std::string> ReadConsoleUrl(const std::string& path, ChildProcess& topside) {
-  auto m = WaitForLine(path, topside, std::regex("console_url=(\\S+)"), "its console");
-  if (!m.ok()) return m.status();
-  return (*m)[1];
+Result<ConsoleAddress> ReadConsole(const std::string& path, ChildProcess& topside) {
+  // The login line comes first: once console_url= is there, both are.
+  auto url = WaitForLine(path, topside, std::regex("console_url=(\\S+)"), "its console");
+  if (!url.ok()) return url.status();
+  auto login = WaitForLine(path, topside, std::regex("console_login_url=(\\S+token=([0-9a-f]+))"),
+                           "its console's login");
+  if (!login.ok()) return login.status();
+  return ConsoleAddress{(*url)[1], (*login)[1], (*login)[2]};
 }
 
 }  // namespace fls::demo

@@ -413,9 +413,9 @@ Result<MissionOutcome> RunMission(const config::DemoConfig& requested, const Mis
                           (logs / "fls-topside.log").string());
   if (!topside.ok()) return topside.status();
   if (serving) {
-    auto url = ReadConsoleUrl((logs / "fls-topside.out").string(), *topside);
-    if (!url.ok()) return url.status();
-    if (hooks.on_console_url) hooks.on_console_url(*url);
+    auto console = ReadConsole((logs / "fls-topside.out").string(), *topside);
+    if (!console.ok()) return console.status();
+    if (hooks.on_console) hooks.on_console(*console);
   }
   // With a console, fls-topside stays up after the mission; its statistics file says when the
   // mission is complete.

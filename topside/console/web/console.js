@@ -352,10 +352,27 @@
     let opened = false;
     socket.onopen = () => { opened = true; ss.textContent = 'console live'; ss.className = 'chip good'; };
     socket.onclose = () => {
-      if (!opened) selected = '';  // A vehicle this station does not have: take its first.
-      ss.textContent = 'console disconnected, retrying';
       ss.className = 'chip bad';
-      setTimeout(connect, 2000);
+      if (opened) {
+        ss.textContent = 'console disconnected, retrying';
+        setTimeout(connect, 2000);
+        return;
+      }
+      // Refused at once: not logged in (no cookie, or the station's secret was renewed), or
+      // a vehicle this station does not have (then take its first).
+      fetch('/api/state', { cache: 'no-store' }).then((r) => {
+        if (r.status === 401) {
+          ss.textContent = 'not logged in: open the console_login_url fls-topside printed';
+          setTimeout(connect, 5000);
+          return;
+        }
+        selected = '';
+        ss.textContent = 'console disconnected, retrying';
+        setTimeout(connect, 2000);
+      }, () => {
+        ss.textContent = 'console disconnected, retrying';
+        setTimeout(connect, 2000);
+      });
     };
     socket.onmessage = (e) => {
       let msg;

@@ -50,8 +50,16 @@ class ChildProcess {
 Status ReadLinkSimPorts(const std::string& path, ChildProcess& link, unsigned* subsea,
                         unsigned* topside);
 
-// Waits (up to 20 s) for fls-topside to print "console_url=URL" into the file at `path` (its
-// stdout); errors name the file and the process's log when it exits first.
-Result<std::string> ReadConsoleUrl(const std::string& path, ChildProcess& topside);
+// The operator console as fls-topside prints it on stdout.
+struct ConsoleAddress {
+  std::string url;        // "http://HOST:PORT/": the page, for a browser once logged in.
+  std::string login_url;  // "http://HOST:PORT/login?token=SECRET": sets the browser's cookie.
+  std::string token;      // SECRET: what a script sends as "Authorization: Bearer SECRET".
+};
+
+// Waits (up to 20 s) for fls-topside to print "console_login_url=URL" and "console_url=URL"
+// into the file at `path` (its stdout); errors name the file and the process's log when it
+// exits first.
+Result<ConsoleAddress> ReadConsole(const std::string& path, ChildProcess& topside);
 
 }  // namespace fls::demo

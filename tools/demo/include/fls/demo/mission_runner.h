@@ -7,6 +7,7 @@
 #include <string>
 
 #include "fls/common/status.h"
+#include "fls/demo/child_process.h"
 #include "fls/proto/config.pb.h"
 
 namespace fls::demo {
@@ -31,8 +32,9 @@ struct MissionOutcome {
 
 // What the caller wants to hear while a mission runs (both optional).
 struct MissionHooks {
-  // The operator console's address, once fls-topside serves it (config.serve_port set).
-  std::function<void(const std::string& url)> on_console_url;
+  // The operator console's address and login, once fls-topside serves it (config.serve_port
+  // set).
+  std::function<void(const ConsoleAddress& console)> on_console;
   // With a console: called once the mission is complete and report.json written, while
   // fls-topside still serves the console; returning ends it.
   std::function<void(const MissionOutcome& outcome)> on_mission_done;
