@@ -232,17 +232,17 @@ ConsoleVerdict ConsoleGate::Check(const ConsoleRequest& request,
   const std::vector<std::string> hosts = AllowedHosts(endpoint);
   const std::string host = request.host ? Lower(Trim(*request.host)) : std::string();
   if (std::find(hosts.begin(), hosts.end(), host) == hosts.end()) {
-    return Refuse(421, "this console answers to " + hosts.front() + ", not to the host '" +
-                           (request.host ? std::string(*request.host) : std::string()) +
-                           "' the request names\n");
+    // What the client sent is not echoed: a refusal reflects nothing of the request.
+    return Refuse(
+        421, "this console answers to " + hosts.front() + ", not to the host the request names\n");
   }
   if (request.origin) {
     const std::string origin = Lower(Trim(*request.origin));
     const bool own = origin.rfind("http://", 0) == 0 &&
                      std::find(hosts.begin(), hosts.end(), origin.substr(7)) != hosts.end();
     if (!own) {
-      return Refuse(403, "a request from the page of another site (Origin '" +
-                             std::string(*request.origin) + "') is refused\n");
+      return Refuse(403, "a request from the page of another site (its Origin is not " +
+                             std::string("http://") + hosts.front() + ") is refused\n");
     }
   }
   const std::string_view path = request.target.substr(0, request.target.find('?'));
@@ -271,8 +271,7 @@ ConsoleVerdict ConsoleGate::Check(const ConsoleRequest& request,
     return Refuse(400, "a WebSocket upgrade needs a Sec-WebSocket-Key of 16 bytes in base64\n");
   }
   if (request.method == "POST" && !IsJsonContentType(request.content_type)) {
-    return Refuse(415, "a command must be sent as Content-Type: application/json, not '" +
-                           std::string(request.content_type) + "'\n");
+    return Refuse(415, "a command must be sent as Content-Type: application/json\n");
   }
   return {};
 }
