@@ -13,6 +13,8 @@ foreach(entry IN ITEMS
     "SubseaRestart.AVehicleKilledMidTransferResumesAndTheVesselsMosaicIsTheUninterruptedOnes 28"
     "BenchLoad.AFleetStationKeepsEveryVehiclesMosaicApartAndServesEveryPage 60"
     "LinkSecurity.AnAttackerOnTheChannelHasNothingActedUponAndTheMissionCompletes 23"
+    "LinkIntegrity.AReconnectFloodOnBothPortsDisplacesNeitherDaemonAndEveryPartialArrives 35"
+    "LinkIntegrity.APartialGivenUpAtItsTtlIsReportedLostAndTheStationFinishes 30"
     "VehicleLinkBudget.AdaptsEachPartialToArriveWithinTheDeadline 21"
     "VehicleLinkBudget.LeavesAPartialThatFitsAsConfigured 20"
     "Vehicle.GoBackDetoursAndIsExecutedWhenTheSecondLookIsDone 19"

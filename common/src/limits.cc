@@ -93,7 +93,7 @@ double FanBoxCells(const SonarFrame& f, double cell_m, double near_cut_m) {
 Status CheckCellForFrame(double cell_m, const SonarFrame& f, double near_cut_m,
                          const std::string& what) {
   if (!(cell_m > 0 && cell_m < kMaxCellM)) {
-    return Status::InvalidArgument(what + " " + Num(cell_m) + " m is outside (0, " +
+    return Status::OutOfRange(what + " " + Num(cell_m) + " m is outside (0, " +
                                    Num(kMaxCellM) + ")");
   }
   const double finest_by_resolution = kMinCellOverRangeResolution * f.range_resolution_m;
@@ -104,17 +104,17 @@ Status CheckCellForFrame(double cell_m, const SonarFrame& f, double near_cut_m,
   const std::string sonar = f.sonar_model.empty() ? "the sonar" : f.sonar_model;
   const std::string use = "; use at least " + Num(finest) + " m";
   if (cell_m < finest_by_resolution) {
-    return Status::InvalidArgument(what + " " + Num(cell_m) + " m is finer than " +
+    return Status::OutOfRange(what + " " + Num(cell_m) + " m is finer than " +
                                    Num(kMinCellOverRangeResolution) + " of " + sonar +
                                    "'s range resolution (" + Num(f.range_resolution_m) +
                                    " m): finer cells hold no more detail" + use);
   }
   if (cell_m < kMinCellM) {
-    return Status::InvalidArgument(what + " " + Num(cell_m) + " m is finer than the finest cell, " +
+    return Status::OutOfRange(what + " " + Num(cell_m) + " m is finer than the finest cell, " +
                                    Num(kMinCellM) + " m" + use);
   }
   if (cells > kMaxCellsPerPing) {
-    return Status::InvalidArgument(what + " " + Num(cell_m) + " m: one ping of " + sonar + " (to " +
+    return Status::OutOfRange(what + " " + Num(cell_m) + " m: one ping of " + sonar + " (to " +
                                    Num(f.range_max_m()) + " m) would cover " + Num(cells) +
                                    " cells, more than the bound " + Num(kMaxCellsPerPing) + use);
   }

@@ -30,11 +30,11 @@ std::optional<int> ParseCommandLine(const CliSpec& spec,
                                     boost::program_options::options_description& options, int argc,
                                     char** argv, boost::program_options::variables_map* vm);
 
-// The exit code for a daemon's or tool's failure: a value it was given that is out of bounds
-// or inconsistent (InvalidArgument: a flag, a config, a cell size for the sonar) is bad usage
-// (2); everything else is a failure at run time (1).
+// The exit code for a daemon's or tool's failure: a value it was given beyond a documented
+// bound (OutOfRange: a cell size for the sonar, say) is bad usage (2), found only once the input
+// is open; everything else is a failure at run time (1).
 inline int ExitCodeOf(const Status& status) {
-  return status.code() == Status::Code::kInvalidArgument ? kExitUsage : kExitFailure;
+  return status.code() == Status::Code::kOutOfRange ? kExitUsage : kExitFailure;
 }
 
 // Prints "program: message" on stderr and returns `code`.

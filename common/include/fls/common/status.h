@@ -12,7 +12,15 @@ namespace fls {
 
 class Status {
  public:
-  enum class Code { kOk, kInvalidArgument, kCorruption, kNotFound, kIoError, kUnavailable };
+  enum class Code {
+    kOk,
+    kInvalidArgument,
+    kCorruption,
+    kNotFound,
+    kIoError,
+    kUnavailable,
+    kOutOfRange,  // A value given beyond a documented bound (fls/common/limits.h).
+  };
 
   Status() = default;  // OK.
   static Status Ok() { return Status(); }
@@ -23,6 +31,7 @@ class Status {
   static Status NotFound(std::string msg) { return {Code::kNotFound, std::move(msg)}; }
   static Status IoError(std::string msg) { return {Code::kIoError, std::move(msg)}; }
   static Status Unavailable(std::string msg) { return {Code::kUnavailable, std::move(msg)}; }
+  static Status OutOfRange(std::string msg) { return {Code::kOutOfRange, std::move(msg)}; }
 
   bool ok() const { return code_ == Code::kOk; }
   Code code() const { return code_; }
