@@ -120,16 +120,19 @@ Attacker::Attacker(const config::LinkSimConfig::Attack& attack, uint64_t seed)
 
 bool Attacker::OnPacket(End from, std::vector<uint8_t>* bytes) {
   ++stats_.captured;
-  auto& heard = heard_[Index(from)];
-  heard.push_back(*bytes);
-  if (heard.size() > kHeardKept) heard.pop_front();
   if (Sealed(*bytes)) {
     if (auto c = Counter(*bytes)) {
       highest_counter_seen_[Index(from)] = std::max(highest_counter_seen_[Index(from)], c->first);
     }
   }
-  if (attack_.corrupt_probability() <= 0 || bytes->empty() ||
-      rng_.NextUniform() >= attack_.corrupt_probability()) {
+  const bool corrupt = attack_.corrupt_probability() > 0 && !bytes->empty() &&
+                       rng_.NextUniform() < attack_.corrupt_probability();
+  if (!corrupt) {
+    // Kept for replay only as it arrives: a replay of a packet this attacker spoiled would be
+    // its first intact copy, which the receiver rightly takes.
+    auto& heard = heard_[Index(from)];
+    heard.push_back(*bytes);
+    if (heard.size() > kHeardKept) heard.pop_front();
     return false;
   }
   const int flips = 1 + static_cast<int>(rng_.NextU64() % 8);
