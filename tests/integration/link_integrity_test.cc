@@ -163,8 +163,9 @@ TEST(LinkIntegrity, APartialGivenUpAtItsTtlIsReportedLostAndTheStationFinishes) 
   const int lost = t["partial_mosaics_lost"];
   EXPECT_GE(lost, 1) << t.dump();
   EXPECT_EQ(t["partial_mosaics_received"].get<int>() + lost, sent);
-  EXPECT_EQ(s["partial_mosaics_given_up"], lost);
-  EXPECT_EQ(t["vehicle"]["partial_mosaics_given_up"], lost);
+  // A partial given up may still have arrived (its ACK lost in the outage): not lost then.
+  EXPECT_LE(lost, s["partial_mosaics_given_up"].get<int>()) << s.dump();
+  EXPECT_EQ(t["vehicle"]["partial_mosaics_given_up"], s["partial_mosaics_given_up"]);
   EXPECT_EQ(t["complete"], true);
   EXPECT_NE(test::ReadText(m.dir + "/topside.log").find("lost: the vehicle's link gave it up"),
             std::string::npos);
