@@ -17,9 +17,10 @@ namespace {
 std::string Exe(const std::string& name) { return test::BinDir() + "/" + name; }
 
 // Runs `command` (stdout and stderr together) under a 60 s guard, so that a hang or a runaway
-// allocation fails the test instead of stalling the suite; 2 GB of address space at most.
+// allocation fails the test instead of stalling the suite. (No address-space limit: the
+// sanitizer builds reserve terabytes of shadow memory at start.)
 int RunGuarded(const std::string& command, std::string* out) {
-  return test::RunCommand("ulimit -v 2000000; timeout -k 5 60 " + command + " </dev/null", out);
+  return test::RunCommand("timeout -k 5 60 " + command + " </dev/null", out);
 }
 
 bool Has(const std::string& text, const std::string& part) {
