@@ -24,6 +24,7 @@ fls_test(common_test THREADED
     common/image_codec_test.cc
     common/partial_codec_test.cc
     common/tile_mosaic_test.cc
+    common/tile_mosaic_state_test.cc
     common/tile_spill_test.cc
   DEPS fls_common)
 fls_test(geo_test SOURCES common/geo_test.cc DEPS fls_common)
@@ -44,6 +45,8 @@ fls_test(subsea_test
           subsea/vehicle_registration_test.cc subsea/resumable_vehicle_test.cc
           subsea/limits_test.cc
   DEPS fls_subsea)
+fls_test(snapshot_test SOURCES subsea/mission_snapshot_test.cc subsea/vehicle_state_test.cc
+  DEPS fls_subsea)
 fls_test(atr_test SOURCES subsea/atr_test.cc DEPS fls_subsea)
 fls_test(mission_executor_test SOURCES subsea/mission_executor_test.cc DEPS fls_subsea)
 fls_test(topside_test THREADED
@@ -54,6 +57,7 @@ fls_test(topside_test THREADED
 fls_test(frame_source_test SOURCES common/frame_source_test.cc DEPS fls_common)
 fls_test(sim_test
   SOURCES sim/nav_errors_test.cc sim/trajectory_test.cc sim/simulator_test.cc
+          sim/sim_state_test.cc
   DEPS fls_sim)
 fls_test(integration_test
   SOURCES integration/cli_test.cc integration/demo_test.cc integration/inspect_test.cc

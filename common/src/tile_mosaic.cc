@@ -9,13 +9,17 @@
 #include <cassert>
 #include <cerrno>
 #include <cmath>
+#include <cstdint>
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <opencv2/imgproc.hpp>
 #include <span>
 #include <unordered_set>
+#include <utility>
+#include <vector>
 
 #include "fls/common/crc32c.h"
 #include "fls/common/files.h"
@@ -51,6 +55,37 @@ uint32_t SpillCrc(const uint8_t* header, const cv::Mat& sum, const cv::Mat& weig
   crc = Crc32c({header + kSpillCrcOffset + 4, kSpillHeaderBytes - kSpillCrcOffset - 4}, crc);
   crc = Crc32c(BytesOf(sum), crc);
   return Crc32c(BytesOf(weight), crc);
+}
+
+// A tile's residence and the blend in SaveState's format, fixed apart from the enums' order.
+constexpr uint8_t kStateTileData = 0;
+constexpr uint8_t kStateTileLost = 1;
+// tx, ty and the residence: what the smallest (lost) tile takes in a state.
+constexpr size_t kStateMinTileBytes = 8 + 8 + 1;
+
+uint8_t BlendCode(Blend blend) {
+  switch (blend) {
+    case Blend::kMean:
+      return 0;
+    case Blend::kAverage:
+      return 1;
+    case Blend::kNewOnly:
+      return 2;
+  }
+  return 0;
+}
+
+std::string BlendCodeName(uint8_t code) {
+  constexpr const char* kNames[] = {"mean", "average", "new_only"};
+  return code < std::size(kNames) ? kNames[code] : "code " + std::to_string(code);
+}
+
+std::string TileName(uint64_t key) {
+  return "tile (" + std::to_string(TileXOf(key)) + ", " + std::to_string(TileYOf(key)) + ")";
+}
+
+Status LostTile(uint64_t key) {
+  return Status::NotFound(TileName(key) + " was lost when its spill file could not be read back");
 }
 
 template <typename T>
@@ -175,21 +210,18 @@ const TileMosaic::Tile* TileMosaic::FindTile(int64_t tx, int64_t ty, Status* sta
 }
 
 bool TileMosaic::Touch(uint64_t key, Tile* tile, Status* status) const {
-  if (!spill_) return true;  // Every tile is in memory.
   switch (tile->residence) {
     case Residence::kMemory:
-      spill_->lru.splice(spill_->lru.begin(), spill_->lru, tile->lru);
+      if (spill_) spill_->lru.splice(spill_->lru.begin(), spill_->lru, tile->lru);
       return true;
     case Residence::kLost:
-      if (status && status->ok()) {
-        *status = Status::NotFound("tile (" + std::to_string(TileXOf(key)) + ", " +
-                                   std::to_string(TileYOf(key)) +
-                                   ") was lost when its spill file could not be read back");
-      }
+      // Without spilling too: a restored state may hold a tile lost before it was saved.
+      if (status && status->ok()) *status = LostTile(key);
       return false;
     case Residence::kSpilled:
       break;
   }
+  assert(spill_);
   --spill_->stats.spilled_tiles;
   const Status read = ReadTile(key, tile);
   if (!read.ok()) {
@@ -408,10 +440,16 @@ Status TileMosaic::EnableSpill(const std::string& dir, size_t memory_budget_byte
   spill->parent = dir;
   spill->dir = own;
   spill->budget_bytes = memory_budget_bytes;
+  uint64_t lost_key = 0;
   for (auto& [key, tile] : tiles_) {
+    if (tile->residence == Residence::kLost) {  // Restored as lost without spilling.
+      if (spill->stats.lost_tiles++ == 0) lost_key = key;
+      continue;
+    }
     tile->lru = spill->lru.insert(spill->lru.end(), key);
     tile->dirty = true;
   }
+  if (spill->stats.lost_tiles > 0) spill->status = LostTile(lost_key);
   spill_ = std::move(spill);
   EnforceBudget();
   return Status::Ok();
@@ -576,6 +614,181 @@ void TileMosaic::Clear() {
     spill_->stats.spilled_tiles = 0;
     spill_->stats.lost_tiles = 0;
   }
+}
+
+Status TileMosaic::SaveState(ByteWriter& w) const {
+  std::vector<uint64_t> keys;
+  keys.reserve(tiles_.size());
+  for (const auto& [key, tile] : tiles_) keys.push_back(key);
+  std::sort(keys.begin(), keys.end(), [](uint64_t a, uint64_t b) {
+    return std::pair(TileYOf(a), TileXOf(a)) < std::pair(TileYOf(b), TileXOf(b));
+  });
+  assert(keys.size() <= UINT32_MAX && TileBytes() / 2 <= UINT32_MAX);
+
+  w.U32(static_cast<uint32_t>(tile_cells_));
+  w.F64(cell_m_);
+  w.U8(BlendCode(blend_));
+  w.I64(bounds_.col0);
+  w.I64(bounds_.row0);
+  w.I64(bounds_.col1);
+  w.I64(bounds_.row1);
+  w.U64(tiles_refused_);
+  w.U32(static_cast<uint32_t>(keys.size()));
+  w.Reserve(keys.size() * (TileBytes() + 32));
+  Tile spilled;  // A spilled tile's data, read back for the copy only.
+  for (const uint64_t key : keys) {
+    const Tile& tile = *tiles_.at(key);
+    w.I64(TileXOf(key));
+    w.I64(TileYOf(key));
+    if (tile.residence == Residence::kLost) {
+      w.U8(kStateTileLost);
+      continue;
+    }
+    const Tile* data = &tile;
+    if (tile.residence == Residence::kSpilled) {
+      const Status st = ReadTile(key, &spilled);
+      if (!st.ok()) {
+        return st.WithContext("tile mosaic state: cannot save spilled " + TileName(key));
+      }
+      data = &spilled;
+    }
+    w.U8(kStateTileData);
+    w.Bytes(BytesOf(data->sum));
+    w.Bytes(BytesOf(data->weight));
+  }
+  return Status::Ok();
+}
+
+bool TileMosaic::LoadState(ByteReader& r) {
+  Clear();  // Frees what is in memory first, so the budget holds during the load.
+  tiles_refused_ = 0;
+  const auto fail = [this] {
+    Clear();
+    tiles_refused_ = 0;
+    return false;
+  };
+
+  const size_t config_at = r.offset();
+  uint32_t tile_cells = 0;
+  double cell_m = 0.0;
+  uint8_t blend = 0;
+  if (!r.U32(&tile_cells, "mosaic tile_cells") || !r.F64(&cell_m, "mosaic cell_m") ||
+      !r.U8(&blend, "mosaic blend")) {
+    return fail();
+  }
+  if (tile_cells != static_cast<uint32_t>(tile_cells_)) {
+    r.FailAt(config_at, "mosaic state has tiles of " + std::to_string(tile_cells) +
+                            " cells, this mosaic's are " + std::to_string(tile_cells_));
+    return fail();
+  }
+  if (cell_m != cell_m_) {
+    r.FailAt(config_at + 4,
+             fmt::format("mosaic state has a cell size of {} m, this mosaic's is {} m", cell_m,
+                         cell_m_));
+    return fail();
+  }
+  if (blend != BlendCode(blend_)) {
+    r.FailAt(config_at + 12, "mosaic state was blended by " + BlendCodeName(blend) +
+                                 ", this mosaic blends by " + BlendCodeName(BlendCode(blend_)));
+    return fail();
+  }
+
+  const size_t bounds_at = r.offset();
+  CellBox bounds;
+  uint64_t refused = 0;
+  uint32_t count = 0;
+  if (!r.I64(&bounds.col0, "mosaic bounds") || !r.I64(&bounds.row0, "mosaic bounds") ||
+      !r.I64(&bounds.col1, "mosaic bounds") || !r.I64(&bounds.row1, "mosaic bounds") ||
+      !r.U64(&refused, "mosaic tiles_refused") ||
+      !r.Count(&count, kStateMinTileBytes, "mosaic tile count")) {
+    return fail();
+  }
+  // Bounds() is either the default box or a non-empty one.
+  if (bounds.empty() &&
+      (bounds.col0 != 0 || bounds.row0 != 0 || bounds.col1 != 0 || bounds.row1 != 0)) {
+    r.FailAt(bounds_at, "mosaic bounds [" + std::to_string(bounds.col0) + ", " +
+                            std::to_string(bounds.col1) + ") x [" + std::to_string(bounds.row0) +
+                            ", " + std::to_string(bounds.row1) + ") are empty but not zero");
+    return fail();
+  }
+  if (max_tiles_ > 0 && count > max_tiles_) {
+    r.FailAt(r.offset() - 4, "mosaic state holds " + std::to_string(count) +
+                                 " tiles, more than this mosaic's cap of " +
+                                 std::to_string(max_tiles_) + " (set_max_tiles)");
+    return fail();
+  }
+
+  const size_t matrix_bytes = TileBytes() / 2;
+  bool first = true;
+  std::pair<int64_t, int64_t> last;  // (ty, tx) of the tile before.
+  for (uint32_t i = 0; i < count; ++i) {
+    const size_t tile_at = r.offset();
+    int64_t tx = 0, ty = 0;
+    uint8_t residence = 0;
+    if (!r.I64(&tx, "mosaic tile x") || !r.I64(&ty, "mosaic tile y") ||
+        !r.U8(&residence, "mosaic tile residence")) {
+      return fail();
+    }
+    const std::string name =
+        "tile " + std::to_string(i) + " (" + std::to_string(tx) + ", " + std::to_string(ty) + ")";
+    // Keys hold 32-bit tile coordinates; order also rules out a tile given twice.
+    if (tx < INT32_MIN || tx > INT32_MAX || ty < INT32_MIN || ty > INT32_MAX) {
+      r.FailAt(tile_at, "mosaic state " + name + " is beyond the 32-bit tile grid");
+      return fail();
+    }
+    if (!first && std::pair(ty, tx) <= last) {
+      r.FailAt(tile_at, "mosaic state " + name + " is out of order (tiles go by y, then x)");
+      return fail();
+    }
+    first = false;
+    last = {ty, tx};
+    const uint64_t key = Key(tx, ty);
+    if (residence == kStateTileLost) {
+      auto tile = std::make_unique<Tile>();
+      tile->residence = Residence::kLost;
+      tile->dirty = false;
+      tiles_[key] = std::move(tile);
+      if (spill_) {
+        ++spill_->stats.lost_tiles;
+        if (spill_->status.ok()) {
+          NoteFailure(LostTile(key).WithContext("tile mosaic: restored state"));
+        }
+      }
+      continue;
+    }
+    if (residence != kStateTileData) {
+      r.FailAt(tile_at + 16, "mosaic state " + name + " has residence " +
+                                 std::to_string(residence) + ", not 0 (data) or 1 (lost)");
+      return fail();
+    }
+    // A u32 byte count and one matrix's cells, which must fill a tile.
+    const auto read_cells = [&](std::span<const uint8_t>* bytes, const char* what) {
+      const size_t at = r.offset();
+      if (!r.BytesView(bytes, what)) return false;
+      if (bytes->size() == matrix_bytes) return true;
+      return r.FailAt(at, "mosaic state " + name + ": " + what + " holds " +
+                              std::to_string(bytes->size()) + " bytes, expected " +
+                              std::to_string(matrix_bytes) + " (" + std::to_string(tile_cells_) +
+                              " x " + std::to_string(tile_cells_) + " float32)");
+    };
+    std::span<const uint8_t> sum, weight;
+    if (!read_cells(&sum, "mosaic tile sum") || !read_cells(&weight, "mosaic tile weight")) {
+      return fail();
+    }
+    auto tile = std::make_unique<Tile>();
+    tile->sum = cv::Mat(tile_cells_, tile_cells_, CV_32FC1);
+    tile->weight = cv::Mat(tile_cells_, tile_cells_, CV_32FC1);
+    std::memcpy(tile->sum.data, sum.data(), matrix_bytes);
+    std::memcpy(tile->weight.data, weight.data(), matrix_bytes);
+    tile->residence = Residence::kMemory;
+    tile->dirty = true;  // No file holds it yet.
+    if (spill_) tile->lru = spill_->lru.insert(spill_->lru.begin(), key);
+    tiles_[key] = std::move(tile);
+    EnforceBudget();
+  }
+  bounds_ = bounds;
+  tiles_refused_ = refused;
+  return true;
 }
 
 }  // namespace fls

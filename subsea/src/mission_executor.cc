@@ -8,6 +8,7 @@
 #include <numbers>
 #include <utility>
 
+#include "fls/common/byte_codec.h"
 #include "fls/common/log.h"
 
 namespace fls::subsea {
@@ -229,6 +230,45 @@ MissionPhase MissionExecutor::phase() const {
   if (helm_->on_detour()) return MissionPhase::kReturning;
   if (complete_) return MissionPhase::kComplete;
   return MissionPhase::kSurveying;
+}
+
+void MissionExecutor::SaveState(ByteWriter& w) const {
+  w.Bool(complete_);
+  w.U32(static_cast<uint32_t>(targets_.size()));
+  for (const auto& [id, xy] : targets_) {
+    w.U32(id);
+    w.F64(xy.x());
+    w.F64(xy.y());
+  }
+  w.U32(static_cast<uint32_t>(detour_to_command_.size()));
+  for (const auto& [detour, command] : detour_to_command_) {
+    w.U64(detour);
+    w.U64(command);
+  }
+}
+
+bool MissionExecutor::LoadState(ByteReader& r) {
+  r.Bool(&complete_, "executor complete");
+  uint32_t n = 0;
+  targets_.clear();
+  if (!r.Count(&n, 20, "executor targets")) return false;
+  for (uint32_t i = 0; i < n; ++i) {
+    uint32_t id = 0;
+    double x = 0, y = 0;
+    r.U32(&id, "executor target id");
+    r.F64(&x, "executor target x");
+    r.F64(&y, "executor target y");
+    targets_[id] = {x, y};
+  }
+  detour_to_command_.clear();
+  if (!r.Count(&n, 16, "executor detours")) return false;
+  for (uint32_t i = 0; i < n; ++i) {
+    uint64_t detour = 0, command = 0;
+    r.U64(&detour, "executor detour id");
+    r.U64(&command, "executor detour command");
+    detour_to_command_[detour] = command;
+  }
+  return r.ok();
 }
 
 }  // namespace fls::subsea

@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include "fls/common/append_log.h"
+#include "fls/common/byte_codec.h"
 
 namespace fls::subsea {
 namespace {
@@ -11,82 +12,6 @@ namespace {
 constexpr uint32_t kVersion = 1;
 // A step's message is an Envelope from the link; a header is a config.
 constexpr size_t kMaxRecordBytes = 64u << 20;
-
-class Writer {
- public:
-  void U8(uint8_t v) { out_.push_back(v); }
-  void U32(uint32_t v) {
-    for (int i = 0; i < 4; ++i) out_.push_back(static_cast<uint8_t>(v >> (8 * i)));
-  }
-  void U64(uint64_t v) {
-    for (int i = 0; i < 8; ++i) out_.push_back(static_cast<uint8_t>(v >> (8 * i)));
-  }
-  void F64(double v) { U64(std::bit_cast<uint64_t>(v)); }
-  void Bytes(std::span<const uint8_t> b) {
-    U32(static_cast<uint32_t>(b.size()));
-    out_.insert(out_.end(), b.begin(), b.end());
-  }
-  std::vector<uint8_t> Take() { return std::move(out_); }
-
- private:
-  std::vector<uint8_t> out_;
-};
-
-// Reads fields in order; the first short read fails every later one and names its offset.
-class Reader {
- public:
-  explicit Reader(std::span<const uint8_t> in) : in_(in) {}
-  bool U8(uint8_t* v, const char* what) {
-    if (!Need(1, what)) return false;
-    *v = in_[at_++];
-    return true;
-  }
-  bool U32(uint32_t* v, const char* what) {
-    if (!Need(4, what)) return false;
-    *v = 0;
-    for (int i = 0; i < 4; ++i) *v |= static_cast<uint32_t>(in_[at_++]) << (8 * i);
-    return true;
-  }
-  bool U64(uint64_t* v, const char* what) {
-    if (!Need(8, what)) return false;
-    *v = 0;
-    for (int i = 0; i < 8; ++i) *v |= static_cast<uint64_t>(in_[at_++]) << (8 * i);
-    return true;
-  }
-  bool F64(double* v, const char* what) {
-    uint64_t bits = 0;
-    if (!U64(&bits, what)) return false;
-    *v = std::bit_cast<double>(bits);
-    return true;
-  }
-  bool Bytes(std::vector<uint8_t>* v, const char* what) {
-    uint32_t n = 0;
-    if (!U32(&n, what) || !Need(n, what)) return false;
-    v->assign(in_.begin() + static_cast<std::ptrdiff_t>(at_),
-              in_.begin() + static_cast<std::ptrdiff_t>(at_ + n));
-    at_ += n;
-    return true;
-  }
-  bool Fail(std::string why) { return FailAt(at_, std::move(why)); }
-  // `why` about the field at byte `offset` of the body.
-  bool FailAt(size_t offset, std::string why) {
-    if (error_.empty()) error_ = std::move(why) + " at byte " + std::to_string(offset);
-    return false;
-  }
-  size_t offset() const { return at_; }
-  size_t remaining() const { return in_.size() - at_; }
-  const std::string& error() const { return error_; }
-
- private:
-  bool Need(size_t n, const char* what) {
-    if (!error_.empty()) return false;
-    if (remaining() < n) return Fail(std::string("truncated ") + what);
-    return true;
-  }
-  std::span<const uint8_t> in_;
-  size_t at_ = 0;
-  std::string error_;
-};
 
 }  // namespace
 
@@ -100,7 +25,7 @@ MessageDigest DigestOf(std::span<const uint8_t> message) {
 }
 
 std::vector<uint8_t> EncodeMissionRecord(const MissionRecord& r) {
-  Writer w;
+  ByteWriter w;
   w.U8(static_cast<uint8_t>(r.type));
   switch (r.type) {
     case MissionRecord::Type::kHeader:
@@ -131,7 +56,7 @@ std::vector<uint8_t> EncodeMissionRecord(const MissionRecord& r) {
 }
 
 Result<MissionRecord> DecodeMissionRecord(std::span<const uint8_t> body) {
-  Reader r(body);
+  ByteReader r(body);
   MissionRecord rec;
   uint8_t type = 0;
   auto bad = [&] { return Status::Corruption("mission record: " + r.error()); };
@@ -218,6 +143,7 @@ config::SubseaConfig MissionConfigOf(const config::SubseaConfig& config) {
   m.clear_truth_json();
   m.clear_state_dir();
   m.clear_status_interval_s();
+  m.clear_snapshot_interval_s();
   m.mutable_mosaic()->clear_memory_budget_mb();
   m.mutable_mosaic()->clear_spill_dir();
   return m;
@@ -271,6 +197,7 @@ Result<std::unique_ptr<MissionLog>> MissionLog::Open(const std::string& path) {
                               "directory away to start the mission afresh");
   }
   log->file_ = std::move(*file);
+  log->step_count_ = log->steps_.size();
   return log;
 }
 
@@ -290,7 +217,9 @@ Status MissionLog::AppendStep(const MissionStep& step) {
   MissionRecord r;
   r.type = MissionRecord::Type::kStep;
   r.step = step;
-  return Append(r);
+  if (Status s = Append(r); !s.ok()) return s;
+  ++step_count_;
+  return Status::Ok();
 }
 
 Status MissionLog::AppendHanded() {

@@ -1,5 +1,7 @@
 #include "fls/subsea/nav_filter.h"
 
+#include "fls/common/byte_codec.h"
+
 #include <algorithm>
 #include <cmath>
 
@@ -120,6 +122,41 @@ void NavFilter::Reset(const double z[2], double r) {
     axes_[i].P[0][1] = axes_[i].P[1][0] = 0.0;
     axes_[i].P[1][1] = config_.max_speed_mps * config_.max_speed_mps;
   }
+}
+
+void NavFilter::SaveState(ByteWriter& w) const {
+  w.Bool(started_);
+  w.F64(t_s_);
+  for (const Axis& a : axes_) {
+    w.F64(a.p);
+    w.F64(a.v);
+    for (const auto& row : a.P) {
+      for (double x : row) w.F64(x);
+    }
+  }
+  w.F64(heading_deg_);
+  w.F64(rejecting_since_s_);
+  w.Bool(last_repaired_);
+  w.U64(repaired_);
+  w.U64(reacquired_);
+}
+
+bool NavFilter::LoadState(ByteReader& r) {
+  r.Bool(&started_, "nav filter started");
+  r.F64(&t_s_, "nav filter time");
+  for (Axis& a : axes_) {
+    r.F64(&a.p, "nav filter position");
+    r.F64(&a.v, "nav filter velocity");
+    for (auto& row : a.P) {
+      for (double& x : row) r.F64(&x, "nav filter covariance");
+    }
+  }
+  r.F64(&heading_deg_, "nav filter heading");
+  r.F64(&rejecting_since_s_, "nav filter rejecting since");
+  r.Bool(&last_repaired_, "nav filter last repaired");
+  r.U64(&repaired_, "nav filter repaired");
+  r.U64(&reacquired_, "nav filter reacquired");
+  return r.ok();
 }
 
 }  // namespace fls::subsea

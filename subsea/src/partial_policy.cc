@@ -1,5 +1,7 @@
 #include "fls/subsea/partial_policy.h"
 
+#include "fls/common/byte_codec.h"
+
 #include <algorithm>
 #include <cmath>
 
@@ -63,6 +65,33 @@ PartialPolicy::Action PartialPolicy::OnFrame(double x_m, double y_m, double head
   if (closes_gate) open_gate_.reset();
   if (closes_gate || full) frames_ = 0;
   return {publish_first, true, closes_gate || full};
+}
+
+void PartialPolicy::SaveState(ByteWriter& w) const {
+  w.U32(frames_);
+  w.F64(last_unwrapped_deg_);
+  w.F64(min_deg_);
+  w.F64(max_deg_);
+  w.Bool(open_gate_.has_value());
+  w.U64(open_gate_.value_or(0));
+}
+
+bool PartialPolicy::LoadState(ByteReader& r) {
+  bool gate = false;
+  uint64_t g = 0;
+  r.U32(&frames_, "partial policy frames");
+  r.F64(&last_unwrapped_deg_, "partial policy heading");
+  r.F64(&min_deg_, "partial policy min heading");
+  r.F64(&max_deg_, "partial policy max heading");
+  r.Bool(&gate, "partial policy gate open");
+  r.U64(&g, "partial policy gate");
+  if (!r.ok()) return false;
+  if (gate && g >= config_.gates.size()) {
+    return r.Fail("partial policy gate " + std::to_string(g) + " of " +
+                  std::to_string(config_.gates.size()) + " gates");
+  }
+  open_gate_ = gate ? std::optional<size_t>(g) : std::nullopt;
+  return true;
 }
 
 }  // namespace fls::subsea

@@ -7,9 +7,11 @@
 #include <cstdio>
 #include <filesystem>
 
+#include "fls/common/byte_codec.h"
 #include "fls/common/files.h"
 #include "fls/common/link/queue_journal.h"
 #include "fls/common/log.h"
+#include "fls/subsea/mission_snapshot.h"
 
 namespace fls::subsea {
 namespace {
@@ -17,6 +19,7 @@ namespace {
 // The link transport's journal in its state directory (common/link/transport.cc).
 constexpr const char* kLinkJournal = "/outgoing.journal";
 constexpr const char* kMissionLog = "/mission.log";
+constexpr const char* kSnapshot = "/mission.snapshot";
 // A mission log that could not be appended to (a full disk), renamed so that no restart
 // resumes from it.
 constexpr const char* kCutMissionLog = "/mission.log.cut";
@@ -135,12 +138,16 @@ Result<std::unique_ptr<ResumableVehicle>> ResumableVehicle::Open(
   }
   auto v = std::unique_ptr<ResumableVehicle>(
       new ResumableVehicle(std::move(created).value(), std::move(log).value()));
+  v->snapshot_path_ = dir + kSnapshot;
+  v->snapshot_interval_s_ = config.snapshot_interval_s();
   const auto start = std::chrono::steady_clock::now();
   const std::vector<MissionStep>& steps = v->log_->steps();
   Outbox last;
   {
     QuietLogging quiet;
-    if (Status s = v->Replay(steps, &last); !s.ok()) return s;
+    auto first = v->RestoreSnapshot(config);
+    if (!first.ok()) return first.status();
+    if (Status s = v->Replay(steps, *first, &last); !s.ok()) return s;
   }
   if (!steps.empty() && !v->log_->last_step_handed() &&
       steps.back().kind != MissionStep::Kind::kStatus && !last.empty()) {
@@ -186,8 +193,98 @@ bool ResumableVehicle::Make(const MissionStep& step, Outbox* out) {
   return false;
 }
 
-Status ResumableVehicle::Replay(const std::vector<MissionStep>& steps, Outbox* last) {
-  for (size_t i = 0; i < steps.size(); ++i) {
+Result<uint64_t> ResumableVehicle::RestoreSnapshot(const config::SubseaConfig& config) {
+  std::error_code ec;
+  if (!std::filesystem::exists(snapshot_path_, ec)) return uint64_t{0};
+  const auto start = std::chrono::steady_clock::now();
+  auto set_aside = [&](const std::string& why) {
+    report_.snapshot_note =
+        snapshot_path_ + ": " + why + "; the whole mission log is replayed instead";
+    return uint64_t{0};
+  };
+  auto bytes = ReadFileBytes(snapshot_path_);
+  if (!bytes.ok()) return set_aside(bytes.status().message());
+  // The mosaic's cap, and the partial's (4 x 16 M cells of 8 bytes) and the rest within 1 GiB.
+  const uint64_t max_body = (uint64_t{config.mosaic().max_mosaic_mb() > 0
+                                          ? config.mosaic().max_mosaic_mb()
+                                          : 64u << 10} +
+                             1024)
+                            << 20;
+  auto snap = DecodeMissionSnapshot(*bytes, max_body);
+  if (!snap.ok()) return set_aside(snap.status().message());
+  if (!log_->mission() || snap->mission != *log_->mission()) {
+    return set_aside("it was made for another mission's config than the log's");
+  }
+  if (snap->steps > log_->step_count()) {
+    return set_aside("it follows " + std::to_string(snap->steps) + " steps, the log holds " +
+                     std::to_string(log_->step_count()));
+  }
+  ByteReader r(snap->vehicle);
+  if (Status s = vehicle_->LoadState(r); !s.ok()) {
+    // The vehicle may be half restored: a fresh one replays the whole log.
+    auto fresh = Vehicle::Create(config);
+    if (!fresh.ok()) return fresh.status();
+    vehicle_ = std::move(fresh).value();
+    return set_aside(s.message());
+  }
+  pings_ = snap->pings;
+  mission_time_s_ = snap->mission_time_s;
+  last_snapshot_s_ = next_ping_s();
+  last_snapshot_steps_ = snap->steps;
+  last_snapshot_pings_ = snap->pings;
+  report_.from_snapshot = true;
+  report_.snapshot_steps = snap->steps;
+  report_.snapshot_wall_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return snap->steps;
+}
+
+void ResumableVehicle::MaybeSnapshot() {
+  if (!log_ || unhanded_ || !(snapshot_interval_s_ > 0)) return;
+  const double now_s = next_ping_s();
+  if (now_s - last_snapshot_s_ < snapshot_interval_s_) return;
+  if (log_->step_count() == last_snapshot_steps_ && pings_ == last_snapshot_pings_) return;
+  // A failed one is tried again an interval later, not at every ping.
+  last_snapshot_s_ = now_s;
+  const auto start = std::chrono::steady_clock::now();
+  MissionSnapshot snap;
+  snap.steps = log_->step_count();
+  snap.pings = pings_;
+  snap.mission_time_s = mission_time_s_;
+  snap.mission = log_->mission().value_or("");
+  ByteWriter w(std::move(snapshot_buffer_));
+  Status s = vehicle_->SaveState(w);
+  size_t file_bytes = 0;
+  if (s.ok()) {
+    snap.vehicle = w.Take();
+    auto bytes = EncodeMissionSnapshot(snap);
+    s = bytes.ok() ? WriteSnapshotFile(snapshot_path_, *bytes) : bytes.status();
+    if (bytes.ok()) file_bytes = bytes->size();
+  }
+  snapshot_buffer_ = snap.vehicle.empty() ? w.Take() : std::move(snap.vehicle);
+  SnapshotStats& st = snapshot_stats_;
+  if (!s.ok()) {
+    ++st.failed;
+    st.last_error = s.message();
+    if (uint64_t held = 0; snapshot_log_.Allow(now_s, &held)) {
+      spdlog::warn("mission snapshot not written ({}); a restart replays the mission log from the "
+                   "last good one{}",
+                   s.message(), SuppressedNote(held));
+    }
+    return;
+  }
+  last_snapshot_steps_ = snap.steps;
+  last_snapshot_pings_ = snap.pings;
+  ++st.written;
+  st.last_bytes = file_bytes;
+  st.last_wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  st.max_wall_s = std::max(st.max_wall_s, st.last_wall_s);
+  st.total_wall_s += st.last_wall_s;
+}
+
+Status ResumableVehicle::Replay(const std::vector<MissionStep>& steps, size_t first,
+                                Outbox* last) {
+  for (size_t i = first; i < steps.size(); ++i) {
     const MissionStep& s = steps[i];
     const std::string where = log_->path() + ": step " + std::to_string(i) + " (" +
                               KindName(s.kind) + ", " + std::to_string(s.pings) +
@@ -286,6 +383,7 @@ Status ResumableVehicle::GoOnWithoutLog(const Status& why) {
 
 Result<bool> ResumableVehicle::Ping(std::optional<uint64_t> link_backlog_bytes, Outbox* out) {
   if (vehicle_->mission_complete()) return false;
+  MaybeSnapshot();
   MissionStep step;
   step.kind = MissionStep::Kind::kPing;
   step.pings = pings_;

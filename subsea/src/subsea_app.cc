@@ -88,7 +88,14 @@ Status SubseaApp::Run() {
   const Vehicle& vehicle = resumable.vehicle();
   const ResumeReport& resumed = resumable.resume_report();
   if (!resumed.note.empty()) spdlog::warn("{}", resumed.note);
-  if (resumed.steps > 0) {
+  if (!resumed.snapshot_note.empty()) spdlog::warn("{}", resumed.snapshot_note);
+  if (resumed.from_snapshot) {
+    spdlog::info("mission restored from {}/mission.snapshot in {:.2f} s: {} pings, the first {} "
+                 "steps of the mission log",
+                 config_.state_dir(), resumed.snapshot_wall_s, resumable.pings() - resumed.pings,
+                 resumed.snapshot_steps);
+  }
+  if (resumed.steps > 0 || resumed.from_snapshot) {
     spdlog::info(
         "mission resumed from {}/mission.log: {} steps and {} pings replayed in {:.1f} s; "
         "mission time {:.1f} s, next ping {}; {} message(s) of the last step to send, {} held "
@@ -239,7 +246,19 @@ Status SubseaApp::Run() {
                              {"wall_s", resumed.wall_s},
                              {"mission_time_s", resumed.mission_time_s},
                              {"unsent", resumed.unsent},
-                             {"held_back", resumed.held_back}}},
+                             {"held_back", resumed.held_back},
+                             {"from_snapshot", resumed.from_snapshot},
+                             {"snapshot_steps", resumed.snapshot_steps},
+                             {"snapshot_wall_s", resumed.snapshot_wall_s},
+                             {"snapshot_note", resumed.snapshot_note}}},
+                           {"snapshots",
+                            {{"written", resumable.snapshot_stats().written},
+                             {"failed", resumable.snapshot_stats().failed},
+                             {"last_bytes", resumable.snapshot_stats().last_bytes},
+                             {"last_wall_s", resumable.snapshot_stats().last_wall_s},
+                             {"max_wall_s", resumable.snapshot_stats().max_wall_s},
+                             {"total_wall_s", resumable.snapshot_stats().total_wall_s},
+                             {"last_error", resumable.snapshot_stats().last_error}}},
                            {"mission_log_durable", resumable.durable()},
                            {"mission_log_cut", resumed.log_cut},
                            {"mosaic_cell_m", vehicle.mosaic().cell_m()},

@@ -111,6 +111,10 @@ nlohmann::json RegistrationRecordJson(const RegistrationRecord& r) {
 Status ValidateConfig(const config::SubseaConfig& c) {
   auto bad = [](const std::string& m) { return Status::InvalidArgument(m); };
   if (c.vehicle_id() < 1 || c.vehicle_id() > 65535) return bad("vehicle_id must be 1..65535");
+  if (!(c.snapshot_interval_s() >= 0 && c.snapshot_interval_s() <= 86400)) {
+    return bad("snapshot_interval_s must be 0..86400 s (0: no snapshots), not " +
+               limits::Num(c.snapshot_interval_s()));
+  }
   if (c.link().port() < 1 || c.link().port() > 65535) return bad("link.port must be 1..65535");
   if (!(c.link().reconnect_interval_s() > 0)) return bad("link.reconnect_interval_s must be > 0");
   if (c.link().fec_group() > 64) return bad("link.fec_group must be 0..64");
@@ -271,6 +275,7 @@ Vehicle::Vehicle(const config::SubseaConfig& config, geo::LocalFrame frame,
       sim_(sim),
       executor_(MakeHelm(sim, *source_), frame_, SecondLookOptionsFrom(config.second_look())),
       pending_(std::move(first)),
+      source_frames_read_(1),
       cut_{config.mosaic().near_cut_m(), config.mosaic().edge_cut_deg()},
       projector_(cell_m, cut_),
       mosaic_(cell_m, static_cast<int>(config.mosaic().tile_cells()), BlendOf(config)),
@@ -323,6 +328,12 @@ Vehicle::Vehicle(const config::SubseaConfig& config, geo::LocalFrame frame,
   spdlog::info("source: {}", source_->Describe());
 }
 
+void Vehicle::RebuildPolicy(std::optional<uint32_t> every_frames) {
+  config::PartialConfig p = config_.partials();
+  if (every_frames) p.set_every_frames(*every_frames);
+  partial_policy_ = PartialPolicy(PolicyOf(p, frame_));
+}
+
 double Vehicle::ping_interval_s() const {
   // Recordings replay at 10 Hz: their timestamps are not always trustworthy (Oculus V1).
   return sim_ ? sim_->ping_interval_s() : 0.1;
@@ -373,7 +384,10 @@ bool Vehicle::Ping(double now_s, Outbox* out) {
   std::optional<SonarFrame> frame = std::exchange(pending_, std::nullopt);
   // The read-ahead first frame was made before any command; later ones after them.
   const bool fresh = !frame.has_value();
-  if (!frame) frame = source_->Next();
+  if (!frame) {
+    frame = source_->Next();
+    if (frame) ++source_frames_read_;
+  }
   if (!frame) {
     if (!source_->status().ok()) spdlog::error("source: {}", source_->status().message());
     FinishMission(now_s, out);
@@ -916,7 +930,7 @@ void Vehicle::PublishPartial(double now_s, Outbox* out) {
   partial_frames_ = 0;
   partial_sonar_en_.clear();
   if (policy_changed_) {
-    partial_policy_ = PartialPolicy(PolicyOf(config_.partials(), frame_));
+    RebuildPolicy();
     policy_changed_ = false;
   } else {
     partial_policy_.Reset();

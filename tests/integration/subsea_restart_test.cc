@@ -64,6 +64,7 @@ struct Mission {
                    "--jpeg-quality",   "40",
                    "--warp",           "50",
                    "--state-dir",      dir + "/subsea_state",
+                   "--snapshot-every", "5",
                    "--stats-json",     dir + "/subsea.json"};
     StartSubsea("subsea1");
   }
@@ -112,9 +113,13 @@ TEST(SubseaRestart, AVehicleKilledMidTransferResumesAndTheVesselsMosaicIsTheUnin
   const auto sa = test::ReadJson(alone.dir + "/subsea.json");
   const auto tk = test::ReadJson(killed.dir + "/topside.json");
   const auto sk = test::ReadJson(killed.dir + "/subsea.json");
-  // The restarted vehicle replayed the pings the killed one had made, and the link's journal
-  // gave back what was still in transfer.
-  EXPECT_GE(sk["resumed"]["pings"].get<int>(), 100) << sk.dump();
+  // The restarted vehicle was restored from its snapshot (one every 5 s of mission time, 50
+  // pings) and replayed only the pings after it, and the link's journal gave back what was
+  // still in transfer.
+  EXPECT_EQ(sk["resumed"]["from_snapshot"], true) << sk.dump();
+  EXPECT_GT(sk["resumed"]["snapshot_steps"].get<int>(), 0) << sk.dump();
+  EXPECT_LE(sk["resumed"]["pings"].get<int>(), 51) << sk.dump();
+  EXPECT_EQ(sk["resumed"]["snapshot_note"], "") << sk.dump();
   EXPECT_GT(sk["link"]["messages_restored"].get<int>(), 0) << sk.dump();
   EXPECT_EQ(sk["frames_processed"], 300);
   EXPECT_EQ(sk["frames_processed"], sa["frames_processed"]);

@@ -425,6 +425,125 @@ TEST(ResumableVehicle, AFullStateDiskCutsTheLogAndTheMissionGoesOnWithTheSameMes
       << again.status().message();
 }
 
+Scenario WithSnapshots(Scenario s, double interval_s) {
+  s.config.set_snapshot_interval_s(interval_s);
+  return s;
+}
+
+TEST(ResumableVehicle, WithSnapshotsARestartReplaysOnlyTheStepsSinceTheLastOneAndLosesNothing) {
+  const std::string dir = test::TempDir("resume_snapshot");
+  // A snapshot every second of mission time: every 10 pings.
+  const Scenario s = WithSnapshots(RecordingMission(dir, dir + "/state"), 1.0);
+  const FakeLink want = Uninterrupted(s);
+  const std::vector<size_t> kills = {IndexOfPing(s.script, 14) + 1,
+                                     IndexOfPing(s.script, kDetailPing),
+                                     IndexOfPing(s.script, 47) + 1, s.script.size()};
+  FakeLink link;
+  size_t resume_from = 0;
+  bool first = true;
+  for (const size_t kill : kills) {
+    auto v = Open(s.config, link);
+    ASSERT_NE(v, nullptr);
+    const ResumeReport& r = v->resume_report();
+    EXPECT_EQ(r.snapshot_note, "");
+    if (!first) {
+      EXPECT_TRUE(r.from_snapshot) << "restarted at event " << resume_from;
+      EXPECT_GT(r.snapshot_steps, 0u);
+      // At most the 10 pings since the snapshot, and the records among them.
+      EXPECT_LE(r.pings, 11u) << "restarted at event " << resume_from;
+      EXPECT_LE(r.steps, 6u) << "restarted at event " << resume_from;
+    }
+    EXPECT_EQ(v->pings(), PingsBefore(s.script, resume_from));
+    resume_from = RunEvents(*v, s.script, resume_from, kill, &link, resume_from);
+    EXPECT_GT(v->snapshot_stats().written, 0u);
+    EXPECT_EQ(v->snapshot_stats().failed, 0u);
+    link.confirmed = link.handed.size();
+    first = false;
+  }
+  ExpectSameMessages(link, want, "killed four times, resumed from snapshots");
+}
+
+TEST(ResumableVehicle, WithSnapshotsAVehicleKilledOnItsSecondLookResumesOnItFromTheSnapshot) {
+  const std::string dir = test::TempDir("resume_snapshot");
+  const Scenario s = WithSnapshots(SimulatedMission(dir + "/state"), 20.0);
+  const FakeLink want = Uninterrupted(s);
+  const size_t second_look = IndexOfPing(s.script, 60) + 1;
+  FakeLink link;
+  size_t resume_from = 0;
+  for (const size_t kill : {IndexOfPing(s.script, 3), second_look, IndexOfPing(s.script, 200)}) {
+    auto v = Open(s.config, link);
+    ASSERT_NE(v, nullptr);
+    if (resume_from == second_look) {
+      EXPECT_TRUE(v->resume_report().from_snapshot);
+      EXPECT_TRUE(v->vehicle().simulator()->on_detour());
+      EXPECT_EQ(v->vehicle().executor().second_looks_pending(), 1u);
+    }
+    resume_from = RunEvents(*v, s.script, resume_from, kill, &link, resume_from);
+    link.confirmed = link.handed.size();
+  }
+  auto v = Open(s.config, link);
+  EXPECT_TRUE(v->resume_report().from_snapshot);
+  EXPECT_LE(v->resume_report().pings, 21u);
+  RunEvents(*v, s.script, resume_from, s.script.size(), &link, resume_from);
+  ExpectSameMessages(link, want, "killed three times, resumed from snapshots");
+}
+
+TEST(ResumableVehicle, ADamagedSnapshotIsSetAsideSayingWhyAndTheWholeLogIsReplayed) {
+  const std::string dir = test::TempDir("resume_snapshot");
+  const Scenario s = WithSnapshots(RecordingMission(dir, dir + "/state"), 1.0);
+  const FakeLink want = Uninterrupted(s);
+  const std::string path = dir + "/state/mission.snapshot";
+  FakeLink link;
+  const size_t kill = IndexOfPing(s.script, 40) + 1;
+  size_t resume_from = 0;
+  {
+    auto v = Open(s.config, link);
+    ASSERT_NE(v, nullptr);
+    resume_from = RunEvents(*v, s.script, 0, kill, &link, 0);
+    link.confirmed = link.handed.size();
+  }
+  auto bytes = ReadFileBytes(path);
+  ASSERT_OK(bytes);
+  (*bytes)[bytes->size() / 2] ^= 0x01;
+  ASSERT_OK(WriteFileAtomic(path, *bytes));
+  auto v = Open(s.config, link);
+  ASSERT_NE(v, nullptr);
+  const ResumeReport& r = v->resume_report();
+  EXPECT_FALSE(r.from_snapshot);
+  EXPECT_NE(r.snapshot_note.find("mission.snapshot: the body fails its CRC-32C"),
+            std::string::npos)
+      << r.snapshot_note;
+  EXPECT_NE(r.snapshot_note.find("the whole mission log is replayed instead"), std::string::npos);
+  EXPECT_EQ(r.pings, PingsBefore(s.script, resume_from));
+  RunEvents(*v, s.script, resume_from, s.script.size(), &link, resume_from);
+  ExpectSameMessages(link, want, "resumed past a damaged snapshot");
+}
+
+TEST(ResumableVehicle, ASnapshotAheadOfItsLogIsSetAside) {
+  const std::string dir = test::TempDir("resume_snapshot");
+  const Scenario s = WithSnapshots(RecordingMission(dir, dir + "/state"), 1.0);
+  Scenario older = s;
+  older.config.set_state_dir(dir + "/older");
+  FakeLink link;
+  size_t older_resume = 0;
+  {
+    auto v = Open(s.config, link);
+    ASSERT_NE(v, nullptr);
+    const size_t at = IndexOfPing(s.script, 22) + 1;
+    older_resume = RunEvents(*v, s.script, 0, at, &link, 0);
+    std::filesystem::copy(dir + "/state", dir + "/older");
+    RunEvents(*v, s.script, at, IndexOfPing(s.script, 45), &link, 0);
+  }
+  std::filesystem::copy_file(dir + "/state/mission.snapshot", dir + "/older/mission.snapshot",
+                             std::filesystem::copy_options::overwrite_existing);
+  auto v = Open(older.config, {});
+  ASSERT_NE(v, nullptr);
+  EXPECT_FALSE(v->resume_report().from_snapshot);
+  EXPECT_NE(v->resume_report().snapshot_note.find("steps, the log holds"), std::string::npos)
+      << v->resume_report().snapshot_note;
+  EXPECT_EQ(v->pings(), PingsBefore(s.script, older_resume));
+}
+
 TEST(ResumableVehicle, RefusesToResumeWhenTheReplayDiffersFromTheLog) {
   const std::string dir = test::TempDir("resume");
   const Scenario s = RecordingMission(dir, dir + "/state");

@@ -4,7 +4,9 @@
 #include <array>
 #include <cassert>
 #include <cmath>
+#include <locale>
 #include <numbers>
+#include <sstream>
 #include <string>
 #include <utility>
 
@@ -39,6 +41,13 @@ double Wrap360(double deg) {
   if (r < 0.0) r += 360.0;
   if (r >= 360.0) r = 0.0;
   return r;
+}
+
+// A finite double; the field named `what` is refused otherwise.
+bool ReadFinite(ByteReader& r, double* v, const char* what) {
+  if (!r.F64(v, what)) return false;
+  if (!std::isfinite(*v)) return r.FailAt(r.offset() - 8, std::string(what) + " is not finite");
+  return true;
 }
 
 }  // namespace
@@ -137,6 +146,29 @@ double NavErrorModel::Stream::Gaussian() {
 
 double NavErrorModel::Stream::Exponential(double rate) { return -std::log(1.0 - Uniform()) / rate; }
 
+void NavErrorModel::Stream::SaveState(ByteWriter& w) const {
+  // The engine's own text form: the standard fixes it, so it reads back to the same stream.
+  std::ostringstream out;
+  out.imbue(std::locale::classic());
+  out << engine_;
+  w.String(out.str());
+  w.Bool(has_spare_);
+  w.F64(spare_);
+}
+
+bool NavErrorModel::Stream::LoadState(ByteReader& r) {
+  std::string text;
+  if (!r.String(&text, "random stream engine")) return false;
+  std::istringstream in(text);
+  in.imbue(std::locale::classic());
+  in >> engine_;
+  if (in.fail() || !(in >> std::ws).eof()) {
+    return r.FailAt(r.offset() - text.size(), "random stream engine state does not parse");
+  }
+  return r.Bool(&has_spare_, "random stream has_spare") &&
+         ReadFinite(r, &spare_, "random stream spare");
+}
+
 NavErrorModel::NavErrorModel(NavErrorConfig config)
     : config_(std::move(config)),
       position_rng_(StreamSeed(config_.seed, 0)),
@@ -213,6 +245,91 @@ void NavErrorModel::DrawJumpsUpTo(double t_s) {
     random_jumps_.push_back(jump);
     next_jump_s_ += jump_rng_.Exponential(rate_per_s);
   }
+}
+
+void NavErrorModel::SaveState(ByteWriter& w) const {
+  w.U64(config_.seed);
+  w.U8(static_cast<uint8_t>(config_.kind));
+  for (const Stream* s :
+       {&position_rng_, &heading_rng_, &aux_rng_, &jump_rng_, &drift_rng_, &usbl_rng_}) {
+    s->SaveState(w);
+  }
+  w.Bool(started_);
+  w.F64(origin_s_);
+  w.F64(last_t_s_);
+  w.F64(noise_m_.x());
+  w.F64(noise_m_.y());
+  w.U32(static_cast<uint32_t>(random_jumps_.size()));
+  for (const DgpsJump& j : random_jumps_) {
+    w.F64(j.start_s);
+    w.F64(j.duration_s);
+    w.F64(j.dx_m);
+    w.F64(j.dy_m);
+  }
+  w.F64(next_jump_s_);
+  w.U64(first_live_jump_);
+  w.F64(ins_t_s_);
+  w.F64(ins_error_m_.x());
+  w.F64(ins_error_m_.y());
+  w.F64(drift_theta_rad_);
+  w.U64(drift_ticks_);
+  w.U64(fixes_);
+  w.F64(since_fix_s_);
+  w.F64(variance_after_fix_m2_);
+  w.Bool(fix_since_last_sample_);
+}
+
+bool NavErrorModel::LoadState(ByteReader& r) {
+  uint64_t seed = 0;
+  uint8_t kind = 0;
+  if (!r.U64(&seed, "nav error seed") || !r.U8(&kind, "nav error vehicle kind")) return false;
+  if (seed != config_.seed || kind != static_cast<uint8_t>(config_.kind)) {
+    return r.FailAt(r.offset() - 9, "nav error state is for seed " + std::to_string(seed) +
+                                        " and vehicle kind " + std::to_string(kind) +
+                                        ", this model has seed " + std::to_string(config_.seed) +
+                                        " and kind " + std::string(VehicleKindName(config_.kind)) +
+                                        " (another config?)");
+  }
+  for (Stream* s :
+       {&position_rng_, &heading_rng_, &aux_rng_, &jump_rng_, &drift_rng_, &usbl_rng_}) {
+    if (!s->LoadState(r)) return false;
+  }
+  if (!r.Bool(&started_, "nav error started") || !ReadFinite(r, &origin_s_, "nav error origin_s") ||
+      !ReadFinite(r, &last_t_s_, "nav error last_t_s") ||
+      !ReadFinite(r, &noise_m_.x(), "nav error noise x_m") ||
+      !ReadFinite(r, &noise_m_.y(), "nav error noise y_m")) {
+    return false;
+  }
+  uint32_t n = 0;
+  if (!r.Count(&n, 4 * 8, "nav error random jump count")) return false;
+  random_jumps_.assign(n, DgpsJump{});
+  for (DgpsJump& j : random_jumps_) {
+    if (!ReadFinite(r, &j.start_s, "random jump start_s") ||
+        !ReadFinite(r, &j.duration_s, "random jump duration_s") ||
+        !ReadFinite(r, &j.dx_m, "random jump dx_m") ||
+        !ReadFinite(r, &j.dy_m, "random jump dy_m")) {
+      return false;
+    }
+  }
+  // Infinite while no random jump is due.
+  if (!r.F64(&next_jump_s_, "nav error next jump")) return false;
+  if (std::isnan(next_jump_s_)) return r.FailAt(r.offset() - 8, "nav error next jump is NaN");
+  uint64_t first_live = 0;
+  if (!r.U64(&first_live, "nav error first live jump")) return false;
+  if (first_live > random_jumps_.size()) {
+    return r.FailAt(r.offset() - 8, "nav error first live jump " + std::to_string(first_live) +
+                                        " is past the " + std::to_string(random_jumps_.size()) +
+                                        " jumps drawn");
+  }
+  first_live_jump_ = static_cast<size_t>(first_live);
+  return ReadFinite(r, &ins_t_s_, "nav error ins_t_s") &&
+         ReadFinite(r, &ins_error_m_.x(), "nav error INS error x_m") &&
+         ReadFinite(r, &ins_error_m_.y(), "nav error INS error y_m") &&
+         ReadFinite(r, &drift_theta_rad_, "nav error drift direction") &&
+         r.U64(&drift_ticks_, "nav error drift ticks") && r.U64(&fixes_, "nav error USBL fixes") &&
+         ReadFinite(r, &since_fix_s_, "nav error time since fix") &&
+         ReadFinite(r, &variance_after_fix_m2_, "nav error variance after fix") &&
+         r.Bool(&fix_since_last_sample_, "nav error fix since last sample");
 }
 
 NavSample NavErrorModel::Measure(const TruePose& truth) {

@@ -4,6 +4,9 @@
 #include <cmath>
 #include <numbers>
 #include <random>
+#include <span>
+#include <string>
+#include <string_view>
 
 namespace fls::sim {
 namespace {
@@ -11,6 +14,8 @@ namespace {
 constexpr double kDegToRad = std::numbers::pi / 180.0;
 constexpr double kSeabedCellM = 0.05;
 constexpr double kMaxSeabedCells = 60e6;  // 60 MB of seabed at most; coarser cells beyond.
+// The layout SaveState writes; LoadState refuses any other.
+constexpr uint32_t kStateVersion = 1;
 
 // Mine-like shapes in turn: cylinder, truncated cone, sphere.
 SeabedObject MineLike(uint32_t id, uint32_t n, double x, double y, std::mt19937_64& rng) {
@@ -375,6 +380,92 @@ nlohmann::json Simulator::TruthJson() const {
             {"dvl", config_.dvl()},
             {"dvl_bearings_deg", renderer_.interference().dvl_bearings_deg}}},
           {"frames", frames_truth_}};
+}
+
+void Simulator::SaveState(ByteWriter& w) const {
+  w.U32(kStateVersion);
+  w.String(model_.name);
+  w.String(config_.scenario());
+  w.U64(config_.seed());
+  w.U32(static_cast<uint32_t>(renderer_.beams()));
+  w.U32(static_cast<uint32_t>(renderer_.samples()));
+  w.U64(next_ping_);
+  w.U64(detour_pings_);
+  w.F64(range_m_);
+  w.F64(tilt_deg_);
+  w.F64(pan_deg_);
+  trajectory_.SaveState(w);
+  nav_.SaveState(w);
+  w.String(frames_truth_.dump());
+}
+
+bool Simulator::LoadState(ByteReader& r) {
+  uint32_t version = 0;
+  if (!r.U32(&version, "simulator state version")) return false;
+  if (version != kStateVersion) {
+    return r.FailAt(r.offset() - 4, "simulator state version " + std::to_string(version) +
+                                        " is not " + std::to_string(kStateVersion));
+  }
+  const size_t identity_at = r.offset();
+  std::string sonar, scenario;
+  uint64_t seed = 0;
+  uint32_t beams = 0, samples = 0;
+  if (!r.String(&sonar, "simulator sonar") || !r.String(&scenario, "simulator scenario") ||
+      !r.U64(&seed, "simulator seed") || !r.U32(&beams, "simulator beams") ||
+      !r.U32(&samples, "simulator samples")) {
+    return false;
+  }
+  if (sonar != model_.name || scenario != config_.scenario() || seed != config_.seed() ||
+      beams != static_cast<uint32_t>(renderer_.beams()) ||
+      samples != static_cast<uint32_t>(renderer_.samples())) {
+    return r.FailAt(identity_at, "simulator state is for " + sonar + " " + std::to_string(beams) +
+                                     "x" + std::to_string(samples) + " " + scenario + " seed " +
+                                     std::to_string(seed) + ", not this " + Describe() +
+                                     " (another config?)");
+  }
+
+  if (!r.U64(&next_ping_, "simulator pings made") ||
+      !r.U64(&detour_pings_, "simulator detour pings")) {
+    return false;
+  }
+  if (next_ping_ > config_.frames() + kMaxDetourPings ||
+      detour_pings_ > std::min(next_ping_, kMaxDetourPings)) {
+    return r.FailAt(r.offset() - 16, std::to_string(next_ping_) + " pings made with " +
+                                         std::to_string(detour_pings_) +
+                                         " on detours do not fit a mission of " +
+                                         std::to_string(config_.frames()) + " frames");
+  }
+  // Through the setters, so a restored setting is checked as a commanded one.
+  double range_m = 0.0, tilt_deg = 0.0;
+  if (!r.F64(&range_m, "simulator range_m")) return false;
+  if (Status s = SetRange(range_m); !s.ok()) return r.FailAt(r.offset() - 8, s.message());
+  if (!r.F64(&tilt_deg, "simulator tilt_deg")) return false;
+  if (Status s = SetTilt(tilt_deg); !s.ok()) return r.FailAt(r.offset() - 8, s.message());
+  if (!r.F64(&pan_deg_, "simulator pan_deg")) return false;
+  if (!(pan_deg_ >= -180.0 && pan_deg_ <= 180.0)) {
+    return r.FailAt(r.offset() - 8,
+                    "simulator pan_deg " + std::to_string(pan_deg_) + " is outside -180..180");
+  }
+  if (!trajectory_.LoadState(r) || !nav_.LoadState(r)) return false;
+
+  std::string_view truth;
+  {
+    std::span<const uint8_t> bytes;
+    if (!r.BytesView(&bytes, "simulator ground truth")) return false;
+    truth = {reinterpret_cast<const char*>(bytes.data()), bytes.size()};
+  }
+  const size_t truth_at = r.offset() - truth.size();
+  nlohmann::json frames =
+      nlohmann::json::parse(truth.begin(), truth.end(), nullptr, /*allow_exceptions=*/false);
+  if (frames.is_discarded() || !frames.is_array()) {
+    return r.FailAt(truth_at, "simulator ground truth is not a JSON array");
+  }
+  if (frames.size() != next_ping_) {
+    return r.FailAt(truth_at, "simulator ground truth holds " + std::to_string(frames.size()) +
+                                  " frames, not the " + std::to_string(next_ping_) + " made");
+  }
+  frames_truth_ = std::move(frames);
+  return true;
 }
 
 }  // namespace fls::sim

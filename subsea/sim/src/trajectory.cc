@@ -208,6 +208,34 @@ std::vector<PathSegment> DubinsSegments(const PathPoint& a, const PathPoint& b, 
   return closest;
 }
 
+// A finite double; the field named `what` is refused otherwise.
+bool ReadFinite(ByteReader& r, double* v, const char* what) {
+  if (!r.F64(v, what)) return false;
+  if (!std::isfinite(*v)) return r.FailAt(r.offset() - 8, std::string(what) + " is not finite");
+  return true;
+}
+
+void SavePoint(ByteWriter& w, const PathPoint& p) {
+  w.F64(p.x_m);
+  w.F64(p.y_m);
+  w.F64(p.theta_rad);
+}
+
+bool LoadPoint(ByteReader& r, PathPoint* p, const char* what) {
+  return ReadFinite(r, &p->x_m, what) && ReadFinite(r, &p->y_m, what) &&
+         ReadFinite(r, &p->theta_rad, what);
+}
+
+// A distance along a path of `length_m`.
+bool LoadDistance(ByteReader& r, double* s_m, double length_m, const char* what) {
+  if (!ReadFinite(r, s_m, what)) return false;
+  if (*s_m < 0.0 || *s_m > length_m) {
+    return r.FailAt(r.offset() - 8, std::string(what) + " " + Num(*s_m) + " m is off a path of " +
+                                        Num(length_m) + " m");
+  }
+  return true;
+}
+
 void AppendDubins(Path& path, const PathPoint& a, const PathPoint& b, double radius_m) {
   for (const PathSegment& seg : DubinsSegments(a, b, radius_m)) path.Append(seg);
 }
@@ -399,6 +427,51 @@ PathPoint Path::At(double s_m, const PathPoint& start) const {
   return Evaluate(segments_[i], s_m - seg_start_m);
 }
 
+void Path::SaveState(ByteWriter& w) const {
+  w.U32(static_cast<uint32_t>(segments_.size()));
+  for (const PathSegment& seg : segments_) {
+    w.F64(seg.x0_m);
+    w.F64(seg.y0_m);
+    w.F64(seg.theta0_rad);
+    w.U8(static_cast<uint8_t>(seg.turn + 1));
+    w.F64(seg.radius_m);
+    w.F64(seg.length_m);
+  }
+}
+
+bool Path::LoadState(ByteReader& r) {
+  constexpr size_t kSegmentBytes = 5 * 8 + 1;
+  uint32_t n = 0;
+  if (!r.Count(&n, kSegmentBytes, "path segment count")) return false;
+  segments_.clear();
+  ends_m_.clear();
+  for (uint32_t i = 0; i < n; ++i) {
+    PathSegment seg;
+    uint8_t turn = 0;
+    if (!ReadFinite(r, &seg.x0_m, "path segment x0_m") ||
+        !ReadFinite(r, &seg.y0_m, "path segment y0_m") ||
+        !ReadFinite(r, &seg.theta0_rad, "path segment theta0_rad") ||
+        !r.U8(&turn, "path segment turn") ||
+        !ReadFinite(r, &seg.radius_m, "path segment radius_m") ||
+        !ReadFinite(r, &seg.length_m, "path segment length_m")) {
+      return false;
+    }
+    if (turn > 2)
+      return r.FailAt(r.offset() - 17,
+                      "path segment turn " + std::to_string(turn) + " is not 0, 1 or 2");
+    seg.turn = static_cast<int>(turn) - 1;
+    if (seg.turn != 0 && !(seg.radius_m > 0.0)) {
+      return r.FailAt(r.offset() - 16, "path arc radius_m " + Num(seg.radius_m) + " is not > 0");
+    }
+    if (!(seg.length_m > 0.0)) {
+      return r.FailAt(r.offset() - 8, "path segment length_m " + Num(seg.length_m) + " is not > 0");
+    }
+    // Appending the same segments in the same order gives the same cumulative lengths.
+    Append(seg);
+  }
+  return true;
+}
+
 }  // namespace internal
 
 Trajectory::Trajectory(const TrajectoryConfig& config) : config_(config) {
@@ -510,6 +583,106 @@ std::vector<uint64_t> Trajectory::TakeCompletedDetours() { return std::exchange(
 std::vector<Eigen::Vector2d> Trajectory::SecondLookCross(Eigen::Vector2d centre, double radius_m) {
   return {centre - Eigen::Vector2d(radius_m, 0.0), centre + Eigen::Vector2d(radius_m, 0.0),
           centre - Eigen::Vector2d(0.0, radius_m), centre + Eigen::Vector2d(0.0, radius_m)};
+}
+
+void Trajectory::SaveState(ByteWriter& w) const {
+  w.F64(planned_.length_m());
+  w.U8(static_cast<uint8_t>(mode_));
+  w.F64(s_m_);
+  active_.SaveState(w);
+  w.F64(active_s_m_);
+  SavePoint(w, active_start_);
+  w.U64(active_id_);
+  w.F64(resume_s_m_);
+  w.U32(static_cast<uint32_t>(queue_.size()));
+  for (const PendingDetour& d : queue_) {
+    w.U64(d.id);
+    w.U32(static_cast<uint32_t>(d.waypoints.size()));
+    for (const Eigen::Vector2d& p : d.waypoints) {
+      w.F64(p.x());
+      w.F64(p.y());
+    }
+  }
+  w.U32(static_cast<uint32_t>(completed_.size()));
+  for (uint64_t id : completed_) w.U64(id);
+  w.U64(next_id_);
+  w.F64(pose_.t_s);
+  w.F64(pose_.x_m);
+  w.F64(pose_.y_m);
+  w.F64(pose_.heading_deg);
+  w.F64(pose_.speed_mps);
+  w.F64(pose_.depth_m);
+  w.F64(pose_.altitude_m);
+}
+
+bool Trajectory::LoadState(ByteReader& r) {
+  double planned_m = 0.0;
+  if (!r.F64(&planned_m, "trajectory planned length")) return false;
+  if (planned_m != planned_.length_m()) {
+    return r.FailAt(r.offset() - 8, "trajectory state is for a planned route of " + Num(planned_m) +
+                                        " m, this one is " + Num(planned_.length_m()) +
+                                        " m (another config?)");
+  }
+  uint8_t mode = 0;
+  if (!r.U8(&mode, "trajectory mode")) return false;
+  if (mode > static_cast<uint8_t>(Mode::kDetourReturn)) {
+    return r.FailAt(r.offset() - 1, "trajectory mode " + std::to_string(mode) + " is unknown");
+  }
+  mode_ = static_cast<Mode>(mode);
+  if (!LoadDistance(r, &s_m_, planned_.length_m(), "trajectory planned progress") ||
+      !active_.LoadState(r) ||
+      !LoadDistance(r, &active_s_m_, active_.length_m(), "trajectory detour progress") ||
+      !LoadPoint(r, &active_start_, "trajectory detour start") ||
+      !r.U64(&active_id_, "trajectory detour id") ||
+      !LoadDistance(r, &resume_s_m_, planned_.length_m(), "trajectory resume point")) {
+    return false;
+  }
+
+  constexpr size_t kDetourBytes = 8 + 4 + 16;  // Id, count, at least one waypoint.
+  uint32_t n = 0;
+  if (!r.Count(&n, kDetourBytes, "trajectory queued detour count")) return false;
+  if (n > 0 && mode_ != Mode::kDetourVisit) {
+    return r.FailAt(r.offset() - 4, "trajectory has queued detours but no detour being visited");
+  }
+  queue_.clear();
+  for (uint32_t i = 0; i < n; ++i) {
+    PendingDetour d;
+    uint32_t points = 0;
+    if (!r.U64(&d.id, "queued detour id") || !r.Count(&points, 16, "queued detour waypoints")) {
+      return false;
+    }
+    if (points == 0) return r.FailAt(r.offset() - 4, "queued detour has no waypoints");
+    d.waypoints.resize(points);
+    for (Eigen::Vector2d& p : d.waypoints) {
+      if (!ReadFinite(r, &p.x(), "queued detour waypoint x_m") ||
+          !ReadFinite(r, &p.y(), "queued detour waypoint y_m")) {
+        return false;
+      }
+    }
+    queue_.push_back(std::move(d));
+  }
+  if (!r.Count(&n, 8, "trajectory completed detour count")) return false;
+  completed_.assign(n, 0);
+  for (uint64_t& id : completed_) {
+    if (!r.U64(&id, "completed detour id")) return false;
+  }
+  if (!r.U64(&next_id_, "trajectory next detour id")) return false;
+  const auto issued = [this](uint64_t id) { return id >= 1 && id < next_id_; };
+  const bool ids_issued = (mode_ == Mode::kPlanned || issued(active_id_)) &&
+                          std::all_of(queue_.begin(), queue_.end(),
+                                      [&](const PendingDetour& d) { return issued(d.id); }) &&
+                          std::all_of(completed_.begin(), completed_.end(), issued);
+  if (!ids_issued) {
+    return r.FailAt(r.offset() - 8,
+                    "trajectory detour ids are not below the next id " + std::to_string(next_id_));
+  }
+  return ReadFinite(r, &pose_.t_s, "trajectory pose t_s") &&
+         ReadFinite(r, &pose_.x_m, "trajectory pose x_m") &&
+         ReadFinite(r, &pose_.y_m, "trajectory pose y_m") &&
+         ReadFinite(r, &pose_.heading_deg, "trajectory pose heading_deg") &&
+         ReadFinite(r, &pose_.speed_mps, "trajectory pose speed_mps") &&
+         ReadFinite(r, &pose_.depth_m, "trajectory pose depth_m") &&
+         ReadFinite(r, &pose_.altitude_m, "trajectory pose altitude_m");
 }
 
 void Trajectory::UpdatePose() {

@@ -31,6 +31,9 @@ int main(int argc, char** argv) {
       "          over codec, cell scale and quality), ratio; 2,000 x 2,000-cell compression speed\n"
       "  registration  simulated transects (feature_rich, featureless, dgps_jumps) mosaicked\n"
       "          with nav_only, ncc, phase and auto: position errors against the truth\n"
+      "  resume  fls-subsea's restart after --frames pings (6,600; the simulated lawnmower at\n"
+      "        10 Hz) from its state directory: from the mission snapshot (--snapshot-every,\n"
+      "        30 s) against the whole mission log replayed; what the snapshots cost the mission\n"
       "  sim   the simulator's rendering rate for 512 beams x 1024 samples on one core,\n"
       "        against the floor of writing the same bytes (median of --repetitions runs)\n"
       "  soak  issue 8: one mission twice through the real daemons over a sealed clean-5400\n"
@@ -99,8 +102,10 @@ int main(int argc, char** argv) {
       ("clients", po::value<int>()->default_value(20), "load: console pages (0..200)")
       ("load-frames", po::value<int>()->default_value(300), "load: each vehicle's pings (2 Hz)")
       ("station-budget-mb", po::value<double>()->default_value(16), "load: fls-topside's --memory-budget-mb (0: no limit)")
-      ("keep-dir", po::value<std::string>(), "soak, load: run the missions in this directory and "
+      ("keep-dir", po::value<std::string>(), "soak, load, resume: run the missions in this directory and "
        "keep their logs, state and outputs (default: a temporary one, removed)")
+      ("snapshot-every", po::value<double>()->default_value(30.0),
+       "resume: snapshot_interval_s, seconds of mission time (> 0)")
       ("memory-budget-mb", po::value<int>()->default_value(256),
        "mosaic: tiles kept in memory, the rest spilled to a temp dir; 0: no limit");
   // clang-format on
@@ -127,7 +132,7 @@ int main(int argc, char** argv) {
   }
   if (!vm.count("suite"))
     return fls::Fail(spec.program,
-                     "name a SUITE (atr, link, load, mosaic, reduction, registration, sim, soak)",
+                     "name a SUITE (atr, link, load, mosaic, reduction, registration, resume, sim, soak)",
                      fls::kExitUsage);
   const std::string suite = vm["suite"].as<std::string>();
   if ((vm.count("frames") && vm["frames"].as<int>() < 1) || vm["repetitions"].as<int>() < 1) {
@@ -135,7 +140,7 @@ int main(int argc, char** argv) {
   }
   fls::Result<nlohmann::json> result = fls::Status::InvalidArgument(
       "unknown suite '" + suite +
-      "' (this build has: atr, link, load, mosaic, reduction, registration, sim, soak)");
+      "' (this build has: atr, link, load, mosaic, reduction, registration, resume, sim, soak)");
   if (suite == "mosaic") {
     fls::bench::MosaicBenchOptions o;
     if (vm.count("frames")) o.frames = vm["frames"].as<int>();
@@ -234,6 +239,16 @@ int main(int argc, char** argv) {
     }
     if (vm.count("keep-dir")) o.work_dir = vm["keep-dir"].as<std::string>();
     result = fls::bench::RunLoadBench(o);
+  } else if (suite == "resume") {
+    fls::bench::ResumeBenchOptions o;
+    if (vm.count("frames")) o.pings = static_cast<uint64_t>(vm["frames"].as<int>());
+    o.repetitions = vm["repetitions"].as<int>();
+    o.snapshot_interval_s = vm["snapshot-every"].as<double>();
+    if (!(o.snapshot_interval_s > 0 && o.snapshot_interval_s <= 86400)) {
+      return fls::Fail(spec.program, "--snapshot-every must be in (0, 86400]", fls::kExitUsage);
+    }
+    if (vm.count("keep-dir")) o.work_dir = vm["keep-dir"].as<std::string>();
+    result = fls::bench::RunResumeBench(o);
   } else if (suite == "sim") {
     fls::bench::SimBenchOptions o;
     if (vm.count("frames")) o.frames = vm["frames"].as<int>();

@@ -33,6 +33,7 @@
 #include <string>
 #include <unordered_map>
 
+#include "fls/common/byte_codec.h"
 #include "fls/common/status.h"
 
 namespace fls {
@@ -113,6 +114,27 @@ class TileMosaic {
   // Drops all data, removes the spill files written so far and resets spill_status(); spilling
   // stays enabled with the same directory and budget.
   void Clear();
+
+  // The contents (not the configuration: cell size, tile size and blend are written only to be
+  // checked, max_tiles and spilling not at all), for the vehicle's snapshot. Appends
+  //   u32 tile_cells, f64 cell_m, u8 blend (0 mean, 1 average, 2 new_only),
+  //   i64 col0, row0, col1, row1 (Bounds()), u64 tiles_refused, u32 tile count,
+  // then per tile, sorted by ty then tx: i64 tx, i64 ty, u8 0 (data follows) or 1 (lost), and
+  // for data the sum then the weight, each as a u32 byte count (tile_cells^2 * 4) and the raw
+  // float32 cells row-major, all little-endian. Spilled tiles are read back from their files
+  // one at a time without being brought into memory, so neither what is in memory nor the
+  // recency order changes. An error (the spill file's own, with its path) if a spilled tile
+  // cannot be read back; `w` then holds a partial state, to be discarded.
+  Status SaveState(ByteWriter& w) const;
+  // Replaces the contents with a state SaveState wrote, into a mosaic of the same cell size,
+  // tile size and blend; max_tiles and spilling stay as this mosaic has them. With spilling on,
+  // tiles beyond the budget are spilled as they are loaded, so memory_bytes() stays within the
+  // budget plus the one tile being loaded. Renders and further rasters then give bit for bit
+  // what they would have on the saved mosaic; a lost tile stays lost (see spill_status(), which
+  // reports the first). False with r's error set (naming the field and its offset) when the
+  // bytes do not decode, the configuration differs, or the state holds more tiles than
+  // max_tiles(); the mosaic is then empty (Clear(), tiles_refused() 0).
+  bool LoadState(ByteReader& r);
 
   // Turns on spilling: whenever the tiles in memory take more than `memory_budget_bytes`, the
   // least-recently-touched ones (added to or rendered) are written under `dir` and freed until

@@ -19,6 +19,11 @@
 #include "fls/proto/wire.pb.h"
 #include "fls/subsea/helm.h"
 
+namespace fls {
+class ByteReader;
+class ByteWriter;
+}  // namespace fls
+
 namespace fls::subsea {
 
 enum class SecondLookPattern { kCross, kCircle };
@@ -96,6 +101,12 @@ class MissionExecutor {
   // Second looks accepted and not yet flown.
   size_t second_looks_pending() const { return detour_to_command_.size(); }
   const Helm& helm() const { return *helm_; }
+
+  // The executor's state (targets, second looks in flight, completion), for the vehicle's
+  // snapshot; the helm's is its vehicle's. LoadState restores it, false with r's error set when
+  // the bytes do not decode.
+  void SaveState(ByteWriter& w) const;
+  bool LoadState(ByteReader& r);
 
  private:
   std::unique_ptr<Helm> helm_;

@@ -95,6 +95,8 @@ class MissionLog {
   const std::optional<std::string>& mission() const { return mission_; }
   // The steps read at Open, in order.
   const std::vector<MissionStep>& steps() const { return steps_; }
+  // Steps in the log: those read at Open and those appended since.
+  uint64_t step_count() const { return step_count_; }
   // Whether a handed record follows the last step read (true when there is none).
   bool last_step_handed() const { return last_step_handed_; }
   // Frees the steps read at Open, once they have been replayed.
@@ -119,6 +121,7 @@ class MissionLog {
   std::unique_ptr<AppendLog> file_;  // The records' framing, durability and lock.
   std::optional<std::string> mission_;
   std::vector<MissionStep> steps_;
+  uint64_t step_count_ = 0;
   bool last_step_handed_ = true;
 };
 

@@ -11,6 +11,11 @@
 
 #include "fls/common/sonar_frame.h"
 
+namespace fls {
+class ByteReader;
+class ByteWriter;
+}  // namespace fls
+
 namespace fls::subsea {
 
 struct NavFilterConfig {
@@ -34,6 +39,11 @@ class NavFilter {
   bool last_repaired() const { return last_repaired_; }
   uint64_t repaired() const { return repaired_; }
   uint64_t reacquired() const { return reacquired_; }
+
+  // The filter's state (not its config), for the vehicle's snapshot; LoadState restores it into
+  // a filter of the same config, false with r's error set when the bytes do not decode.
+  void SaveState(ByteWriter& w) const;
+  bool LoadState(ByteReader& r);
 
  private:
   NavFilterConfig config_;

@@ -8,6 +8,11 @@
 #include <optional>
 #include <vector>
 
+namespace fls {
+class ByteReader;
+class ByteWriter;
+}  // namespace fls
+
 namespace fls::subsea {
 
 struct PartialGateLocal {
@@ -41,8 +46,14 @@ class PartialPolicy {
   void Reset();
 
   uint32_t frames_in_partial() const { return frames_; }
+  uint32_t every_frames() const { return config_.every_frames; }
   // The gate whose transect is open, if any.
   std::optional<size_t> open_gate() const { return open_gate_; }
+
+  // The policy's progress (not its config), for the vehicle's snapshot; LoadState restores it
+  // into a policy of the same config, false with r's error set when the bytes do not decode.
+  void SaveState(ByteWriter& w) const;
+  bool LoadState(ByteReader& r);
 
  private:
   void StartPartial(double heading_deg);

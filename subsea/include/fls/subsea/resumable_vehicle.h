@@ -32,6 +32,14 @@
 // The replay checks each step's messages against the digests recorded: a different build, a
 // different input file or a config that differs in what shapes the mission is refused with
 // the reason (the header holds MissionConfigOf(config)), never resumed into different output.
+//
+// Snapshots (snapshot_interval_s): every so often, between steps and with the last step's
+// messages handed, the whole vehicle is written to STATE_DIR/mission.snapshot
+// (mission_snapshot.h), naming how many of the log's steps it follows. Open restores it and
+// replays only the steps after, checked against their digests as above, so a restart costs
+// the steps since the last snapshot, not the whole mission. A snapshot that cannot be read, of
+// another config or build, or ahead of the log is set aside with the reason and the whole log
+// is replayed: the log is the record, the snapshot only a shortcut.
 #pragma once
 
 #include <cstdint>
@@ -42,6 +50,7 @@
 #include <utility>
 #include <vector>
 
+#include "fls/common/log.h"
 #include "fls/common/status.h"
 #include "fls/proto/config.pb.h"
 #include "fls/subsea/mission_log.h"
@@ -65,6 +74,21 @@ struct ResumeReport {
   std::string note;             // The log's torn tail, if any.
   // Why the log was given up during the mission (a full disk), "" while it is kept.
   std::string log_cut;
+  bool from_snapshot = false;  // The vehicle was restored from mission.snapshot,
+  uint64_t snapshot_steps = 0;  // which follows this many steps of the log (not replayed).
+  double snapshot_wall_s = 0.0;  // Reading and restoring it (in wall_s).
+  std::string snapshot_note;  // Why a snapshot there was not used, "" otherwise.
+};
+
+// The snapshots written during this run.
+struct SnapshotStats {
+  uint64_t written = 0;
+  uint64_t failed = 0;      // Could not be made or written (the log still holds everything).
+  uint64_t last_bytes = 0;  // The file's size.
+  double last_wall_s = 0.0;  // Making and writing the last one.
+  double max_wall_s = 0.0;
+  double total_wall_s = 0.0;
+  std::string last_error;
 };
 
 class ResumableVehicle {
@@ -106,14 +130,21 @@ class ResumableVehicle {
   // The mission time of the latest step (after Open: where the clock continues).
   double mission_time_s() const { return mission_time_s_; }
   const ResumeReport& resume_report() const { return report_; }
+  const SnapshotStats& snapshot_stats() const { return snapshot_stats_; }
   // Whether steps are recorded (a state directory was given).
   bool durable() const { return log_ != nullptr; }
 
  private:
   ResumableVehicle(std::unique_ptr<Vehicle> vehicle, std::unique_ptr<MissionLog> log)
       : vehicle_(std::move(vehicle)), log_(std::move(log)) {}
-  // Runs the log's steps again; the last step's messages go to `last`.
-  Status Replay(const std::vector<MissionStep>& steps, Outbox* last);
+  // Runs the log's steps from `first` on again; the last step's messages go to `last`.
+  Status Replay(const std::vector<MissionStep>& steps, size_t first, Outbox* last);
+  // Restores the vehicle from STATE_DIR/mission.snapshot if there is a usable one: the log's
+  // steps it follows (0 with report_.snapshot_note saying why when one was set aside). An error
+  // only if a fresh vehicle cannot be made after a failed restore.
+  Result<uint64_t> RestoreSnapshot(const config::SubseaConfig& config);
+  // Writes a snapshot when one is due (between steps, the last one handed).
+  void MaybeSnapshot();
   // Makes `step` on the vehicle (a ping at its index, with its backlog when set).
   bool Make(const MissionStep& step, Outbox* out);
   // Records `step` with the digests of `made` (a ping without either is not recorded).
@@ -130,6 +161,14 @@ class ResumableVehicle {
   bool unhanded_ = false;  // The last step recorded made messages not yet marked handed.
   Outbox unsent_;
   ResumeReport report_;
+  std::string snapshot_path_;        // Empty without a state directory.
+  double snapshot_interval_s_ = 0.0;  // 0: none.
+  double last_snapshot_s_ = 0.0;      // Mission time of the last one (or the restore).
+  uint64_t last_snapshot_steps_ = 0;
+  uint64_t last_snapshot_pings_ = 0;
+  SnapshotStats snapshot_stats_;
+  std::vector<uint8_t> snapshot_buffer_;  // The last state's bytes, for their capacity.
+  LogLimiter snapshot_log_{60.0};
 };
 
 }  // namespace fls::subsea

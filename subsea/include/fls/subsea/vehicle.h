@@ -28,6 +28,11 @@
 #include "fls/subsea/projector.h"
 #include "fls/subsea/registration.h"
 
+namespace fls {
+class ByteReader;
+class ByteWriter;
+}  // namespace fls
+
 namespace fls::subsea {
 
 // Checks a config before start; the message names the field.
@@ -123,6 +128,15 @@ class Vehicle {
   // Whether the source's frames carry navigation (judged on the first frame).
   bool has_nav() const { return has_nav_; }
   double source_progress() const { return source_->Progress(); }
+
+  // The vehicle's state, for ResumableVehicle's snapshot: all that the config and the source's
+  // first frame do not decide (the source's progress, the navigation filter, the correction,
+  // both mosaics, the partial being gathered, ids, acks, settings, counters); log rate limits
+  // and caches are not kept. IoError or Corruption if a spilled tile cannot be read.
+  Status SaveState(ByteWriter& w) const;
+  // Restores SaveState's bytes into a vehicle just made by Create from the same config, before
+  // its first ping. Corruption saying what does not decode or fit; the vehicle is then unusable.
+  Status LoadState(ByteReader& r);
   const Status& source_status() const { return source_->status(); }
 
  private:
@@ -165,6 +179,8 @@ class Vehicle {
   // it) taken in by the method's rules for the navigation `nav` came from.
   void UpdateCorrection(const std::optional<NavSample>& nav, const Eigen::Vector2d* shift_m);
   void HandleEnvelope(std::span<const uint8_t> bytes, double now_s, Outbox* out);
+  // The partial policy afresh from config_.partials(), with `every_frames` when given.
+  void RebuildPolicy(std::optional<uint32_t> every_frames = std::nullopt);
   void HandleCommand(const wire::Command& command, double now_s, Outbox* out);
   wire::CommandAck Decide(const wire::Command& command, double now_s, Outbox* out);
   void SendAck(const wire::CommandAck& ack, double now_s, Outbox* out);
@@ -183,6 +199,7 @@ class Vehicle {
   sim::Simulator* sim_;                // source_ when it is the simulator.
   MissionExecutor executor_;           // Steers sim_ when there is one; else refuses GO BACK.
   std::optional<SonarFrame> pending_;  // Read ahead at start to size the mosaic.
+  uint64_t source_frames_read_ = 0;    // Frames taken from source_, the read-ahead one included.
   bool source_done_ = false;
   bool has_nav_ = true;
   std::optional<NavFilter> nav_filter_;

@@ -12,6 +12,7 @@
 #include <string_view>
 #include <vector>
 
+#include "fls/common/byte_codec.h"
 #include "fls/common/sonar_frame.h"
 #include "fls/common/status.h"
 #include "fls/sim/trajectory.h"
@@ -104,6 +105,14 @@ class NavErrorModel {
   // latest Measure; zero for an ASV.
   Eigen::Vector2d ins_error_m() const { return ins_error_m_; }
 
+  // Appends the state the config does not determine (the random streams, the clock, the
+  // Gauss-Markov noise, the random jumps drawn, the INS error and filter state) to `w`.
+  void SaveState(ByteWriter& w) const;
+  // Restores what SaveState wrote, into a model made from the same config. False with r's
+  // error set when the bytes do not decode or do not fit this model (another seed or vehicle
+  // kind); this model is then left in an unspecified state.
+  bool LoadState(ByteReader& r);
+
  private:
   // One random stream: mt19937_64 with an own uniform and Box-Muller, so the numbers do not
   // depend on the standard library's distributions.
@@ -113,6 +122,8 @@ class NavErrorModel {
     double Uniform();  // In [0, 1).
     double Gaussian();
     double Exponential(double rate);
+    void SaveState(ByteWriter& w) const;
+    bool LoadState(ByteReader& r);
 
    private:
     std::mt19937_64 engine_;

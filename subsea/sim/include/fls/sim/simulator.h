@@ -12,6 +12,7 @@
 #include <utility>
 #include <vector>
 
+#include "fls/common/byte_codec.h"
 #include "fls/common/frame_source.h"
 #include "fls/common/geo.h"
 #include "fls/proto/config.pb.h"
@@ -74,6 +75,15 @@ class Simulator final : public FrameSource {
   // The ground truth so far, as fls-sim's --truth file: origin, targets (the contract's keys),
   // sonar, scenario, seed, and the true and measured pose of every frame made.
   nlohmann::json TruthJson() const;
+
+  // Appends the simulator's mutable state (what its config does not determine: the pings made,
+  // range, tilt, pan, the trajectory's progress and detours, the navigation errors' random
+  // streams and state, the ground truth recorded so far) to `w`.
+  void SaveState(ByteWriter& w) const;
+  // Restores what SaveState wrote, into a simulator made from the same config. False with r's
+  // error set (ByteReader::Fail) when the bytes do not decode or do not fit this simulator;
+  // this simulator is then left in an unspecified state and should be discarded.
+  bool LoadState(ByteReader& r);
 
  private:
   Simulator(const config::SimulatorConfig& config, geo::LocalFrame frame, SonarModel model,

@@ -11,6 +11,7 @@
 #include <string_view>
 #include <vector>
 
+#include "fls/common/byte_codec.h"
 #include "fls/common/status.h"
 
 namespace fls::sim {
@@ -92,6 +93,12 @@ class Path {
   // returned for an empty path.
   PathPoint At(double s_m, const PathPoint& start) const;
 
+  // The segments, to `w`; LoadState replaces this path with what SaveState wrote, or fails
+  // (r's error set) on short bytes or a segment that is not finite, of length <= 0 or of an
+  // unknown turn.
+  void SaveState(ByteWriter& w) const;
+  bool LoadState(ByteReader& r);
+
  private:
   std::vector<PathSegment> segments_;
   std::vector<double> ends_m_;  // Cumulative length at the end of each segment.
@@ -148,6 +155,14 @@ class Trajectory {
   // A short second-look cross around `centre`: two perpendicular passes through it, west to
   // east then south to north, each from centre - radius_m to centre + radius_m.
   static std::vector<Eigen::Vector2d> SecondLookCross(Eigen::Vector2d centre, double radius_m);
+
+  // Appends the state the config does not determine (the pose, progress along the plan, the
+  // detour being flown, the queued ones, the completed ids not yet taken, the next id) to `w`.
+  void SaveState(ByteWriter& w) const;
+  // Restores what SaveState wrote, into a trajectory made from the same config. False with r's
+  // error set when the bytes do not decode or do not fit this trajectory (another planned
+  // route, progress off it); this trajectory is then left in an unspecified state.
+  bool LoadState(ByteReader& r);
 
  private:
   enum class Mode { kPlanned, kDetourVisit, kDetourReturn };

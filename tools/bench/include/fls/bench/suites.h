@@ -22,6 +22,22 @@ struct SimBenchOptions {
 // number of bytes with a fast random generator.
 Result<nlohmann::json> RunSimBench(const SimBenchOptions& options);
 
+struct ResumeBenchOptions {
+  uint64_t pings = 6600;  // The mission's pings before the restart.
+  double ping_rate_hz = 10.0;
+  double snapshot_interval_s = 30.0;  // As snapshot_interval_s.
+  int repetitions = 3;                // Resumes from the snapshot; the median is reported.
+  std::string work_dir;               // The state directory; default a temporary one, removed.
+};
+
+// fls-subsea's resume from its state directory after `pings` (the simulated lawnmower, a
+// status every 5 s): from the mission snapshot, against the baseline of the whole mission log
+// replayed on the same directory. Keys: resume_wall_s (median), baseline {name,
+// resume_wall_s}, ratio_to_baseline, replayed_pings, replayed_steps, snapshot_restore_s,
+// snapshots_written, snapshot_bytes, snapshot_max_wall_s, snapshot_total_wall_s, mission_wall_s,
+// mission_log_bytes.
+Result<nlohmann::json> RunResumeBench(const ResumeBenchOptions& options);
+
 struct MosaicBenchOptions {
   int frames = 3000;          // Frames through FanProjector + TileMosaic (sustained run).
   int baseline_frames = 200;  // The same first frames through the OpenCV path.
