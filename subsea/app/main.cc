@@ -70,7 +70,7 @@ int main(int argc, char** argv) {
       ("blend", po::value<std::string>(), "mean (running mean, default) | average (of mosaic and new frame) | new_only")
       ("warp", po::value<double>(), "run mission time this many times faster than the wall clock")
       ("stats-json", po::value<std::string>(), "write counters here at exit")
-      ("snapshot-every", po::value<double>(), "with --state-dir: snapshot the whole vehicle every this many seconds of mission time, so a restart replays only the log since (default 30; 0: never)")
+      ("snapshot-every", po::value<double>(), "with --state-dir: snapshot the whole vehicle every this many seconds of mission time, so a restart replays only the log since (default 15; 0: never)")
       ("stats-every", po::value<double>(), "also write --stats-json every this many seconds of mission time (default: only at exit)")
       ("truth-json", po::value<std::string>(), "write the simulator's ground truth here at exit")
       ("key-file", po::value<std::string>(), "the vehicle's pre-shared link key (64 hex digits, mode 0600; fls-key generate FILE): every packet authenticated and encrypted, forged and replayed ones dropped; needs --state-dir (docs/security.md)")

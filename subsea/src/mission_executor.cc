@@ -9,6 +9,7 @@
 #include <utility>
 
 #include "fls/common/byte_codec.h"
+#include "fls/common/limits.h"
 #include "fls/common/log.h"
 
 namespace fls::subsea {
@@ -27,11 +28,7 @@ constexpr std::array<std::pair<SecondLookPattern, std::string_view>, 2> kPattern
     {SecondLookPattern::kCircle, "circle"},
 }};
 
-std::string Num(double v) {
-  char buf[32];
-  std::snprintf(buf, sizeof(buf), "%g", v);
-  return buf;
-}
+using limits::Num;
 
 // A distance to the metre, never in exponent notation.
 std::string Metres(double v) {

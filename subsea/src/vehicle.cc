@@ -18,11 +18,7 @@ constexpr uint64_t kMaxDetailCells = 4'000'000;
 constexpr double kMaxDetailScale = 256;
 constexpr uint64_t kMaxDetailRenderedCells = 16'000'000;
 
-std::string Num(double v) {
-  char buf[32];
-  std::snprintf(buf, sizeof(buf), "%g", v);
-  return buf;
-}
+using limits::Num;
 
 Blend BlendOf(const config::SubseaConfig& c) {
   Blend b = Blend::kMean;

@@ -113,8 +113,10 @@ async function main() {
       'GO BACK executed', 180000);
     check(true, 'GO BACK shows executed');
     await page.screenshot({ path: path.join(out, 'console-goback-executed.png') });
-    // The mission ends; fls-demo keeps the console up until it is told to stop.
-    await waitFor(() => /mission (complete|finished)/.test(output()), 'the mission to end', 240000);
+    // The mission ends once the link has carried its last partials (at 5,400 bps, a minute or
+    // more after the vehicle's last ping, longer when the second look made the survey longer);
+    // fls-demo keeps the console up until it is told to stop.
+    await waitFor(() => /mission (complete|finished)/.test(output()), 'the mission to end', 420000);
     await page.evaluate(() => {
       const b = window.flsConsole.state().mosaic.bounds;
       window.flsConsole.map.fitBounds([[b.y0, b.x0], [b.y1, b.x1]], { animate: false });
@@ -137,7 +139,22 @@ async function main() {
   console.log('all checks passed; screenshots in ' + out);
 }
 
+// The end of each daemon's log, so that a failure says where the mission stood.
+function logTails() {
+  const logs = path.join(out, 'mission', 'logs');
+  let text = '';
+  for (const name of ['fls-subsea.log', 'fls-topside.log', 'fls-link-sim.log']) {
+    try {
+      const lines = fs.readFileSync(path.join(logs, name), 'utf8').trimEnd().split('\n');
+      text += '--- ' + name + ' (last 15 of ' + lines.length + ' lines)\n' +
+              lines.slice(-15).join('\n') + '\n';
+    } catch (e) { /* not written yet */ }
+  }
+  return text;
+}
+
 main().catch((e) => {
   console.error('FAIL ' + (e && e.stack ? e.stack : e));
+  console.error(logTails());
   process.exit(1);
 });

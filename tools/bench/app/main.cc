@@ -33,7 +33,7 @@ int main(int argc, char** argv) {
       "          with nav_only, ncc, phase and auto: position errors against the truth\n"
       "  resume  fls-subsea's restart after --frames pings (6,600; the simulated lawnmower at\n"
       "        10 Hz) from its state directory: from the mission snapshot (--snapshot-every,\n"
-      "        30 s) against the whole mission log replayed; what the snapshots cost the mission\n"
+      "        15 s) against the whole mission log replayed; what the snapshots cost the mission\n"
       "  sim   the simulator's rendering rate for 512 beams x 1024 samples on one core,\n"
       "        against the floor of writing the same bytes (median of --repetitions runs)\n"
       "  soak  issue 8: one mission twice through the real daemons over a sealed clean-5400\n"
@@ -104,7 +104,7 @@ int main(int argc, char** argv) {
       ("station-budget-mb", po::value<double>()->default_value(16), "load: fls-topside's --memory-budget-mb (0: no limit)")
       ("keep-dir", po::value<std::string>(), "soak, load, resume: run the missions in this directory and "
        "keep their logs, state and outputs (default: a temporary one, removed)")
-      ("snapshot-every", po::value<double>()->default_value(30.0),
+      ("snapshot-every", po::value<double>()->default_value(15.0),
        "resume: snapshot_interval_s, seconds of mission time (> 0)")
       ("memory-budget-mb", po::value<int>()->default_value(256),
        "mosaic: tiles kept in memory, the rest spilled to a temp dir; 0: no limit");

@@ -25,7 +25,7 @@ Result<nlohmann::json> RunSimBench(const SimBenchOptions& options);
 struct ResumeBenchOptions {
   uint64_t pings = 6600;  // The mission's pings before the restart.
   double ping_rate_hz = 10.0;
-  double snapshot_interval_s = 30.0;  // As snapshot_interval_s.
+  double snapshot_interval_s = 15.0;  // As snapshot_interval_s.
   int repetitions = 3;                // Resumes from the snapshot; the median is reported.
   std::string work_dir;               // The state directory; default a temporary one, removed.
 };
