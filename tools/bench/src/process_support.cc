@@ -1,7 +1,14 @@
 #include "process_support.h"
 
+#include <unistd.h>
+
+#include <algorithm>
 #include <boost/asio/io_context.hpp>
 #include <boost/asio/ip/tcp.hpp>
+#include <chrono>
+#include <fstream>
+#include <random>
+#include <set>
 #include <sstream>
 #include <thread>
 
@@ -35,14 +42,32 @@ uint64_t Num(const nlohmann::json& j, std::initializer_list<const char*> path) {
 }
 
 Result<unsigned> FreePort() {
-  try {
-    boost::asio::io_context io;
-    boost::asio::ip::tcp::acceptor a(
-        io, boost::asio::ip::tcp::endpoint(boost::asio::ip::make_address("127.0.0.1"), 0));
-    return static_cast<unsigned>(a.local_endpoint().port());
-  } catch (const std::exception& e) {
-    return Status::Unavailable(std::string("no free port: ") + e.what());
+  // Below the kernel's ephemeral range, which it hands to outgoing connections: a port from
+  // there (bind to 0) can be taken by any process's connect() in the seconds before fls-link-sim
+  // binds it, and was, with other tests running beside.
+  unsigned ephemeral_lo = 32768;
+  if (std::ifstream range("/proc/sys/net/ipv4/ip_local_port_range"); range) range >> ephemeral_lo;
+  const unsigned lo = 10000, hi = std::max(lo + 1000, ephemeral_lo) - 1;
+  static std::mt19937 rng(static_cast<unsigned>(::getpid()) ^
+                          static_cast<unsigned>(std::chrono::steady_clock::now().time_since_epoch().count()));
+  static std::set<unsigned> given;
+  std::string why = "none tried";
+  for (int attempt = 0; attempt < 200; ++attempt) {
+    const unsigned port = std::uniform_int_distribution<unsigned>(lo, hi)(rng);
+    if (given.count(port)) continue;
+    try {
+      boost::asio::io_context io;
+      boost::asio::ip::tcp::acceptor a(
+          io, boost::asio::ip::tcp::endpoint(boost::asio::ip::make_address("127.0.0.1"),
+                                             static_cast<uint16_t>(port)));
+      given.insert(port);
+      return port;
+    } catch (const std::exception& e) {
+      why = e.what();
+    }
   }
+  return Status::Unavailable("no free port in " + std::to_string(lo) + ".." + std::to_string(hi) +
+                             " after 200 tries: " + why);
 }
 
 Status WaitForLine(const std::string& path, const std::string& text, demo::ChildProcess& p,

@@ -20,7 +20,8 @@ std::string ReadTextOrEmpty(const std::string& path);
 nlohmann::json ReadJsonOrEmpty(const std::string& path);
 // The unsigned number at `path` in `j`, 0 where it is missing.
 uint64_t Num(const nlohmann::json& j, std::initializer_list<const char*> path);
-// A port free on loopback now (the daemons are told it before fls-link-sim binds it).
+// A port free on loopback now, below the ephemeral range and not given before by this process
+// (the daemons are told it before fls-link-sim binds it).
 Result<unsigned> FreePort();
 // Waits until the file at `path` (a daemon's log) holds `text`; Unavailable, naming the file,
 // if the process ends first or `timeout` passes.
