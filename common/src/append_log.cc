@@ -41,15 +41,8 @@ Result<std::unique_ptr<AppendLog>> AppendLog::Open(
     return errno == EWOULDBLOCK ? Status::Unavailable(path + ": in use by another process")
                                 : Status::IoError(path + ": cannot lock: " + Errno());
   }
-  if (!existed) {
-    // The new file's name must survive a power loss too.
-    const std::string dir = path.substr(0, path.find_last_of('/') + 1);
-    const int dfd = ::open(dir.empty() ? "." : dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
-    if (dfd >= 0) {
-      (void)::fsync(dfd);
-      ::close(dfd);
-    }
-  }
+  // The new file's name must survive a power loss too.
+  if (!existed) SyncParentDirectory(path);
   auto bytes = ReadFileBytes(path);
   if (!bytes.ok()) return bytes.status();
   const std::span<const uint8_t> all(*bytes);

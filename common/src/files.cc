@@ -1,5 +1,6 @@
 #include "fls/common/files.h"
 
+#include <fcntl.h>
 #include <unistd.h>
 
 #include <cerrno>
@@ -55,6 +56,43 @@ Status WriteFileAtomic(const std::string& path, std::span<const uint8_t> bytes) 
     return Status::IoError(path + ": cannot rename into place: " + ec.message());
   }
   return Status::Ok();
+}
+
+Status WriteFileDurable(const std::string& path, std::span<const uint8_t> bytes) {
+  const std::string tmp = path + ".tmp." + std::to_string(::getpid());
+  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0600);
+  if (fd < 0) return Status::IoError(tmp + ": cannot create: " + std::strerror(errno));
+  auto fail = [&](const std::string& what) {
+    const std::string why = std::strerror(errno);
+    ::close(fd);
+    ::unlink(tmp.c_str());
+    return Status::IoError(tmp + ": " + what + ": " + why);
+  };
+  size_t done = 0;
+  while (done < bytes.size()) {
+    const ssize_t n = ::write(fd, bytes.data() + done, bytes.size() - done);
+    if (n < 0 && errno == EINTR) continue;
+    if (n == 0) errno = EIO;
+    if (n <= 0) return fail("write failed after " + std::to_string(done) + " bytes");
+    done += static_cast<size_t>(n);
+  }
+  if (::fdatasync(fd) != 0) return fail("fdatasync failed");
+  ::close(fd);
+  if (::rename(tmp.c_str(), path.c_str()) != 0) {
+    const std::string why = std::strerror(errno);
+    ::unlink(tmp.c_str());
+    return Status::IoError(path + ": cannot rename into place: " + why);
+  }
+  SyncParentDirectory(path);
+  return Status::Ok();
+}
+
+void SyncParentDirectory(const std::string& path) {
+  const std::string dir = std::filesystem::path(path).parent_path().string();
+  const int dfd = ::open(dir.empty() ? "." : dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+  if (dfd < 0) return;
+  (void)::fsync(dfd);
+  ::close(dfd);
 }
 
 Status WriteFileAtomic(const std::string& path, const std::string& text) {

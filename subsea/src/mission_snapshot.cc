@@ -1,14 +1,8 @@
 #include "fls/subsea/mission_snapshot.h"
 
-#include <fcntl.h>
-#include <unistd.h>
-
 #include <zstd.h>
 
 #include <algorithm>
-#include <cerrno>
-#include <cstring>
-#include <filesystem>
 #include <memory>
 
 #include "fls/common/byte_codec.h"
@@ -23,8 +17,6 @@ constexpr uint32_t kVersion = 1;
 constexpr size_t kHeaderBytes = 20;
 // Snapshots are written often and read once: speed over size.
 constexpr int kZstdLevel = 1;
-
-std::string Errno() { return std::strerror(errno); }
 
 }  // namespace
 
@@ -109,44 +101,6 @@ Result<MissionSnapshot> DecodeMissionSnapshot(std::span<const uint8_t> bytes,
                               " bytes after its end at byte " + std::to_string(r.offset()));
   }
   return s;
-}
-
-Status WriteSnapshotFile(const std::string& path, std::span<const uint8_t> bytes) {
-  const std::string tmp = path + ".tmp";
-  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0600);
-  if (fd < 0) return Status::IoError(tmp + ": cannot create: " + Errno());
-  size_t done = 0;
-  while (done < bytes.size()) {
-    const ssize_t n = ::write(fd, bytes.data() + done, bytes.size() - done);
-    if (n < 0 && errno == EINTR) continue;
-    if (n <= 0) {
-      const std::string why = n < 0 ? Errno() : "wrote nothing";
-      ::close(fd);
-      ::unlink(tmp.c_str());
-      return Status::IoError(tmp + ": write failed after " + std::to_string(done) +
-                             " bytes: " + why);
-    }
-    done += static_cast<size_t>(n);
-  }
-  if (::fdatasync(fd) != 0) {
-    const std::string why = Errno();
-    ::close(fd);
-    ::unlink(tmp.c_str());
-    return Status::IoError(tmp + ": fdatasync failed: " + why);
-  }
-  ::close(fd);
-  if (::rename(tmp.c_str(), path.c_str()) != 0) {
-    const std::string why = Errno();
-    ::unlink(tmp.c_str());
-    return Status::IoError(path + ": cannot rename into place: " + why);
-  }
-  const std::string dir = std::filesystem::path(path).parent_path().string();
-  if (const int dfd = ::open(dir.empty() ? "." : dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
-      dfd >= 0) {
-    (void)::fsync(dfd);
-    ::close(dfd);
-  }
-  return Status::Ok();
 }
 
 }  // namespace fls::subsea

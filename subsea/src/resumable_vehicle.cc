@@ -258,7 +258,7 @@ void ResumableVehicle::MaybeSnapshot() {
   if (s.ok()) {
     snap.vehicle = w.Take();
     auto bytes = EncodeMissionSnapshot(snap);
-    s = bytes.ok() ? WriteSnapshotFile(snapshot_path_, *bytes) : bytes.status();
+    s = bytes.ok() ? WriteFileDurable(snapshot_path_, *bytes) : bytes.status();
     if (bytes.ok()) file_bytes = bytes->size();
   }
   snapshot_buffer_ = snap.vehicle.empty() ? w.Take() : std::move(snap.vehicle);

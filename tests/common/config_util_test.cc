@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 #include <sys/stat.h>
 
+#include <filesystem>
 #include <fstream>
 
 #include "fls/common/files.h"
@@ -126,6 +127,24 @@ TEST(ConfigUtil, RefusesAConfigLargerThanTheBound) {
   ASSERT_OK(text);
   ASSERT_OK(ParseTextConfig(*text, path, &c));
   EXPECT_EQ(c.vehicle_id(), 3u);
+}
+
+TEST(Files, ADurableWriteReplacesTheFileWholeAndLeavesNoTemporary) {
+  const std::string dir = test::TempDir("files_durable");
+  const std::string path = dir + "/state.bin";
+  const std::vector<uint8_t> a(1000, 1), b(10, 2);
+  ASSERT_OK(WriteFileDurable(path, a));
+  ASSERT_OK(WriteFileDurable(path, b));
+  auto got = ReadFileBytes(path);
+  ASSERT_OK(got);
+  EXPECT_EQ(*got, b);
+  EXPECT_EQ(std::distance(std::filesystem::directory_iterator(dir),
+                          std::filesystem::directory_iterator()),
+            1);
+  const Status s = WriteFileDurable(dir + "/missing/state.bin", a);
+  EXPECT_EQ(s.code(), Status::Code::kIoError);
+  EXPECT_NE(s.message().find("missing/state.bin.tmp."), std::string::npos) << s.message();
+  EXPECT_NE(s.message().find("cannot create"), std::string::npos) << s.message();
 }
 
 TEST(Files, AnOutputPathIsCheckedBeforeAnythingIsWritten) {

@@ -5,9 +5,6 @@
 
 #include <gtest/gtest.h>
 
-#include <filesystem>
-
-#include "fls/common/files.h"
 
 #include "fls/testing/test_support.h"
 
@@ -68,22 +65,6 @@ TEST(MissionSnapshot, AnotherVersionIsRefusedNamingIt) {
   ASSERT_FALSE(got.ok());
   EXPECT_NE(got.status().message().find("snapshot version 9"), std::string::npos)
       << got.status().message();
-}
-
-TEST(MissionSnapshot, TheFileIsReplacedWholeAndNoTemporaryStays) {
-  const std::string dir = test::TempDir("snapshot");
-  const std::string path = dir + "/mission.snapshot";
-  const std::vector<uint8_t> a(1000, 1), b(10, 2);
-  ASSERT_OK(WriteSnapshotFile(path, a));
-  ASSERT_OK(WriteSnapshotFile(path, b));
-  auto got = ReadFileBytes(path);
-  ASSERT_OK(got);
-  EXPECT_EQ(*got, b);
-  EXPECT_FALSE(std::filesystem::exists(path + ".tmp"));
-  const Status s = WriteSnapshotFile(dir + "/missing/mission.snapshot", a);
-  EXPECT_EQ(s.code(), Status::Code::kIoError);
-  EXPECT_NE(s.message().find("missing/mission.snapshot.tmp: cannot create"), std::string::npos)
-      << s.message();
 }
 
 }  // namespace

@@ -16,6 +16,7 @@
 #include "fls/common/link/transport.h"
 #include "fls/common/recording.h"
 #include "fls/testing/test_support.h"
+#include "fls/testing/vehicle_commands.h"
 
 namespace fls::subsea {
 namespace {
@@ -35,30 +36,11 @@ struct Scenario {
   std::vector<Event> script;
 };
 
-std::vector<uint8_t> CommandBytes(const wire::Command& c) {
-  return MakeEnvelope(kVesselId, 1, c.id(), wire::KIND_COMMAND, 0.0, c);
-}
+using test::CommandBytes;
+using test::LatLon;
+using test::SetRange;
 
-wire::Command SetRange(uint64_t id, double range_m) {
-  wire::Command c;
-  c.set_id(id);
-  c.mutable_set_range()->set_range_m(range_m);
-  return c;
-}
-
-geo::LatLon LatLon(double x_m, double y_m) {
-  return geo::LocalFrame::Create({43.095, 5.93})->ToLatLon({x_m, y_m}).value();
-}
-
-wire::Command GoBack(uint64_t id) {
-  const geo::LatLon p = LatLon(3, 2);
-  wire::Command c;
-  c.set_id(id);
-  c.mutable_go_back()->set_lat_deg(p.lat_deg);
-  c.mutable_go_back()->set_lon_deg(p.lon_deg);
-  c.mutable_go_back()->set_radius_m(2);
-  return c;
-}
+wire::Command GoBack(uint64_t id) { return test::GoBack(id, 3, 2); }
 
 wire::Command RequestDetail(uint64_t id) {
   const geo::LatLon a = LatLon(-4, 2), b = LatLon(4, 10);

@@ -3,43 +3,21 @@
 // pings and commands, makes every message the original makes, byte for byte.
 #include <gtest/gtest.h>
 
-#include <functional>
 #include <map>
 
 #include "fls/common/byte_codec.h"
-#include "fls/common/envelope.h"
 #include "fls/subsea/vehicle.h"
 #include "fls/testing/test_support.h"
+#include "fls/testing/vehicle_commands.h"
 
 namespace fls::subsea {
 namespace {
 
 using Outbox = Vehicle::Outbox;
 
-std::vector<uint8_t> CommandBytes(const wire::Command& c) {
-  return MakeEnvelope(kVesselId, 1, c.id(), wire::KIND_COMMAND, 0.0, c);
-}
-
-geo::LatLon LatLon(double x_m, double y_m) {
-  return geo::LocalFrame::Create({43.095, 5.93})->ToLatLon({x_m, y_m}).value();
-}
-
-wire::Command SetRange(uint64_t id, double range_m) {
-  wire::Command c;
-  c.set_id(id);
-  c.mutable_set_range()->set_range_m(range_m);
-  return c;
-}
-
-wire::Command GoBack(uint64_t id, double x_m, double y_m) {
-  const geo::LatLon p = LatLon(x_m, y_m);
-  wire::Command c;
-  c.set_id(id);
-  c.mutable_go_back()->set_lat_deg(p.lat_deg);
-  c.mutable_go_back()->set_lon_deg(p.lon_deg);
-  c.mutable_go_back()->set_radius_m(2);
-  return c;
-}
+using test::CommandBytes;
+using test::GoBack;
+using test::SetRange;
 
 wire::Command SetPublishing(uint64_t id, uint32_t every_frames, uint32_t quality) {
   wire::Command c;

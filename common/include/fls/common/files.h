@@ -20,6 +20,13 @@ Status CheckOutputFile(const std::string& path);
 // file or the new one, never a partial one.
 Status WriteFileAtomic(const std::string& path, std::span<const uint8_t> bytes);
 Status WriteFileAtomic(const std::string& path, const std::string& text);
+// As WriteFileAtomic, and durable: the temporary file is fdatasync'ed before the rename and the
+// directory synced after, so that after a power loss `path` holds the old bytes or the new ones.
+// IoError naming the file and what failed; the temporary file is then removed.
+Status WriteFileDurable(const std::string& path, std::span<const uint8_t> bytes);
+// Syncs the directory holding `path`, so that a file just created or renamed there keeps its
+// name after a power loss. Best effort: a directory that cannot be opened is left as it is.
+void SyncParentDirectory(const std::string& path);
 
 // `json` pretty-printed, atomically.
 Status WriteJsonFile(const std::string& path, const nlohmann::json& json);

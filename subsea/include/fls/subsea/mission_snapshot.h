@@ -11,8 +11,8 @@
 //               u64 steps, u64 pings, f64 mission_time_s,
 //               u32 n, n bytes: the mission's config (MissionConfigOf), serialized,
 //               u32 n, n bytes: Vehicle::SaveState
-// Written to a temporary file, made durable (fdatasync), renamed into place and the directory
-// synced, so a kill leaves the previous snapshot or the new one. A snapshot that does not
+// Written with WriteFileDurable (common/files.h), so a kill leaves the previous snapshot or
+// the new one. A snapshot that does not
 // decode is not trusted: the log alone still holds the whole mission, and the restart replays
 // it from the start instead (and says why).
 #pragma once
@@ -42,8 +42,5 @@ Result<std::vector<uint8_t>> EncodeMissionSnapshot(const MissionSnapshot& snapsh
 // any input: a body larger than `max_body_bytes` is refused before it is expanded.
 Result<MissionSnapshot> DecodeMissionSnapshot(std::span<const uint8_t> bytes,
                                               uint64_t max_body_bytes);
-
-// Writes `bytes` to `path` durably through a temporary file beside it. IoError naming the file.
-Status WriteSnapshotFile(const std::string& path, std::span<const uint8_t> bytes);
 
 }  // namespace fls::subsea
